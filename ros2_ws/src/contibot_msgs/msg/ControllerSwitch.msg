@@ -1,0 +1,5 @@
+# Published by the controller manager at every change of the active controller.
+std_msgs/Header header   # stamp: when the switch took effect
+string previous          # controller in charge before ("" at start)
+string active            # controller in charge from now on
+string reason            # "parameter", "fallback" or "startup"

@@ -1,0 +1,16 @@
+# Health of the plant node, published at a low rate.
+std_msgs/Header header
+string mode                     # "realtime" or "lockstep"
+bool running                    # false while stopped by a fault, until reset
+string fault                    # why the integration stopped ("" when running)
+float64 sim_time                # simulated time [s]
+uint64 steps                    # publish periods simulated
+float64 publish_rate_target     # [Hz]
+float64 publish_rate_achieved   # over the last status period [Hz]
+uint64 late_cycles              # realtime: periods that started late
+uint64 refused_commands         # NaN/Inf or malformed forces refused
+uint64 clamped_commands         # forces beyond max_force clamped
+uint64 command_timeouts         # times the command timeout zeroed the forces
+uint64 lockstep_timeouts        # lockstep: periods advanced without matching forces
+float64 latency_p50             # state-to-force latency, wall clock [s]
+float64 latency_p99             # [s]

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Builds the three packages of ros2_ws with colcon, when their sources changed since the
+# last build. Extra arguments go to colcon build (and force a build).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+# shellcheck disable=SC1091
+. "$root/scripts/env.sh"
+cd "$root/ros2_ws"
+stamp=install/.contibot-sources
+want="$(find src -type f -not -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum | sha256sum | cut -d' ' -f1)"
+if [ $# -eq 0 ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+  exit 0
+fi
+echo "build.sh: colcon build"
+colcon --log-base log build --event-handlers console_direct- --parallel-workers 2 \
+  --cmake-args -DPython3_EXECUTABLE="$(command -v python)" -DBUILD_TESTING=OFF \
+  "$@"
+echo "$want" > "$stamp"
