@@ -1,0 +1,363 @@
+"""Lagrangian dynamics of one continuum section of three modules (MODEL.md section 1).
+
+Coordinates ``q = [s1, s2, s3, theta1, theta2, theta3]`` in [m, m, m, rad, rad, rad];
+actuator forces ``u = [F11, F21, F12, F22, F13, F23]`` in N. The equations of motion are
+
+    mass_matrix(q) @ qdd + bias_forces(q, qd) = force_coefficients(q) @ u + tau_ext
+
+Derivation. The point masses sit at (frame N, unit vectors n1, n2)::
+
+    p1 = (0, s1)
+    p2 = (s2 sin a1, s1 + s2 cos a1)                         a1  = theta1
+    p3 = p2 + (s3 sin a12, s3 cos a12)                       a12 = theta1 + theta2
+
+With the Jacobians ``J_i = dp_i/dq`` (columns written out in ``_kernel``), the kinetic
+energy ``T = 1/2 sum m_i |J_i qd|^2 + 1/2 sum I_k w_k^2`` (w1 = th1', w2 = th1'+th2',
+w3 = th1'+th2'+th3') gives ``D = sum m_i J_i^T J_i + sum I_k W_k^T W_k`` and the
+Coriolis/centrifugal vector ``sum m_i J_i^T a_i`` with ``a_i = (dJ_i/dt) qd`` the
+acceleration of mass i at zero ``qdd``. ``G = dP/dq`` is the gradient of gravity
+(acting along +n2, ``P_g = -sum m_i g y_i``) and of the actuator springs, whose lengths
+change by ``s_i +/- (l/2) theta_i``; the damping force is ``dR/dqd`` of the Rayleigh
+function with the same lengths. ``Fcoeff`` is the Jacobian of those actuator lengths
+transposed, expressed through the module frames (paper eqs. 7-12, 14).
+
+The kernel is written with plain arithmetic so that the same code runs on Python floats
+(one plant, fast) and on numpy arrays of shape (N,) (N plants at once, ``batch``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, NamedTuple, Sequence
+
+import numpy as np
+
+JOINT_NAMES = ("s1", "s2", "s3", "theta1", "theta2", "theta3")
+FORCE_NAMES = ("F11", "F21", "F12", "F22", "F13", "F23")
+NDOF = 6
+
+
+def _triple(name: str, value: Sequence[float]) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected three numbers (modules 1..3), got {value!r}") from None
+    if len(values) != 3:
+        raise ValueError(f"{name}: expected three numbers (modules 1..3), got {len(values)}")
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f"{name}: values must be finite, got {values}")
+    return values  # type: ignore[return-value]
+
+
+class _Coeffs(NamedTuple):
+    """Flat scalar (or (N,) array) view of the parameters, as the kernel reads them."""
+
+    m1: Any
+    m2: Any
+    m3: Any
+    I1: Any
+    I2: Any
+    I3: Any
+    k11: Any
+    k12: Any
+    k13: Any
+    k21: Any
+    k22: Any
+    k23: Any
+    c11: Any
+    c12: Any
+    c13: Any
+    c21: Any
+    c22: Any
+    c23: Any
+    s01: Any
+    s02: Any
+    s03: Any
+    l: Any
+    g: Any
+
+
+@dataclass(frozen=True)
+class ContinuumParams:
+    """Physical parameters of the three-module section (defaults: MODEL.md table).
+
+    Attributes
+    ----------
+    m : masses of modules 1..3 [kg], > 0
+    I : rod inertias [kg m^2], > 0 (default m_i l^2 / 12)
+    k1, k2 : spring constants of actuators 1 and 2 of each module [N/m], >= 0
+    c1, c2 : damping of actuators 1 and 2 of each module [N s/m], >= 0
+    s0 : rest length of each module [m], > 0
+    l : spacing of the two actuators [m], > 0
+    g : gravity along +n2 [m/s^2], finite
+    """
+
+    m: tuple[float, float, float] = (0.5, 0.35, 0.2)
+    I: tuple[float, float, float] | None = None
+    k1: tuple[float, float, float] = (500.0, 500.0, 500.0)
+    k2: tuple[float, float, float] = (500.0, 500.0, 500.0)
+    c1: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    c2: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    s0: tuple[float, float, float] = (0.25, 0.25, 0.25)
+    l: float = 0.1
+    g: float = 9.81
+    _coeffs: _Coeffs = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        try:
+            l = float(self.l)
+            g = float(self.g)
+        except (TypeError, ValueError):
+            raise ValueError(f"l and g must be numbers, got l={self.l!r}, g={self.g!r}") from None
+        if not (math.isfinite(l) and l > 0.0):
+            raise ValueError(f"l: actuator spacing must be finite and > 0 m, got {self.l}")
+        if not math.isfinite(g):
+            raise ValueError(f"g: gravity must be finite, got {self.g}")
+        m = _triple("m", self.m)
+        inertia = tuple(mi * l * l / 12.0 for mi in m) if self.I is None else _triple("I", self.I)
+        values = {"m": m, "I": inertia}
+        for name in ("k1", "k2", "c1", "c2", "s0"):
+            values[name] = _triple(name, getattr(self, name))
+        for name in ("m", "I", "s0"):
+            if min(values[name]) <= 0.0:
+                raise ValueError(f"{name}: must be > 0 for every module, got {values[name]}")
+        for name in ("k1", "k2", "c1", "c2"):
+            if min(values[name]) < 0.0:
+                raise ValueError(f"{name}: must be >= 0 for every module, got {values[name]}")
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "l", l)
+        object.__setattr__(self, "g", g)
+        object.__setattr__(self, "_coeffs", _Coeffs(
+            *values["m"], *values["I"], *values["k1"], *values["k2"], *values["c1"],
+            *values["c2"], *values["s0"], l, g))
+
+    def scaled(self, mass: float = 1.0, spring: float = 1.0, damping: float = 1.0) -> "ContinuumParams":
+        """A copy with masses (and inertias), springs and dampers multiplied by factors."""
+        return ContinuumParams(
+            m=tuple(mass * v for v in self.m), I=tuple(mass * v for v in self.I),  # type: ignore[union-attr]
+            k1=tuple(spring * v for v in self.k1), k2=tuple(spring * v for v in self.k2),
+            c1=tuple(damping * v for v in self.c1), c2=tuple(damping * v for v in self.c2),
+            s0=self.s0, l=self.l, g=self.g)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The parameters as plain lists and floats (for reports and YAML)."""
+        return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple)
+                         else getattr(self, f.name)) for f in fields(self) if f.init}
+
+
+def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Coeffs,
+            sin: Callable[[Any], Any], cos: Callable[[Any], Any]):
+    """Entries of D and of ``rhs = Fcoeff(q) u - bias(q, qd)``.
+
+    Works elementwise: q, qd, u may hold floats or (N,) arrays; with ``u=None`` the
+    actuator part is left out (rhs = -bias). Returns ``(D, rhs)``: D a 6x6 nested list
+    (structural zeros are the float 0.0), rhs a list of 6.
+    """
+    s1, s2, s3, t1, t2, t3 = q
+    v1, v2, v3, w1, w2, w3 = qd
+    m1, m2, m3, i1, i2, i3, k11, k12, k13, k21, k22, k23, \
+        c11, c12, c13, c21, c22, c23, s01, s02, s03, l, g = c
+    sa1 = sin(t1)
+    ca1 = cos(t1)
+    a12 = t1 + t2
+    sa12 = sin(a12)
+    ca12 = cos(a12)
+    hl = 0.5 * l
+    m23 = m2 + m3
+    i23 = i2 + i3
+
+    # Jacobian columns (x, y) of p2 and p3; p1 only moves with s1: (0, 1).
+    #   p2: ds1 (0, 1), ds2 (sa1, ca1), dth1 (s2 ca1, -s2 sa1)
+    #   p3: ds1 (0, 1), ds2 (sa1, ca1), ds3 (sa12, ca12),
+    #       dth1 (x3t1, y3t1), dth2 (x3t2, y3t2)
+    x2t1 = s2 * ca1
+    y2t1 = -s2 * sa1
+    x3t2 = s3 * ca12
+    y3t2 = -s3 * sa12
+    x3t1 = x2t1 + x3t2
+    y3t1 = y2t1 + y3t2
+
+    # D = sum m_i J_i^T J_i + sum I_k W_k^T W_k: inner products of the columns above.
+    d01 = m23 * ca1
+    d02 = m3 * ca12
+    d03 = m2 * y2t1 + m3 * y3t1
+    d04 = m3 * y3t2
+    d12 = m3 * (sa1 * sa12 + ca1 * ca12)
+    d13 = m2 * (sa1 * x2t1 + ca1 * y2t1) + m3 * (sa1 * x3t1 + ca1 * y3t1)
+    d14 = m3 * (sa1 * x3t2 + ca1 * y3t2)
+    d23 = m3 * (sa12 * x3t1 + ca12 * y3t1)
+    d33 = m2 * (x2t1 * x2t1 + y2t1 * y2t1) + m3 * (x3t1 * x3t1 + y3t1 * y3t1) + i1 + i23
+    d34 = m3 * (x3t1 * x3t2 + y3t1 * y3t2) + i23
+    d44 = m3 * (x3t2 * x3t2 + y3t2 * y3t2) + i23
+    D = [[m1 + m23, d01, d02, d03, d04, 0.0],
+         [d01, m23, d12, d13, d14, 0.0],
+         [d02, d12, m3, d23, 0.0, 0.0],
+         [d03, d13, d23, d33, d34, i3],
+         [d04, d14, 0.0, d34, d44, i3],
+         [0.0, 0.0, 0.0, i3, i3, i3]]
+
+    # Accelerations of the masses at zero qdd: a_i = (dJ_i/dt) qd.
+    w12 = w1 + w2
+    ax2 = 2.0 * v2 * ca1 * w1 + y2t1 * w1 * w1
+    ay2 = -2.0 * v2 * sa1 * w1 - x2t1 * w1 * w1
+    ax3 = ax2 + 2.0 * v3 * ca12 * w12 + y3t2 * w12 * w12
+    ay3 = ay2 - 2.0 * v3 * sa12 * w12 - x3t2 * w12 * w12
+
+    # Spring + damper force of each actuator along its length s_i +/- (l/2) theta_i;
+    # d/ds_i of P and R gives f1 + f2, d/dtheta_i gives (l/2)(f1 - f2).
+    f11 = k11 * (s1 + hl * t1 - s01) + c11 * (v1 + hl * w1)
+    f21 = k21 * (s1 - hl * t1 - s01) + c21 * (v1 - hl * w1)
+    f12 = k12 * (s2 + hl * t2 - s02) + c12 * (v2 + hl * w2)
+    f22 = k22 * (s2 - hl * t2 - s02) + c22 * (v2 - hl * w2)
+    f13 = k13 * (s3 + hl * t3 - s03) + c13 * (v3 + hl * w3)
+    f23 = k23 * (s3 - hl * t3 - s03) + c23 * (v3 - hl * w3)
+
+    # -bias = -(sum m_i J_i^T a_i + dR/dqd + dP/dq); gravity enters dP/dq as -m g dy/dq.
+    gy2 = m2 * g
+    gy3 = m3 * g
+    r0 = -(m2 * ay2 + m3 * ay3) + (m1 * g + gy2 + gy3) - f11 - f21
+    r1 = -(m2 * (sa1 * ax2 + ca1 * ay2) + m3 * (sa1 * ax3 + ca1 * ay3)) \
+        + (gy2 + gy3) * ca1 - f12 - f22
+    r2 = -m3 * (sa12 * ax3 + ca12 * ay3) + gy3 * ca12 - f13 - f23
+    r3 = -(m2 * (x2t1 * ax2 + y2t1 * ay2) + m3 * (x3t1 * ax3 + y3t1 * ay3)) \
+        + gy2 * y2t1 + gy3 * y3t1 - hl * (f11 - f21)
+    r4 = -m3 * (x3t2 * ax3 + y3t2 * ay3) + gy3 * y3t2 - hl * (f12 - f22)
+    r5 = -hl * (f13 - f23)
+    if u is not None:
+        # Fcoeff(q) u, the rows of force_coefficients applied without building it.
+        u11, u21, u12, u22, u13, u23 = u
+        p1 = u11 + u21
+        p2 = u12 + u22
+        p3 = u13 + u23
+        n3 = u13 - u23
+        r0 = r0 + ca1 * p2 + ca12 * p3 + p1
+        r1 = r1 + p2 + cos(t2) * p3
+        r2 = r2 + p3
+        r3 = r3 + hl * (u11 - u21 + u12 - u22 + n3) + s2 * sin(t2) * p3
+        r4 = r4 + hl * (u12 - u22 + n3)
+        r5 = r5 + hl * n3
+    return D, [r0, r1, r2, r3, r4, r5]
+
+
+_ZERO6 = [0.0] * 6
+
+
+def _split(q: Any) -> list[float]:
+    return [float(v) for v in q]
+
+
+def mass_matrix(q: Sequence[float], p: ContinuumParams) -> np.ndarray:
+    """Inertia matrix D(q), symmetric positive definite.
+
+    q: (6,) [m, m, m, rad, rad, rad]. Returns (6, 6).
+    """
+    D, _ = _kernel(_split(q), _ZERO6, None, p._coeffs, math.sin, math.cos)
+    return np.array(D)
+
+
+def force_coefficients(q: Sequence[float], p: ContinuumParams) -> np.ndarray:
+    """Fcoeff(q): generalized forces per actuator force (paper eqs. 7-12, 14).
+
+    q: (6,). Returns (6, 6): rows in the order of q, columns F11, F21, F12, F22, F13, F23.
+    Block triangular with ``[[1, 1], [l/2, -l/2]]`` blocks, so invertible when l > 0.
+    """
+    _, s2, _, t1, t2, _ = _split(q)
+    h = 0.5 * p.l
+    c1, c12, c2, st2 = math.cos(t1), math.cos(t1 + t2), math.cos(t2), math.sin(t2)
+    return np.array([[1.0, 1.0, c1, c1, c12, c12],
+                     [0.0, 0.0, 1.0, 1.0, c2, c2],
+                     [0.0, 0.0, 0.0, 0.0, 1.0, 1.0],
+                     [h, -h, h, -h, h + s2 * st2, -h + s2 * st2],
+                     [0.0, 0.0, h, -h, h, -h],
+                     [0.0, 0.0, 0.0, 0.0, h, -h]])
+
+
+def bias_forces(q: Sequence[float], qd: Sequence[float], p: ContinuumParams) -> np.ndarray:
+    """Coriolis/centrifugal + damping + gravity/spring forces, (6,) [N, N, N, N m, N m, N m].
+
+    q: (6,) positions, qd: (6,) velocities.
+    """
+    _, rhs = _kernel(_split(q), _split(qd), None, p._coeffs, math.sin, math.cos)
+    return -np.array(rhs)
+
+
+def forward_dynamics(q: Sequence[float], qd: Sequence[float], u: Sequence[float],
+                     p: ContinuumParams, tau_ext: Sequence[float] | None = None) -> np.ndarray:
+    """Accelerations qdd (6,) for state (q, qd), actuator forces u and external forces.
+
+    q, qd: (6,); u: (6,) [F11, F21, F12, F22, F13, F23] in N;
+    tau_ext: (6,) generalized forces added to Fcoeff u, or None.
+    """
+    D, rhs = _kernel(_split(q), _split(qd), _split(u), p._coeffs, math.sin, math.cos)
+    if tau_ext is not None:
+        rhs = [r + float(t) for r, t in zip(rhs, tau_ext)]
+    return np.linalg.solve(np.array(D), np.array(rhs))
+
+
+def energy(q: Sequence[float], qd: Sequence[float], p: ContinuumParams) -> float:
+    """Total energy T + P [J] (gravity along +n2, springs at rest length s0)."""
+    s1, s2, s3, t1, t2, t3 = _split(q)
+    qdv = np.asarray(qd, dtype=float)
+    kinetic = 0.5 * float(qdv @ mass_matrix(q, p) @ qdv)
+    c = p._coeffs
+    y2 = s1 + s2 * math.cos(t1)
+    y3 = y2 + s3 * math.cos(t1 + t2)
+    potential = -c.g * (c.m1 * s1 + c.m2 * y2 + c.m3 * y3)
+    hl = 0.5 * c.l
+    for s, t, k1, k2, s0 in ((s1, t1, c.k11, c.k21, c.s01), (s2, t2, c.k12, c.k22, c.s02),
+                             (s3, t3, c.k13, c.k23, c.s03)):
+        potential += 0.5 * k1 * (s + hl * t - s0) ** 2 + 0.5 * k2 * (s - hl * t - s0) ** 2
+    return kinetic + potential
+
+
+def positions(q: Sequence[float]) -> np.ndarray:
+    """Positions of the three masses in frame N, (3, 2) [m]: rows p1, p2, p3, columns n1, n2."""
+    s1, s2, s3, t1, t2, _ = _split(q)
+    p2 = (s2 * math.sin(t1), s1 + s2 * math.cos(t1))
+    p3 = (p2[0] + s3 * math.sin(t1 + t2), p2[1] + s3 * math.cos(t1 + t2))
+    return np.array([(0.0, s1), p2, p3])
+
+
+def rest_state(p: ContinuumParams) -> np.ndarray:
+    """Static equilibrium under gravity with no input, straight (theta = 0): q (6,).
+
+    Each spring pair carries the weight hanging below it: (k1i + k2i)(s_i - s0i) = g sum_{j>=i} m_j.
+    """
+    c = p._coeffs
+    below = (c.m1 + c.m2 + c.m3, c.m2 + c.m3, c.m3)
+    k = (c.k11 + c.k21, c.k12 + c.k22, c.k13 + c.k23)
+    s0 = (c.s01, c.s02, c.s03)
+    return np.array([s0[i] + c.g * below[i] / k[i] if k[i] > 0 else s0[i] for i in range(3)]
+                    + [0.0, 0.0, 0.0])
+
+
+def accelerations(q: list[Any], qd: list[Any], u: list[Any] | None, c: _Coeffs,
+                  tau_ext: list[Any] | None = None) -> list[Any]:
+    """qdd as a list of six components: the integrator's hot path.
+
+    Components are floats (one plant, ``c`` from ``ContinuumParams``) or (N,) arrays (N
+    plants, ``c`` from ``batch_coeffs``); the same kernel serves both.
+    """
+    if isinstance(q[0], np.ndarray):
+        D, rhs = _kernel(q, qd, u, c, np.sin, np.cos)
+        if tau_ext is not None:
+            rhs = [r + t for r, t in zip(rhs, tau_ext)]
+        n = q[0].shape[0]
+        Dm = np.empty((n, NDOF, NDOF))
+        for i, row in enumerate(D):
+            for j, entry in enumerate(row):
+                Dm[:, i, j] = entry
+        b = np.empty((n, NDOF, 1))
+        for i, r in enumerate(rhs):
+            b[:, i, 0] = r
+        return list(np.linalg.solve(Dm, b)[:, :, 0].T)
+    D, rhs = _kernel(q, qd, u, c, math.sin, math.cos)
+    if tau_ext is not None:
+        rhs = [r + t for r, t in zip(rhs, tau_ext)]
+    return np.linalg.solve(np.array(D), np.array(rhs)).tolist()
+
+
+def batch_coeffs(params: Sequence[ContinuumParams]) -> _Coeffs:
+    """Stack the parameters of N plants into (N,) arrays for ``accelerations``."""
+    return _Coeffs(*(np.array(col, dtype=float) for col in zip(*(p._coeffs for p in params))))

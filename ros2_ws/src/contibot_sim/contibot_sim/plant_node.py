@@ -1,0 +1,318 @@
+"""ROS 2 node ``plant``: the continuum section over DDS.
+
+Publishes ``joint_states`` (sensor_msgs/JointState) and ``/clock`` at ``publish_rate``,
+``status`` (contibot_msgs/PlantStatus) at ``status_rate``; subscribes to
+``actuator_forces`` (contibot_msgs/ActuatorForces); serves ``reset`` (std_srvs/Trigger).
+The integration runs in its own thread so that the executor's callbacks never delay it.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from contibot_msgs.msg import ActuatorForces, PlantStatus
+
+from .conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
+from .disturbance import BandLimitedNoise
+from .dynamics import ContinuumParams, rest_state
+from .plant import Plant, PlantFault, check_command
+from .ros_params import ParameterSet, Spec
+
+DEFAULT = ContinuumParams()
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+PHYSICAL = ("mass", "inertia", "k1", "k2", "c1", "c2", "s0", "l", "g")
+DISTURBANCE = ("disturbance_level", "disturbance_sample_time", "disturbance_seed")
+
+SPECS = [
+    Spec("mode", "realtime", "realtime: paced by the wall clock; lockstep: one period per "
+         "answered state", runtime=False, choices=("realtime", "lockstep")),
+    Spec("publish_rate", 500.0, "joint_states and /clock rate [Hz]", 1.0, 2000.0, runtime=False),
+    Spec("physics_dt", 0.001, "integration step [s]; the publish period is rounded to a whole "
+         "number of steps", 1e-5, 0.01, runtime=False),
+    Spec("integrator", "rk4", "fixed-step integrator", runtime=False,
+         choices=("rk4", "semi_implicit_euler")),
+    Spec("max_force", 200.0, "actuator force limit; larger commands are clamped and flagged [N]",
+         0.0, 1e6, open_lo=True),
+    Spec("command_timeout", 0.1, "no valid command for this long (sim time) zeroes the forces [s]",
+         0.0, 60.0, open_lo=True),
+    Spec("lockstep_timeout", 1.0, "lockstep: wall time to wait for the forces answering a "
+         "state before advancing with the last ones [s]", 0.0, 60.0, open_lo=True),
+    Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
+    Spec("disturbance_level", 0.0, "band-limited white noise on the forces, relative to the "
+         "input (0.4 = the paper's 40 %)", 0.0, 10.0),
+    Spec("disturbance_sample_time", 0.01, "noise sample hold time [s]", 0.0, 1.0, open_lo=True),
+    Spec("disturbance_seed", 1, "noise seed", 0, 2**31 - 1),
+    Spec("initial_offset", [0.0] * 6, "initial position relative to the gravity rest state "
+         "[m, m, m, rad, rad, rad]; applies at start and reset", -1.0, 1.0, length=6),
+    Spec("initial_velocity", [0.0] * 6, "initial velocity; applies at start and reset",
+         -10.0, 10.0, length=6),
+    Spec("mass", list(DEFAULT.m), "module masses [kg]", 0.0, 100.0, open_lo=True, length=3),
+    Spec("inertia", list(DEFAULT.I), "rod inertias [kg m^2]", 0.0, 100.0, open_lo=True, length=3),
+    Spec("k1", list(DEFAULT.k1), "actuator 1 springs [N/m]", 0.0, 1e6, length=3),
+    Spec("k2", list(DEFAULT.k2), "actuator 2 springs [N/m]", 0.0, 1e6, length=3),
+    Spec("c1", list(DEFAULT.c1), "actuator 1 dampers [N s/m]", 0.0, 1e5, length=3),
+    Spec("c2", list(DEFAULT.c2), "actuator 2 dampers [N s/m]", 0.0, 1e5, length=3),
+    Spec("s0", list(DEFAULT.s0), "module rest lengths [m]", 0.0, 10.0, open_lo=True, length=3),
+    Spec("l", DEFAULT.l, "actuator spacing [m]", 0.0, 1.0, open_lo=True),
+    Spec("g", DEFAULT.g, "gravity along +n2 [m/s^2]", -100.0, 100.0),
+]
+
+
+def params_from(values: dict) -> ContinuumParams:
+    return ContinuumParams(m=values["mass"], I=values["inertia"], k1=values["k1"], k2=values["k2"],
+                           c1=values["c1"], c2=values["c2"], s0=values["s0"], l=values["l"],
+                           g=values["g"])
+
+
+class PlantNode(Node):
+    def __init__(self) -> None:
+        super().__init__("plant")
+        self._lock = threading.Lock()
+        self.params = ParameterSet(self, SPECS, self._on_change)
+        v = self.params.values
+        dt = v["physics_dt"]
+        self.steps_per_period = max(1, round(1.0 / (v["publish_rate"] * dt)))
+        self.period = self.steps_per_period * dt
+        physical = params_from(v)
+        self.plant = Plant(physical, self._initial_q(physical, v["initial_offset"]),
+                           v["initial_velocity"], dt=dt, integrator=v["integrator"],
+                           disturbance=self._disturbance(v))
+        self.mode = v["mode"]
+        self._command = [0.0] * 6
+        self._command_time = 0.0          # sim time of the last valid command
+        self._timed_out = True            # no command yet: zero forces, no warning
+        self._answer_key: int | None = None
+        self._answered = threading.Event()
+        self._sent_wall: dict[int, float] = {}
+        self._latency: deque[float] = deque(maxlen=2000)
+        self.counts = dict(refused=0, clamped=0, timeouts=0, lockstep_timeouts=0, late=0)
+        self._rate_mark = (time.monotonic(), 0)
+        self._achieved = 0.0
+
+        self.pub_state = self.create_publisher(JointState, "joint_states", QOS)
+        self.pub_clock = self.create_publisher(Clock, "/clock", QOS)
+        self.pub_status = self.create_publisher(PlantStatus, "status", QOS)
+        self.create_subscription(ActuatorForces, "actuator_forces", self._on_forces, QOS)
+        self.create_service(Trigger, "reset", self._on_reset)
+        self.create_timer(1.0 / v["status_rate"], self._publish_status)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="plant-loop", daemon=True)
+        self.get_logger().info(
+            f"plant: mode={self.mode} publish_rate={1.0 / self.period:.1f} Hz "
+            f"physics_dt={dt} s ({self.steps_per_period} steps/period)")
+
+    # -- parameters -------------------------------------------------------------------
+    @staticmethod
+    def _initial_q(p: ContinuumParams, offset) -> list[float]:
+        return (rest_state(p) + np.asarray(offset, dtype=float)).tolist()
+
+    @staticmethod
+    def _disturbance(v: dict) -> BandLimitedNoise | None:
+        if v["disturbance_level"] == 0.0:
+            return None
+        return BandLimitedNoise(v["disturbance_level"], v["disturbance_sample_time"],
+                                v["disturbance_seed"])
+
+    def _on_change(self, changes: dict) -> str:
+        merged = {**self.params.values, **changes}
+        try:
+            physical = params_from(merged)
+            q0 = self._initial_q(physical, merged["initial_offset"])
+        except ValueError as exc:
+            return str(exc)
+        if min(q0[:3]) <= 0.0:
+            return f"initial_offset makes a module length <= 0: {q0[:3]}"
+        with self._lock:
+            self.plant.params = physical
+            self.plant.q0, self.plant.qd0 = q0, list(merged["initial_velocity"])
+            if any(k in changes for k in DISTURBANCE):
+                self.plant.disturbance = self._disturbance(merged)
+        return ""
+
+    # -- inputs -----------------------------------------------------------------------
+    def _on_forces(self, msg: ActuatorForces) -> None:
+        now = time.monotonic()
+        key = stamp_key(msg.header.stamp)
+        result = check_command(forces_from_msg(msg), self.params["max_force"])
+        with self._lock:
+            if result.forces is None:
+                self.counts["refused"] += 1
+                self.get_logger().warn(f"refused actuator_forces: {result.reason}",
+                                       throttle_duration_sec=1.0)
+                return
+            if result.clamped:
+                self.counts["clamped"] += 1
+                self.get_logger().warn(result.reason, throttle_duration_sec=1.0)
+            self._command = result.forces
+            self._command_time = self.plant.t
+            if self._timed_out and self.counts["timeouts"]:
+                self.get_logger().info("actuator_forces back: commands applied again")
+            self._timed_out = False
+            sent = self._sent_wall.get(key)
+            if sent is not None:
+                self._latency.append(now - sent)
+            if key == self._answer_key:
+                self._answered.set()
+
+    def _on_reset(self, request, response):
+        with self._lock:
+            self.plant.reset()
+            self._command = [0.0] * 6
+            self._command_time = 0.0
+            self._sent_wall.clear()
+        response.success = True
+        response.message = "plant reset to the initial state at t = 0"
+        self.get_logger().info(response.message)
+        return response
+
+    # -- the loop ---------------------------------------------------------------------
+    def _current_forces(self) -> list[float]:
+        if self.plant.t - self._command_time > self.params["command_timeout"] and not self._timed_out:
+            self._timed_out = True
+            self.counts["timeouts"] += 1
+            self.get_logger().warn(
+                f"no actuator_forces for {self.params['command_timeout']} s: forces set to zero")
+        return [0.0] * 6 if self._timed_out else self._command
+
+    def _publish(self) -> int:
+        with self._lock:
+            t = self.plant.t
+            msg = joint_state_msg(t, self.plant.q, self.plant.qd, self.plant.generalized_forces())
+        key = stamp_key(msg.header.stamp)
+        self._answer_key = key
+        self._answered.clear()
+        self._sent_wall[key] = time.monotonic()
+        if len(self._sent_wall) > 4000:
+            for k in list(self._sent_wall)[:2000]:
+                del self._sent_wall[k]
+        self.pub_clock.publish(Clock(clock=msg.header.stamp))
+        self.pub_state.publish(msg)
+        return key
+
+    def _step(self) -> None:
+        with self._lock:
+            if not self.plant.running:
+                return
+            try:
+                self.plant.advance(self._current_forces(), self.period)
+            except PlantFault as exc:
+                self.get_logger().error(f"integration stopped until reset: {exc}")
+
+    def _run(self) -> None:
+        try:
+            if self.mode == "lockstep":
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        except Exception as exc:  # the loop must never die silently
+            if rclpy.ok():
+                self.get_logger().fatal(f"plant loop failed: {exc!r}")
+            raise
+
+    def _run_realtime(self) -> None:
+        next_deadline = time.monotonic()
+        while not self._stop.is_set():
+            if self.plant.running:
+                self._publish()
+            next_deadline += self.period
+            self._step()
+            delay = next_deadline - time.monotonic()
+            if delay > 0:
+                self._stop.wait(delay)
+            else:
+                self.counts["late"] += 1
+                if delay < -10 * self.period:   # far behind: re-anchor, do not burst
+                    next_deadline = time.monotonic()
+
+    def _run_lockstep(self) -> None:
+        first = True
+        while not self._stop.is_set():
+            if not self.plant.running:
+                self._stop.wait(self.period)
+                continue
+            self._publish()
+            timeout = self.params["lockstep_timeout"]
+            # The first state is sent again until a controller answers, so that the run
+            # starts the same way whenever the graph comes up.
+            while not self._answered.wait(timeout):
+                if self._stop.is_set():
+                    return
+                if first:
+                    self._publish()
+                    continue
+                self.counts["lockstep_timeouts"] += 1
+                self.get_logger().warn(f"lockstep: no answer within {timeout} s, advancing",
+                                       throttle_duration_sec=1.0)
+                break
+            first = False
+            self._step()
+
+    def _publish_status(self) -> None:
+        now = time.monotonic()
+        mark_t, mark_steps = self._rate_mark
+        steps = self.plant.steps // self.steps_per_period
+        if now > mark_t:
+            self._achieved = (steps - mark_steps) / (now - mark_t)
+        self._rate_mark = (now, steps)
+        lat = np.array(self._latency) if self._latency else np.zeros(1)
+        msg = PlantStatus()
+        msg.header.stamp = time_to_msg(self.plant.t)
+        msg.mode = self.mode
+        msg.running = self.plant.running
+        msg.fault = self.plant.fault
+        msg.sim_time = self.plant.t
+        msg.steps = steps
+        msg.publish_rate_target = 1.0 / self.period
+        msg.publish_rate_achieved = self._achieved
+        msg.late_cycles = self.counts["late"]
+        msg.refused_commands = self.counts["refused"]
+        msg.clamped_commands = self.counts["clamped"]
+        msg.command_timeouts = self.counts["timeouts"]
+        msg.lockstep_timeouts = self.counts["lockstep_timeouts"]
+        msg.latency_p50 = float(np.percentile(lat, 50))
+        msg.latency_p99 = float(np.percentile(lat, 99))
+        self.pub_status.publish(msg)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._answered.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlantNode()
+        node.start()
+        executor = MultiThreadedExecutor(num_threads=2)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:   # an invalid parameter at start-up
+        print(f"plant: {exc}", flush=True)
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
