@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Sets up and builds when needed, then runs every test: each package's unit tests and
+# the cross-package graph tests, on a DDS domain of this run's own.
+# Extra arguments go to pytest (e.g. -k plant).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+"$root/scripts/setup.sh"
+"$root/scripts/build.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${CONTIBOT_TEST_DOMAIN:-$(( 100 + $$ % 100 ))}"
+# shellcheck disable=SC1091
+. "$root/scripts/env.sh"
+cd "$root"
+echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
+python -m pytest -p no:cacheprovider -q \
+  ros2_ws/src/contibot_sim/test ros2_ws/src/contibot_control/test tests "$@"
