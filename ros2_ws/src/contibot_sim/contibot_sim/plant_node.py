@@ -29,7 +29,7 @@ from .plant import Plant, PlantFault, check_command
 from .ros_params import ParameterSet, Spec
 
 DEFAULT = ContinuumParams()
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 PHYSICAL = ("mass", "inertia", "k1", "k2", "c1", "c2", "s0", "l", "g")
 DISTURBANCE = ("disturbance_level", "disturbance_sample_time", "disturbance_seed")
 
@@ -215,9 +215,10 @@ class PlantNode(Node):
             else:
                 self._run_realtime()
         except Exception as exc:  # the loop must never die silently
-            if rclpy.ok():
+            if rclpy.ok() and not self._stop.is_set():
                 self.get_logger().fatal(f"plant loop failed: {exc!r}")
-            raise
+                raise
+            # shutting down: the context went away under a last publish
 
     def _run_realtime(self) -> None:
         next_deadline = time.monotonic()

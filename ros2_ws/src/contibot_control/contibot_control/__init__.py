@@ -1,0 +1,1 @@
+"""contibot_control: control laws (PD, SMC, PD+FSMC, CTC), reference and their nodes."""

@@ -1,0 +1,54 @@
+"""Closed loop without DDS: the plant core and a control law, sampled like lockstep.
+
+Each control period T the law sees the state at t_k and its forces are held over
+[t_k, t_k + T] — exactly what the plant node does in lockstep mode, so offline results
+and recorded lockstep runs agree.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from contibot_sim.disturbance import BandLimitedNoise
+from contibot_sim.dynamics import ContinuumParams, rest_state
+from contibot_sim.plant import Plant
+
+from .law import ControlLaw
+from .reference import Reference
+
+
+@dataclass
+class Trace:
+    t: np.ndarray        # (K,) [s]
+    q: np.ndarray        # (K, 6)
+    qd: np.ndarray       # (K, 6)
+    ref: np.ndarray      # (K, 6) desired positions
+    u: np.ndarray        # (K, 6) commanded actuator forces
+    surface: np.ndarray  # (K, 6)
+
+
+def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, period: float = 0.002,
+             plant_params: ContinuumParams | None = None, disturbance: float = 0.0,
+             seed: int = 1, dt: float = 0.001, delay_periods: int = 0) -> Trace:
+    """Run law against a plant starting at rest for ``duration`` seconds.
+
+    delay_periods: how many periods late the forces are applied (0 = lockstep; realtime
+    over DDS answers within a period, so its forces act one period late: 1).
+    """
+    params = plant_params or ContinuumParams()
+    noise = BandLimitedNoise(disturbance, seed=seed) if disturbance > 0 else None
+    plant = Plant(params, rest_state(params), [0.0] * 6, dt=dt, disturbance=noise)
+    law.reset()
+    n = int(round(duration / period))
+    rows = []
+    pending = [np.zeros(6)] * delay_periods
+    for _ in range(n):
+        q, qd = np.array(plant.q), np.array(plant.qd)
+        ref = reference.sample(plant.t)
+        out = law.update(plant.t, period, q, qd, ref)
+        rows.append((plant.t, q, qd, ref.q, out.u, out.surface))
+        pending.append(out.u)
+        plant.advance(pending.pop(0), period)
+    t, q, qd, r, u, s = zip(*rows)
+    return Trace(np.array(t), np.array(q), np.array(qd), np.array(r), np.array(u), np.array(s))

@@ -1,0 +1,37 @@
+"""Computed-torque control, the model-based baseline.
+
+    tau = D^(q) (q_d'' + Kv e' + Kp e) + b^(q, q')
+
+with D^ and b^ (Coriolis + damping + gravity/springs) from the nominal model. With an
+exact model the error obeys e'' + Kv e' + Kp e = 0: it decays exponentially.
+Kp [1/s^2], Kv [1/s]: (6,).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from contibot_sim.dynamics import ContinuumParams, bias_forces, mass_matrix
+
+from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+
+
+class CTCLaw:
+    name = "ctc"
+
+    def __init__(self, kp=400.0, kv=40.0, model: ContinuumParams | None = None) -> None:
+        self.kp = positive("kp", kp)
+        self.kv = positive("kv", kv)
+        self.model = model or ContinuumParams()
+
+    def reset(self) -> None:
+        pass
+
+    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+               ref: ReferenceSample) -> ControlOutput:
+        e, ed = errors(q, qd, ref)
+        D = mass_matrix(q, self.model)
+        tau_pd = D @ (self.kp * e + self.kv * ed)
+        tau_model = D @ ref.qdd + bias_forces(q, qd, self.model)
+        tau = tau_pd + tau_model
+        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
+                             tau_pd=tau_pd, tau_model=tau_model)

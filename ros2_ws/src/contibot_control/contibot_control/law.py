@@ -1,0 +1,75 @@
+"""What every control law shares: the reference sample, the output, the interface.
+
+Sign convention (MODEL.md section 2): e = q_d - q, e' = q_d' - q'. Every law computes a
+generalized force tau (6,) [N, N, N, N m, N m, N m] and maps it to actuator forces with
+``u = force_coefficients(q)^-1 tau`` (u = [F11, F21, F12, F22, F13, F23] in N).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+from contibot_sim.dynamics import ContinuumParams, force_coefficients
+
+ZERO = np.zeros(6)
+
+
+class ReferenceSample(NamedTuple):
+    """Desired position, velocity, acceleration: (6,) each."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+
+@dataclass
+class ControlOutput:
+    """Actuator forces and the parts of the law that produced them."""
+
+    u: np.ndarray                      # (6,) actuator forces [N]
+    tau: np.ndarray                    # (6,) total generalized force
+    error: np.ndarray
+    error_rate: np.ndarray
+    tau_pd: np.ndarray = field(default_factory=lambda: ZERO.copy())
+    tau_model: np.ndarray = field(default_factory=lambda: ZERO.copy())
+    tau_fuzzy: np.ndarray = field(default_factory=lambda: ZERO.copy())
+    tau_sliding: np.ndarray = field(default_factory=lambda: ZERO.copy())
+    surface: np.ndarray = field(default_factory=lambda: ZERO.copy())
+
+
+class ControlLaw(Protocol):
+    """reset() then update() once per control period, like a ros2_control controller."""
+
+    name: str
+
+    def reset(self) -> None:
+        """Forget internal state (integrators, adapted weights)."""
+
+    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+               ref: ReferenceSample) -> ControlOutput:
+        """Output for state (q, qd) at time t [s]; dt [s] since the last update."""
+
+
+def to_actuators(q: np.ndarray, tau: np.ndarray, geometry: ContinuumParams) -> np.ndarray:
+    """u = Fcoeff(q)^-1 tau. Fcoeff depends only on q and l, which a controller knows."""
+    return np.linalg.solve(force_coefficients(q, geometry), tau)
+
+
+def errors(q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> tuple[np.ndarray, np.ndarray]:
+    return ref.q - q, ref.qd - qd
+
+
+def positive(name: str, values, length: int = 6, allow_zero: bool = False) -> np.ndarray:
+    """Validate a gain vector: finite, > 0 (or >= 0), of the right length."""
+    arr = np.asarray(values, dtype=float).reshape(-1)
+    if arr.size == 1:
+        arr = np.full(length, float(arr[0]))
+    if arr.size != length:
+        raise ValueError(f"{name} needs {length} values, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    if np.any(arr < 0) or (not allow_zero and np.any(arr == 0)):
+        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {arr.tolist()}")
+    return arr

@@ -1,0 +1,81 @@
+"""The laws by name, with their ROS parameters: one table for nodes, scripts and tests."""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from contibot_sim.ros_params import Spec
+
+from .ctc import CTCLaw
+from .law import ControlLaw
+from .nominal import nominal_model
+from .pd import DEFAULT_KP, DEFAULT_KV, PDLaw
+from .pd_fsmc import DEFAULT_GAMMA, DEFAULT_SPAN, DEFAULT_THETA_MAX, PDFSMCLaw
+from .smc import SMCLaw
+
+LAW_NAMES = ("pd", "smc", "pd_fsmc", "ctc")
+
+
+def _gain(name: str, default, text: str, allow_zero: bool = False) -> Spec:
+    return Spec(name, [float(x) for x in default], text, 0.0, 1e9, open_lo=not allow_zero, length=6)
+
+
+MODEL_SPECS = [
+    Spec("mass_error", 0.0, "nominal model: masses and inertias off by this fraction", -0.9, 10.0),
+    Spec("spring_error", 0.0, "nominal model: springs off by this fraction", -0.9, 10.0),
+    Spec("damping_error", 0.0, "nominal model: dampers off by this fraction", -0.9, 10.0),
+]
+
+SPECS: dict[str, list[Spec]] = {
+    "pd": [_gain("kp", DEFAULT_KP, "proportional gains [N/m | N m/rad]"),
+           _gain("kv", DEFAULT_KV, "derivative gains [N s/m | N m s/rad]", allow_zero=True)],
+    "ctc": [_gain("kp", [400.0] * 6, "error stiffness [1/s^2]"),
+            _gain("kv", [40.0] * 6, "error damping [1/s]")] + MODEL_SPECS,
+    "smc": [_gain("lambda", [20.0] * 6, "sliding surface slope [1/s]"),
+            _gain("k", [20.0] * 6, "switching gain, acceleration units [m/s^2 | rad/s^2]", True),
+            _gain("phi", [0.05] * 6, "boundary layer width (> 0; small = sign function)")] + MODEL_SPECS,
+    "pd_fsmc": [_gain("kp", DEFAULT_KP, "PD part: proportional gains"),
+                _gain("kv", DEFAULT_KV, "PD part: derivative gains", allow_zero=True),
+                _gain("lambda", [20.0] * 6, "sliding surface slope [1/s]"),
+                _gain("gamma", DEFAULT_GAMMA, "fuzzy adaptation gains", allow_zero=True),
+                _gain("span", DEFAULT_SPAN, "fuzzy input universe half-width (in S)"),
+                _gain("theta_max", DEFAULT_THETA_MAX, "bound of the fuzzy consequents [N | N m]"),
+                Spec("n_rules", 5, "fuzzy rules per coordinate", 2, 51, runtime=False),
+                Spec("shape", "gaussian", "membership functions", runtime=False,
+                     choices=("gaussian", "triangular")),
+                _gain("k", [5.0] * 6, "sliding gain, acceleration units", True),
+                _gain("phi", [0.5] * 6, "boundary layer width"),
+                _gain("k1", [2.0] * 6, "super-twisting k1", True),
+                _gain("k2", [20.0] * 6, "super-twisting k2", True),
+                _gain("dead_zone", [0.05] * 6, "|S| below which super-twisting acts", True)]
+    + MODEL_SPECS,
+}
+
+
+def build(name: str, values: dict[str, Any]) -> ControlLaw:
+    """A law from parameter values (names as in SPECS). Raises ValueError when invalid."""
+    model = nominal_model(values.get("mass_error", 0.0), values.get("spring_error", 0.0),
+                          values.get("damping_error", 0.0))
+    makers: dict[str, Callable[[], ControlLaw]] = {
+        "pd": lambda: PDLaw(values["kp"], values["kv"]),
+        "ctc": lambda: CTCLaw(values["kp"], values["kv"], model=model),
+        "smc": lambda: SMCLaw(values["lambda"], values["k"], values["phi"], model=model),
+        "pd_fsmc": lambda: PDFSMCLaw(values["kp"], values["kv"], values["lambda"], values["gamma"],
+                                     values["span"], values["n_rules"], values["shape"],
+                                     values["theta_max"], values["k"], values["phi"],
+                                     values["k1"], values["k2"], values["dead_zone"], model=model),
+    }
+    if name not in makers:
+        raise ValueError(f"unknown controller {name!r}; known: {list(LAW_NAMES)}")
+    return makers[name]()
+
+
+def defaults(name: str) -> dict[str, Any]:
+    return {s.name: s.default for s in SPECS[name]}
+
+
+def carry_state(old: ControlLaw, new: ControlLaw) -> None:
+    """Keep adapted weights across a gain change, so that retuning does not reset learning."""
+    if isinstance(old, PDFSMCLaw) and isinstance(new, PDFSMCLaw) and \
+            old.fuzzy.theta.shape == new.fuzzy.theta.shape:
+        new.fuzzy.theta[:] = old.fuzzy.theta
+        new.v[:] = old.v

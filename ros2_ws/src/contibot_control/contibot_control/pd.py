@@ -1,0 +1,36 @@
+"""PD control (paper eq. 19), model free:  tau = Kp e + Kv e'.
+
+Kp, Kv: (6,) diagonal gains [N/m, N/m, N/m, N m/rad, ...] and [N s/m, ..., N m s/rad].
+Only the geometry (actuator spacing l) is used, to map tau to actuator forces.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from contibot_sim.dynamics import ContinuumParams
+
+from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+
+# Per coordinate s1 s2 s3 theta1 theta2 theta3; the angle gains follow the inertias,
+# which span three orders of magnitude (theta3 is driven on I3 = m3 l^2 / 12 alone).
+DEFAULT_KP = [3000.0, 3000.0, 3000.0, 30.0, 10.0, 3.0]
+DEFAULT_KV = [30.0, 30.0, 20.0, 1.0, 0.2, 0.02]
+
+
+class PDLaw:
+    name = "pd"
+
+    def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, geometry: ContinuumParams | None = None) -> None:
+        self.kp = positive("kp", kp)
+        self.kv = positive("kv", kv, allow_zero=True)
+        self.geometry = geometry or ContinuumParams()
+
+    def reset(self) -> None:
+        pass
+
+    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+               ref: ReferenceSample) -> ControlOutput:
+        e, ed = errors(q, qd, ref)
+        tau = self.kp * e + self.kv * ed
+        return ControlOutput(u=to_actuators(q, tau, self.geometry), tau=tau, error=e,
+                             error_rate=ed, tau_pd=tau)

@@ -1,0 +1,76 @@
+"""PD + fuzzy sliding-mode compensator, the paper's proposal (eqs. 58-92, Fig. 5).
+
+Three parts in parallel, with S = e' + lambda e:
+
+    tau_PD      = Kp e + Kv e'
+    tau_fuzzy   = f(S),  f_j(S_j) = theta_j^T zeta(S_j),  theta_j' = gamma_j S_j zeta(S_j)
+    tau_sliding = D^(q) [ K sat(S / phi) + u_st ]
+    u_st        = k1 |S|^(1/2) sgn(S) + v,   v' = k2 sgn(S)      only while |S_j| < dead_zone_j
+    tau         = tau_PD + tau_fuzzy + tau_sliding
+
+One coherent reading of the paper, which writes S as e' + e, e' + 2e and lambda(e + e'):
+S = e' + lambda e with lambda a parameter, the same surface as the SMC. The fuzzy part
+carries the nonlinear terms that PD cannot reject (gravity, springs, coupling) and adapts
+online; it is in force units per coordinate. The sliding part is scaled by the nominal
+inertia D^ for the reason given in ``smc``. Super-twisting signs: with e = q_d - q, a
+positive tau makes S' negative, so the textbook law ``-k1 |S|^(1/2) sgn(S) + v,
+v' = -k2 sgn(S)`` (written for S' = +u) appears here with both signs flipped; v is frozen
+outside the dead zone (no windup) and converges in finite time inside it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from contibot_sim.dynamics import ContinuumParams, mass_matrix
+
+from .fuzzy import FuzzyBank, Shape
+from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+from .pd import DEFAULT_KP, DEFAULT_KV
+
+DEFAULT_GAMMA = [9000.0, 9000.0, 9000.0, 90.0, 30.0, 9.0]
+DEFAULT_SPAN = [4.0, 4.0, 4.0, 40.0, 40.0, 40.0]
+DEFAULT_THETA_MAX = [100.0, 100.0, 100.0, 10.0, 5.0, 2.0]
+
+
+class PDFSMCLaw:
+    name = "pd_fsmc"
+
+    def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, lam=20.0, gamma=DEFAULT_GAMMA,
+                 span=DEFAULT_SPAN, n_rules: int = 5, shape: str = "gaussian",
+                 theta_max=DEFAULT_THETA_MAX, k=5.0, phi=0.5, k1=2.0, k2=20.0,
+                 dead_zone=0.05, model: ContinuumParams | None = None) -> None:
+        self.kp = positive("kp", kp)
+        self.kv = positive("kv", kv, allow_zero=True)
+        self.lam = positive("lambda", lam)
+        self.k = positive("k", k, allow_zero=True)
+        self.phi = positive("phi", phi)
+        self.k1 = positive("k1", k1, allow_zero=True)
+        self.k2 = positive("k2", k2, allow_zero=True)
+        self.dead_zone = positive("dead_zone", dead_zone, allow_zero=True)
+        self.fuzzy = FuzzyBank(positive("span", span), n_rules, Shape(shape),
+                               positive("gamma", gamma, allow_zero=True),
+                               positive("theta_max", theta_max))
+        self.model = model or ContinuumParams()
+        self.v = np.zeros(6)
+
+    def reset(self) -> None:
+        self.fuzzy.reset()
+        self.v[:] = 0.0
+
+    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+               ref: ReferenceSample) -> ControlOutput:
+        e, ed = errors(q, qd, ref)
+        S = ed + self.lam * e
+        tau_pd = self.kp * e + self.kv * ed
+        tau_fuzzy, zeta = self.fuzzy.output(S)
+        inside = np.abs(S) < self.dead_zone
+        sgn = np.sign(S)
+        u_st = np.where(inside, self.k1 * np.sqrt(np.abs(S)) * sgn + self.v, 0.0)
+        D = mass_matrix(q, self.model)
+        tau_sliding = D @ (self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st)
+        tau = tau_pd + tau_fuzzy + tau_sliding
+        # Update the adaptive states after using them: the output depends on the past only.
+        self.fuzzy.adapt(S, zeta, dt)
+        self.v = np.where(inside, self.v + self.k2 * sgn * dt, self.v)
+        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
+                             tau_pd=tau_pd, tau_fuzzy=tau_fuzzy, tau_sliding=tau_sliding, surface=S)

@@ -1,0 +1,59 @@
+"""Node ``reference``: answers every joint state with the reference for its stamp.
+
+Publishing the sample for exactly the state's time keeps controllers deterministic
+(lockstep runs repeat bit for bit) and puts the reference in every bag.
+"""
+from __future__ import annotations
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from contibot_msgs.msg import Reference as ReferenceMsg
+from contibot_sim.conversions import time_from_msg
+from contibot_sim.dynamics import ContinuumParams, rest_state
+from contibot_sim.ros_params import ParameterSet, Spec
+
+from .node_util import spin
+from .reference import DEFAULT_AMPLITUDE, Reference
+
+QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+SPECS = [
+    Spec("kind", "sine", "trajectory shape", choices=("sine", "step", "constant")),
+    Spec("amplitude", list(DEFAULT_AMPLITUDE), "amplitude per coordinate [m | rad]", -1.0, 1.0, length=6),
+    Spec("frequency", 0.5, "sine frequency [Hz]", 0.0, 100.0, open_lo=True),
+    Spec("center", rest_state(ContinuumParams()).tolist(), "centre / constant value "
+         "(default: the default robot's rest state)", -2.0, 2.0, length=6),
+    Spec("step_time", 0.0, "time of the step [s]", 0.0, 1e6),
+]
+
+
+class ReferenceNode(Node):
+    def __init__(self) -> None:
+        super().__init__("reference")
+        self.params = ParameterSet(self, SPECS, self._on_change)
+        self.reference = self._make(self.params.values)
+        self.pub = self.create_publisher(ReferenceMsg, "reference", QOS)
+        self.create_subscription(JointState, "joint_states", self._on_state, QOS)
+
+    @staticmethod
+    def _make(v: dict) -> Reference:
+        return Reference(v["kind"], v["amplitude"], v["frequency"], v["center"], v["step_time"])
+
+    def _on_change(self, changes: dict) -> str:
+        try:
+            self.reference = self._make({**self.params.values, **changes})
+        except ValueError as exc:
+            return str(exc)
+        return ""
+
+    def _on_state(self, msg: JointState) -> None:
+        sample = self.reference.sample(time_from_msg(msg.header.stamp))
+        out = ReferenceMsg()
+        out.header.stamp = msg.header.stamp
+        out.position, out.velocity, out.acceleration = sample.q, sample.qd, sample.qdd
+        self.pub.publish(out)
+
+
+def main(args=None) -> None:
+    spin(ReferenceNode, "reference")

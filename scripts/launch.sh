@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# Starts the whole contibot graph and stops every process it started on Ctrl-C, on
+# SIGTERM, or when --duration ends. Run ./scripts/launch.sh --help for the options.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+usage() {
+  cat <<'USAGE'
+usage: launch.sh [options]
+  --controller NAME     initial controller: pd, smc, pd_fsmc, ctc (default pd)
+  --mode MODE           plant mode: realtime or lockstep (default realtime)
+  --duration SECONDS    stop after this many wall-clock seconds (default: run until Ctrl-C)
+  --disturbance LEVEL   band-limited noise level relative to the input, e.g. 0.4 (default 0)
+  --seed N              disturbance seed (default 1)
+  --rate HZ             plant publish (and control) rate (default 500)
+  --namespace NS        namespace of the robot, e.g. robot1 (default: none)
+  --params-file FILE    ROS parameters YAML passed to every node (--ros-args --params-file)
+  --record DIR          also run the recorder, writing the bag into DIR
+  --logs DIR            where node logs go (default: a new temporary folder)
+  -h, --help            this text
+USAGE
+}
+controller=pd rate=500 mode=realtime duration="" disturbance=0.0 seed=1 ns="" params_file="" record="" logs=""
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --controller) controller="${2:?--controller needs a value}"; shift 2;;
+    --mode) mode="${2:?--mode needs a value}"; shift 2;;
+    --duration) duration="${2:?--duration needs a value}"; shift 2;;
+    --disturbance) disturbance="${2:?--disturbance needs a value}"; shift 2;;
+    --rate) rate="${2:?--rate needs a value}"; shift 2;;
+    --seed) seed="${2:?--seed needs a value}"; shift 2;;
+    --namespace) ns="${2:?--namespace needs a value}"; shift 2;;
+    --params-file) params_file="${2:?--params-file needs a value}"; shift 2;;
+    --record) record="${2:?--record needs a value}"; shift 2;;
+    --logs) logs="${2:?--logs needs a value}"; shift 2;;
+    -h|--help) usage; exit 0;;
+    *) echo "launch.sh: unknown option '$1' (see --help)" >&2; exit 2;;
+  esac
+done
+case "$controller" in pd|smc|pd_fsmc|ctc) ;; *) echo "launch.sh: --controller must be pd, smc, pd_fsmc or ctc, got '$controller'" >&2; exit 2;; esac
+case "$mode" in realtime|lockstep) ;; *) echo "launch.sh: --mode must be realtime or lockstep, got '$mode'" >&2; exit 2;; esac
+if [ -n "$duration" ] && ! [[ "$duration" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
+  echo "launch.sh: --duration must be a positive number of seconds, got '$duration'" >&2; exit 2
+fi
+if ! [[ "$disturbance" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
+  echo "launch.sh: --disturbance must be a number >= 0, got '$disturbance'" >&2; exit 2
+fi
+if [ -n "$params_file" ] && [ ! -r "$params_file" ]; then
+  echo "launch.sh: --params-file '$params_file' is not a readable file" >&2; exit 2
+fi
+# shellcheck disable=SC1091
+. "$root/scripts/env.sh"
+install="$root/ros2_ws/install"
+[ -d "$install/contibot_sim" ] || { echo "launch.sh: not built yet: run ./scripts/build.sh" >&2; exit 1; }
+logs="${logs:-$(mktemp -d -t contibot-logs.XXXXXX)}"
+mkdir -p "$logs"
+
+pids=() names=()
+stop_all() {
+  local i
+  for ((i=${#pids[@]}-1; i>=0; i--)); do kill -INT "${pids[$i]}" 2>/dev/null || true; done
+  for i in "${!pids[@]}"; do
+    for _ in $(seq 50); do kill -0 "${pids[$i]}" 2>/dev/null || break; sleep 0.1; done
+    kill -KILL "${pids[$i]}" 2>/dev/null || true
+  done
+}
+trap 'stop_all; exit 130' INT
+trap 'stop_all; exit 143' TERM
+
+start() {  # start PACKAGE EXECUTABLE [ros args...]
+  local pkg="$1" exe="$2"; shift 2
+  local args=(--ros-args)
+  [ -n "$ns" ] && args+=(-r "__ns:=/$ns")
+  [ -n "$params_file" ] && args+=(--params-file "$params_file")
+  "$install/$pkg/lib/$pkg/$exe" "${args[@]}" "$@" > "$logs/${ns:+$ns-}$exe.log" 2>&1 &
+  pids+=($!) names+=("${ns:+$ns/}$exe")
+}
+
+start contibot_sim plant -p "mode:=$mode" -p "publish_rate:=$rate" -p "disturbance_level:=$disturbance" -p "disturbance_seed:=$seed"
+start contibot_control reference
+for law in pd smc pd_fsmc ctc; do start contibot_control "${law}_controller"; done
+start contibot_control controller_manager -p "active_controller:=$controller" -p "fallback_controller:=$controller"
+if [ -n "$record" ]; then
+  start contibot_sim recorder -p "output:=$record" ${ns:+-p "namespace:=/$ns"}
+fi
+sleep 2
+for i in "${!pids[@]}"; do
+  if ! kill -0 "${pids[$i]}" 2>/dev/null; then
+    echo "launch.sh: node ${names[$i]} failed to start; its log ($logs):" >&2
+    tail -n 20 "$logs/$(basename "${names[$i]}").log" >&2 || true
+    stop_all; exit 1
+  fi
+done
+echo "launch.sh: started ${names[*]} (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, logs in $logs)"
+if [ -n "$duration" ]; then
+  sleep "$duration" & wait $! || true
+  stop_all
+else
+  wait
+fi
