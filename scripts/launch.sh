@@ -9,6 +9,7 @@ usage: launch.sh [options]
   --controller NAME     initial controller: pd, smc, pd_fsmc, ctc (default pd)
   --mode MODE           plant mode: realtime or lockstep (default realtime)
   --duration SECONDS    stop after this many wall-clock seconds (default: run until Ctrl-C)
+  --sim-duration SECONDS  stop when the plant's simulated time reaches this (e.g. in lockstep)
   --disturbance LEVEL   band-limited noise level relative to the input, e.g. 0.4 (default 0)
   --seed N              disturbance seed (default 1)
   --rate HZ             plant publish (and control) rate (default 500)
@@ -19,11 +20,12 @@ usage: launch.sh [options]
   -h, --help            this text
 USAGE
 }
-controller=pd rate=500 mode=realtime duration="" disturbance=0.0 seed=1 ns="" params_file="" record="" logs=""
+sim_duration=0 controller=pd rate=500 mode=realtime duration="" disturbance=0.0 seed=1 ns="" params_file="" record="" logs=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --controller) controller="${2:?--controller needs a value}"; shift 2;;
     --mode) mode="${2:?--mode needs a value}"; shift 2;;
+    --sim-duration) sim_duration="${2:?--sim-duration needs a value}"; shift 2;;
     --duration) duration="${2:?--duration needs a value}"; shift 2;;
     --disturbance) disturbance="${2:?--disturbance needs a value}"; shift 2;;
     --rate) rate="${2:?--rate needs a value}"; shift 2;;
@@ -40,6 +42,12 @@ case "$controller" in pd|smc|pd_fsmc|ctc) ;; *) echo "launch.sh: --controller mu
 case "$mode" in realtime|lockstep) ;; *) echo "launch.sh: --mode must be realtime or lockstep, got '$mode'" >&2; exit 2;; esac
 if [ -n "$duration" ] && ! [[ "$duration" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
   echo "launch.sh: --duration must be a positive number of seconds, got '$duration'" >&2; exit 2
+fi
+if ! [[ "$sim_duration" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
+  echo "launch.sh: --sim-duration must be a number of seconds, got '$sim_duration'" >&2; exit 2
+fi
+if ! [[ "$rate" =~ ^[0-9]+$ ]]; then
+  echo "launch.sh: --rate must be a whole number of Hz, got '$rate'" >&2; exit 2
 fi
 if ! [[ "$disturbance" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
   echo "launch.sh: --disturbance must be a number >= 0, got '$disturbance'" >&2; exit 2
@@ -75,7 +83,7 @@ start() {  # start PACKAGE EXECUTABLE [ros args...]
   pids+=($!) names+=("${ns:+$ns/}$exe")
 }
 
-start contibot_sim plant -p "mode:=$mode" -p "publish_rate:=$rate" -p "disturbance_level:=$disturbance" -p "disturbance_seed:=$seed"
+start contibot_sim plant -p "mode:=$mode" -p "publish_rate:=$rate.0" -p "end_time:=$(printf %.6f "$sim_duration")" -p "disturbance_level:=$(printf %.6f "$disturbance")" -p "disturbance_seed:=$seed"
 start contibot_control reference
 for law in pd smc pd_fsmc ctc; do start contibot_control "${law}_controller"; done
 start contibot_control controller_manager -p "active_controller:=$controller" -p "fallback_controller:=$controller"
@@ -91,7 +99,10 @@ for i in "${!pids[@]}"; do
   fi
 done
 echo "launch.sh: started ${names[*]} (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, logs in $logs)"
-if [ -n "$duration" ]; then
+if [ "$sim_duration" != 0 ]; then
+  wait "${pids[0]}" || true   # the plant exits at its end_time
+  stop_all
+elif [ -n "$duration" ]; then
   sleep "$duration" & wait $! || true
   stop_all
 else

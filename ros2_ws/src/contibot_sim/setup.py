@@ -24,6 +24,7 @@ setup(
     entry_points={
         "console_scripts": [
             "plant = contibot_sim.plant_node:main",
+            "recorder = contibot_sim.recorder_node:main",
         ],
     },
 )

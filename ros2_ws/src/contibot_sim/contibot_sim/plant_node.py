@@ -7,6 +7,8 @@ The integration runs in its own thread so that the executor's callbacks never de
 """
 from __future__ import annotations
 
+import os
+import signal
 import threading
 import time
 from collections import deque
@@ -47,6 +49,8 @@ SPECS = [
          0.0, 60.0, open_lo=True),
     Spec("lockstep_timeout", 1.0, "lockstep: wall time to wait for the forces answering a "
          "state before advancing with the last ones [s]", 0.0, 60.0, open_lo=True),
+    Spec("end_time", 0.0, "sim time at which the plant stops and the node exits cleanly "
+         "(0: never) [s]", 0.0, 1e9, runtime=False),
     Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
     Spec("disturbance_level", 0.0, "band-limited white noise on the forces, relative to the "
          "input (0.4 = the paper's 40 %)", 0.0, 10.0),
@@ -200,6 +204,12 @@ class PlantNode(Node):
         return key
 
     def _step(self) -> None:
+        end = self.params["end_time"]
+        if end > 0.0 and self.plant.t >= end - 1e-9:
+            self.get_logger().info(f"end_time {end} s reached: stopping")
+            self._stop.set()
+            os.kill(os.getpid(), signal.SIGINT)   # the usual clean shutdown path
+            return
         with self._lock:
             if not self.plant.running:
                 return

@@ -12,6 +12,7 @@ from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -112,7 +113,11 @@ class ParameterSet:
         self._on_change = on_change
         self.values: dict[str, Any] = {}
         for s in specs:
-            param = node.declare_parameter(s.name, s.default, _descriptor(s))
+            try:
+                param = node.declare_parameter(s.name, s.default, _descriptor(s))
+            except InvalidParameterTypeException as exc:
+                raise ValueError(f"parameter {s.name}: wrong type ({exc}); expected the type of "
+                                 f"{s.default!r}") from None
             value = param.value
             reason = check(s, value)
             if reason:

@@ -1,0 +1,178 @@
+"""Offline comparison of recorded runs: metrics.json, report.md and figures.
+
+    python -m contibot_sim.compare --out results/ BAG [BAG ...]
+
+Each bag is one run; the controller comes from its /controller_switch record (last one
+in charge), the disturbance level from the bag folder's ``run.yaml`` (written by
+scripts/run.sh) or 0. Errors are one line on stderr and exit code 1.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .bag import BagError, bag_file, read_messages
+from .dynamics import JOINT_NAMES
+from .metrics import joint_metrics
+
+PAPER = {("pd", False): 7.8, ("pd_fsmc", False): 0.0, ("pd", True): 22.0, ("pd_fsmc", True): 1.3}
+FORCE_ORDER = ("F11", "F21", "F12", "F22", "F13", "F23")
+
+
+def load_run(path: Path) -> dict:
+    file = bag_file(path)
+    names = None
+    states, refs, forces, switches = [], {}, {}, []
+    for topic, _, msg in read_messages(file):
+        if topic.endswith("joint_states") and not topic.endswith("_controller/joint_states"):
+            states.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                           list(msg.position)))
+            names = list(msg.name)
+        elif topic.endswith("/reference"):
+            refs[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = list(msg.position)
+        elif topic.endswith("/actuator_forces") and "_controller/" not in topic:
+            forces[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = \
+                [msg.f1[0], msg.f2[0], msg.f1[1], msg.f2[1], msg.f1[2], msg.f2[2]]
+        elif topic.endswith("/controller_switch"):
+            switches.append(msg.active)
+    missing = [n for n, x in (("joint_states", states), ("reference", refs),
+                              ("actuator_forces", forces)) if not x]
+    if missing:
+        raise BagError(f"{path}: bag has no {', '.join(missing)} messages (needed for the comparison)")
+    if names != list(JOINT_NAMES):
+        raise BagError(f"{path}: joint_states names {names}, expected {list(JOINT_NAMES)}")
+    rows = []
+    for t, q in states:
+        key = (int(t), int(round((t - int(t)) * 1e9)))
+        if key in refs and key in forces:
+            rows.append((t, q, refs[key], forces[key]))
+    if len(rows) < 10:
+        raise BagError(f"{path}: fewer than 10 joint states with their reference and forces")
+    rows.sort(key=lambda r: r[0])
+    meta_file = Path(path) / "run.yaml" if Path(path).is_dir() else Path(path).parent / "run.yaml"
+    meta = yaml.safe_load(meta_file.read_text()) if meta_file.exists() else {}
+    return {"path": str(path), "controller": meta.get("controller") or (switches[-1] if switches else "unknown"),
+            "disturbance": float(meta.get("disturbance", 0.0)),
+            "t": np.array([r[0] for r in rows]), "q": np.array([r[1] for r in rows]),
+            "ref": np.array([r[2] for r in rows]), "u": np.array([r[3] for r in rows])}
+
+
+def metrics_rows(run: dict, period: float, amplitude: np.ndarray, center: np.ndarray) -> list[dict]:
+    start = run["t"][0] + period
+    rows = []
+    for j, name in enumerate(JOINT_NAMES):
+        m = joint_metrics(run["t"], run["q"][:, j], run["ref"][:, j], run["u"][:, j],
+                          center[j], amplitude[j], period, start)
+        # chattering and effort are of the forces of the joint's own module (both actuators)
+        mod = j % 3
+        u_mod = run["u"][:, 2 * mod:2 * mod + 2]
+        m["effort"] = float(np.sqrt(np.mean(u_mod ** 2)))
+        m["chattering"] = float(np.sum(np.abs(np.diff(u_mod, axis=0))) / max(np.ptp(run["t"]), 1e-9))
+        rows.append({"controller": run["controller"], "disturbance": run["disturbance"],
+                     "joint": name, **m})
+    return rows
+
+
+def figures(runs: list[dict], out: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    made = []
+    for disturbed, label in ((False, "fig6_no_disturbance"), (True, "fig7_disturbance")):
+        chosen = [r for r in runs if (r["disturbance"] > 0) == disturbed]
+        if not chosen:
+            continue
+        fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+        for j, ax in enumerate(axes.T.flat):
+            ax.plot(chosen[0]["t"], chosen[0]["ref"][:, j], "k--", lw=1.2, label="reference")
+            for r in chosen:
+                ax.plot(r["t"], r["q"][:, j], lw=1, label=r["controller"])
+            ax.set_title(JOINT_NAMES[j])
+        axes[0, 0].legend(fontsize=7)
+        fig.suptitle(f"Trajectories, {'with' if disturbed else 'without'} disturbance")
+        fig.tight_layout()
+        fig.savefig(out / f"{label}.png", dpi=90)
+        plt.close(fig)
+        made.append(f"{label}.png")
+        for kind in ("errors", "forces"):
+            fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+            for j, ax in enumerate(axes.T.flat):
+                for r in chosen:
+                    y = r["ref"][:, j] - r["q"][:, j] if kind == "errors" else r["u"][:, j]
+                    ax.plot(r["t"], y, lw=0.8, label=r["controller"])
+                ax.set_title(JOINT_NAMES[j] if kind == "errors" else FORCE_ORDER[j])
+            axes[0, 0].legend(fontsize=7)
+            fig.suptitle(f"{kind.capitalize()}, {'with' if disturbed else 'without'} disturbance")
+            fig.tight_layout()
+            name = f"{kind}_{'disturbance' if disturbed else 'no_disturbance'}.png"
+            fig.savefig(out / name, dpi=90)
+            plt.close(fig)
+            made.append(name)
+    return made
+
+
+def report(rows: list[dict], figs: list[str], params: dict) -> str:
+    lines = ["# contibot: controller comparison", "",
+             "Generated by `scripts/compare.sh` from recorded MCAP bags; nothing here is typed in.", ""]
+    lines += ["## Paper vs contibot: overshoot (%), mean over the six coordinates", "",
+              "| controller | disturbance | paper | contibot (mean) | contibot (worst joint) | RMS error (mean) | chattering (mean, N/s) |",
+              "|---|---|---|---|---|---|---|"]
+    keys = sorted({(r["controller"], r["disturbance"]) for r in rows}, key=lambda k: (k[1], k[0]))
+    for c, d in keys:
+        sel = [r for r in rows if r["controller"] == c and r["disturbance"] == d]
+        paper = PAPER.get((c, d > 0))
+        lines.append(f"| {c} | {d:g} | {'' if paper is None else f'{paper:g}'} | "
+                     f"{np.mean([r['overshoot_pct'] for r in sel]):.2f} | "
+                     f"{np.max([r['overshoot_pct'] for r in sel]):.2f} | "
+                     f"{np.mean([r['rms_error'] for r in sel]):.4g} | "
+                     f"{np.mean([r['chattering'] for r in sel]):.4g} |")
+    lines += ["", "## Every metric, per controller and coordinate", "",
+              "| controller | dist. | joint | overshoot % | RMS | max abs | IAE | settling s | effort N | chattering N/s |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['controller']} | {r['disturbance']:g} | {r['joint']} | {r['overshoot_pct']:.2f} | "
+                     f"{r['rms_error']:.4g} | {r['max_abs_error']:.4g} | {r['iae']:.4g} | "
+                     f"{r['settling_time']:.3g} | {r['effort']:.4g} | {r['chattering']:.4g} |")
+    lines += ["", "## Definitions", "", *[ln.strip() for ln in (
+        __import__("contibot_sim.metrics", fromlist=["x"]).__doc__ or "").splitlines()], ""]
+    lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figs]
+    if params:
+        lines += ["", "## Parameters used", "", "```yaml", yaml.safe_dump(params, sort_keys=False).rstrip(), "```"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Compare controllers from recorded bags.")
+    parser.add_argument("bags", nargs="+", help="bag folders or .mcap files")
+    parser.add_argument("--out", default="results", help="output folder (default results/)")
+    parser.add_argument("--period", type=float, default=2.0, help="reference period [s] (default 2)")
+    parser.add_argument("--params", help="YAML of the parameters used, copied into the report")
+    args = parser.parse_args(argv)
+    try:
+        if not (args.period > 0):
+            raise BagError(f"--period must be > 0, got {args.period}")
+        runs = [load_run(Path(b)) for b in args.bags]
+        from contibot_control.reference import DEFAULT_AMPLITUDE
+        from .dynamics import ContinuumParams, rest_state
+        amplitude, center = np.array(DEFAULT_AMPLITUDE), rest_state(ContinuumParams())
+        rows = [row for run in runs for row in metrics_rows(run, args.period, amplitude, center)]
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "metrics.json").write_text(json.dumps(rows, indent=1))
+        figs = figures(runs, out)
+        params = yaml.safe_load(Path(args.params).read_text()) if args.params else {}
+        (out / "report.md").write_text(report(rows, figs, params))
+    except (BagError, OSError, yaml.YAMLError) as exc:
+        print(f"compare: {exc}", file=sys.stderr)
+        return 1
+    print(f"compare: {len(runs)} runs -> {out}/report.md, metrics.json, {len(figs)} figures")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

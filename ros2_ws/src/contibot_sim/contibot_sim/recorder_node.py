@@ -1,0 +1,133 @@
+"""Node ``recorder``: every topic of the graph (or a chosen list) into an MCAP bag.
+
+Subscriptions are raw (serialized CDR, never decoded); log_time is the receive time on
+this node's clock (sim time under use_sim_time), publish_time the publisher's source
+timestamp. New topics are picked up as they appear. SIGINT/SIGTERM close the file
+complete and indexed; after SIGKILL, ``python -m contibot_sim.bag_cli recover`` gets
+back everything up to the last written chunk. Services ``~/pause`` and ``~/resume``.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
+import importlib
+from std_srvs.srv import Trigger
+
+from .bag import BagWriter
+from .ros_params import ParameterSet, Spec
+
+IGNORED = {"/rosout", "/parameter_events"}
+SPECS = [
+    Spec("output", "bag", "bag folder to create (must not exist or be empty)", runtime=False),
+    Spec("topics", ["all"], "topics to record; 'all' records every topic", runtime=False),
+    Spec("namespace", "/", "with 'all': only topics under this namespace (and /clock)", runtime=False),
+    Spec("compression", "zstd", "chunk compression", runtime=False, choices=("zstd", "lz4", "none")),
+    Spec("chunk_size", 262144, "chunk size [bytes]", 1024, 64 * 1024 * 1024, runtime=False),
+    Spec("discovery_period", 0.2, "how often new topics are looked for [s]", 0.01, 10.0, runtime=False),
+]
+
+
+def qos_yaml(infos) -> str:
+    """offered_qos_profiles as rosbag2 writes it (enums as integers)."""
+    out = []
+    for info in infos:
+        q = info.qos_profile
+        out.append({"history": int(q.history), "depth": int(q.depth),
+                    "reliability": int(q.reliability), "durability": int(q.durability),
+                    "deadline": {"sec": 9223372036, "nsec": 854775807},
+                    "lifespan": {"sec": 9223372036, "nsec": 854775807},
+                    "liveliness": int(q.liveliness),
+                    "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
+                    "avoid_ros_namespace_conventions": False})
+    return yaml.safe_dump(out, sort_keys=False)
+
+
+class Recorder(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.params = ParameterSet(self, SPECS)
+        v = self.params.values
+        self.bag = BagWriter(Path(v["output"]), compression=v["compression"], chunk_size=v["chunk_size"])
+        self.paused = False
+        self._subs = {}
+        self.create_service(Trigger, "~/pause", self._pause)
+        self.create_service(Trigger, "~/resume", self._resume)
+        self.create_timer(v["discovery_period"], self._discover)
+        self._discover()
+        self.get_logger().info(f"recording into {v['output']}")
+
+    def _wanted(self, topic: str) -> bool:
+        if topic in IGNORED or topic.endswith("/_action/status"):
+            return False
+        chosen = self.params["topics"]
+        if chosen != ["all"]:
+            return topic in chosen
+        ns = self.params["namespace"].rstrip("/")
+        return topic == "/clock" or not ns or topic.startswith(ns + "/")
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not self._wanted(topic):
+                continue
+            type_name = types[0]
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            latched = any(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+            try:
+                self.bag.add_topic(topic, type_name, qos_yaml(infos))
+                pkg, kind, name = type_name.split("/")
+                msg_type = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+            except Exception as exc:
+                self.get_logger().warn(f"cannot record {topic} ({type_name}): {exc}")
+                self._subs[topic] = None
+                continue
+            self._subs[topic] = self.create_subscription(
+                msg_type, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
+            self.get_logger().info(f"recording {topic} [{type_name}]")
+
+    def _on_message(self, topic: str, data: bytes, info) -> None:
+        if self.paused:
+            return
+        now = self.get_clock().now().nanoseconds
+        self.bag.write(topic, data, now, int(info.get("source_timestamp", now)))
+
+    def _pause(self, request, response):
+        self.paused, response.success, response.message = True, True, "recording paused"
+        return response
+
+    def _resume(self, request, response):
+        self.paused, response.success, response.message = False, True, "recording resumed"
+        return response
+
+    def close(self) -> None:
+        self.bag.close()
+        counts = {t: (s.received, s.written) for t, s in self.bag.topics.items()}
+        lost = {t: r - w for t, (r, w) in counts.items() if r != w}
+        self.get_logger().info(f"bag closed: {sum(w for _, w in counts.values())} messages, "
+                               f"per topic {counts}; lost {lost or 'none'}")
+
+
+def main(args=None) -> None:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = Recorder()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:
+        print(f"recorder: {exc}", flush=True)
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
