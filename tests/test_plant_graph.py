@@ -60,6 +60,8 @@ def test_refuses_nan_forces_and_keeps_publishing_finite_states(procs, probe):
     status = probe.collect(PlantStatus, "status")
     proc = procs.start("contibot_sim", "plant", {"status_rate": 10.0})
     wait_for(lambda: len(states) > 10, 15, "joint_states")
+    wait_for(lambda: pub.get_subscription_count() > 0, 10, "the plant to match actuator_forces")
+    time.sleep(0.5)
     stamp = states[-1][1].header.stamp
     for _ in range(20):
         pub.publish(forces_msg([float("nan"), 1, 1, 1, float("inf"), 1], stamp))
@@ -79,6 +81,8 @@ def test_command_timeout_zeroes_the_forces(procs, probe):
     status = probe.collect(PlantStatus, "status")
     proc = procs.start("contibot_sim", "plant", {"status_rate": 10.0, "command_timeout": 0.1})
     wait_for(lambda: len(states) > 10, 15, "joint_states")
+    wait_for(lambda: pub.get_subscription_count() > 0, 10, "the plant to match actuator_forces")
+    time.sleep(0.5)
     for _ in range(50):
         pub.publish(forces_msg([20.0] * 6, states[-1][1].header.stamp))
         time.sleep(0.004)
