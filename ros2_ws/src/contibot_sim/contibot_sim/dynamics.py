@@ -292,7 +292,7 @@ def forward_dynamics(q: Sequence[float], qd: Sequence[float], u: Sequence[float]
     D, rhs = _kernel(_split(q), _split(qd), _split(u), p._coeffs, math.sin, math.cos)
     if tau_ext is not None:
         rhs = [r + float(t) for r, t in zip(rhs, tau_ext)]
-    return np.linalg.solve(np.array(D), np.array(rhs))
+    return np.array(_solve(D, rhs))
 
 
 def energy(q: Sequence[float], qd: Sequence[float], p: ContinuumParams) -> float:
@@ -332,30 +332,70 @@ def rest_state(p: ContinuumParams) -> np.ndarray:
                     + [0.0, 0.0, 0.0])
 
 
+def _solve(D: list[list[Any]], rhs: list[Any]) -> list[Any]:
+    """Solve ``D qdd = rhs`` by the structure of D, elementwise (floats or (N,) arrays).
+
+    The theta3 row ``I3 (a3 + a4 + a5) = r5`` eliminates a5 (its Schur complement takes
+    I3 off the theta1/theta2 block), and the remaining 5x5 matrix, symmetric positive
+    definite like D, is factored ``L diag(d) L^T`` in straight-line code without
+    pivoting. Several times faster than ``numpy.linalg.solve`` on one 6x6 system, and
+    the same code solves N systems at once.
+    """
+    (a00, a01, a02, a03, a04, _), (_, a11, a12, a13, a14, _), (_, _, a22, a23, a24, _), \
+        (_, _, _, a33, a34, i3), (_, _, _, _, a44, _), _ = D
+    r0, r1, r2, r3, r4, r5 = rhs
+    a33 = a33 - i3
+    a34 = a34 - i3
+    a44 = a44 - i3
+    r3 = r3 - r5
+    r4 = r4 - r5
+    # u_ij = L_ij d_j, accumulated column by column.
+    l10 = a01 / a00
+    l20 = a02 / a00
+    l30 = a03 / a00
+    l40 = a04 / a00
+    d1 = a11 - l10 * a01
+    u21 = a12 - l20 * a01
+    u31 = a13 - l30 * a01
+    u41 = a14 - l40 * a01
+    l21 = u21 / d1
+    l31 = u31 / d1
+    l41 = u41 / d1
+    d2 = a22 - l20 * a02 - l21 * u21
+    u32 = a23 - l30 * a02 - l31 * u21
+    u42 = a24 - l40 * a02 - l41 * u21
+    l32 = u32 / d2
+    l42 = u42 / d2
+    d3 = a33 - l30 * a03 - l31 * u31 - l32 * u32
+    u43 = a34 - l40 * a03 - l41 * u31 - l42 * u32
+    l43 = u43 / d3
+    d4 = a44 - l40 * a04 - l41 * u41 - l42 * u42 - l43 * u43
+    y1 = r1 - l10 * r0
+    y2 = r2 - l20 * r0 - l21 * y1
+    y3 = r3 - l30 * r0 - l31 * y1 - l32 * y2
+    y4 = r4 - l40 * r0 - l41 * y1 - l42 * y2 - l43 * y3
+    x4 = y4 / d4
+    x3 = y3 / d3 - l43 * x4
+    x2 = y2 / d2 - l32 * x3 - l42 * x4
+    x1 = y1 / d1 - l21 * x2 - l31 * x3 - l41 * x4
+    x0 = r0 / a00 - l10 * x1 - l20 * x2 - l30 * x3 - l40 * x4
+    return [x0, x1, x2, x3, x4, r5 / i3 - x3 - x4]
+
+
 def accelerations(q: list[Any], qd: list[Any], u: list[Any] | None, c: _Coeffs,
                   tau_ext: list[Any] | None = None) -> list[Any]:
     """qdd as a list of six components: the integrator's hot path.
 
     Components are floats (one plant, ``c`` from ``ContinuumParams``) or (N,) arrays (N
-    plants, ``c`` from ``batch_coeffs``); the same kernel serves both.
+    plants, ``c`` from ``batch_coeffs``); the same kernel and solver serve both.
     """
     if isinstance(q[0], np.ndarray):
         D, rhs = _kernel(q, qd, u, c, np.sin, np.cos)
-        if tau_ext is not None:
-            rhs = [r + t for r, t in zip(rhs, tau_ext)]
-        n = q[0].shape[0]
-        Dm = np.empty((n, NDOF, NDOF))
-        for i, row in enumerate(D):
-            for j, entry in enumerate(row):
-                Dm[:, i, j] = entry
-        b = np.empty((n, NDOF, 1))
-        for i, r in enumerate(rhs):
-            b[:, i, 0] = r
-        return list(np.linalg.solve(Dm, b)[:, :, 0].T)
-    D, rhs = _kernel(q, qd, u, c, math.sin, math.cos)
+    else:
+        D, rhs = _kernel(q, qd, u, c, math.sin, math.cos)
     if tau_ext is not None:
         rhs = [r + t for r, t in zip(rhs, tau_ext)]
-    return np.linalg.solve(np.array(D), np.array(rhs)).tolist()
+    return _solve(D, rhs)
 
 
 def batch_coeffs(params: Sequence[ContinuumParams]) -> _Coeffs:

@@ -181,3 +181,21 @@ def test_batched_accelerations_match_single():
     batched = np.array(accelerations(Q, QD, U, batch_coeffs(params))).T
     for i, (pi, (q, qd)) in enumerate(zip(params, states)):
         np.testing.assert_allclose(batched[i], forward_dynamics(q, qd, us[i], pi), rtol=1e-12, atol=1e-12)
+
+
+def test_agrees_with_sympy_derivation_of_the_lagrangian():
+    # Independent derivation: sympy applies Lagrange's equations to T, P and R alone.
+    from contibot_sim.symbolic import SymbolicDynamics
+    rng = np.random.default_rng(11)
+    for _ in range(4):
+        p = ContinuumParams(m=rng.uniform(0.1, 1.0, 3), I=rng.uniform(1e-4, 1e-2, 3),
+                            k1=rng.uniform(0, 900, 3), k2=rng.uniform(0, 900, 3),
+                            c1=rng.uniform(0, 20, 3), c2=rng.uniform(0, 20, 3),
+                            s0=rng.uniform(0.1, 0.4, 3), l=rng.uniform(0.05, 0.2), g=9.81)
+        sym = SymbolicDynamics(p)
+        q, qd = random_state(rng)
+        u = rng.normal(0.0, 5.0, 6)
+        expected = sym.forward_dynamics(q, qd, u)
+        np.testing.assert_allclose(mass_matrix(q, p), sym.mass_matrix(q), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(forward_dynamics(q, qd, u, p), expected,
+                                   rtol=1e-9, atol=1e-9 * np.abs(expected).max())
