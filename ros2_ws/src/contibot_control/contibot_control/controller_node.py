@@ -22,7 +22,7 @@ from contibot_sim.ros_params import ParameterSet
 
 from . import laws
 from .law import ReferenceSample
-from .node_util import spin
+from contibot_sim.node_util import spin
 
 QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 KEEP = 50   # unmatched messages kept while waiting for their partner

@@ -22,7 +22,7 @@ from contibot_sim.conversions import forces_from_msg, time_to_msg
 from contibot_sim.ros_params import ParameterSet, Spec
 
 from .laws import LAW_NAMES
-from .node_util import spin
+from contibot_sim.node_util import spin
 
 QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,

@@ -14,7 +14,7 @@ from contibot_sim.conversions import time_from_msg
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_sim.ros_params import ParameterSet, Spec
 
-from .node_util import spin
+from contibot_sim.node_util import spin
 from .reference import DEFAULT_AMPLITUDE, Reference
 
 QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)

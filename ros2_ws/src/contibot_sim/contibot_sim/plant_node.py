@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 import time
 from collections import deque
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 from rosgraph_msgs.msg import Clock
@@ -27,6 +27,7 @@ from contibot_msgs.msg import ActuatorForces, PlantStatus
 from .conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
 from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
+from .node_util import spin
 from .plant import Plant, PlantFault, check_command
 from .ros_params import ParameterSet, Spec
 
@@ -51,6 +52,9 @@ SPECS = [
          "state before advancing with the last ones [s]", 0.0, 60.0, open_lo=True),
     Spec("end_time", 0.0, "sim time at which the plant stops and the node exits cleanly "
          "(0: never) [s]", 0.0, 1e9, runtime=False),
+    Spec("realtime_priority", 50, "SCHED_FIFO priority of the loop thread "
+         "(0: normal scheduling); falls back with a warning when not permitted", 0, 99,
+         runtime=False),
     Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
     Spec("disturbance_level", 0.0, "band-limited white noise on the forces, relative to the "
          "input (0.4 = the paper's 40 %)", 0.0, 10.0),
@@ -199,8 +203,8 @@ class PlantNode(Node):
         if len(self._sent_wall) > 4000:
             for k in list(self._sent_wall)[:2000]:
                 del self._sent_wall[k]
+        self.pub_state.publish(msg)      # first: the controllers wait for it
         self.pub_clock.publish(Clock(clock=msg.header.stamp))
-        self.pub_state.publish(msg)
         return key
 
     def _step(self) -> None:
@@ -219,6 +223,7 @@ class PlantNode(Node):
                 self.get_logger().error(f"integration stopped until reset: {exc}")
 
     def _run(self) -> None:
+        self._realtime_priority()
         try:
             if self.mode == "lockstep":
                 self._run_lockstep()
@@ -229,6 +234,20 @@ class PlantNode(Node):
                 self.get_logger().fatal(f"plant loop failed: {exc!r}")
                 raise
             # shutting down: the context went away under a last publish
+
+    def _realtime_priority(self) -> None:
+        """SCHED_FIFO for the loop thread, as ros2_control's realtime loop asks for."""
+        prio = self.params["realtime_priority"]
+        if prio == 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            self.get_logger().info(f"loop thread runs SCHED_FIFO priority {prio}")
+        except (PermissionError, OSError, AttributeError) as exc:
+            self.get_logger().warn(
+                f"cannot get SCHED_FIFO priority {prio} ({exc}); the loop runs at normal "
+                "priority and late cycles rise when the cores are busy (grant CAP_SYS_NICE "
+                "or an rtprio limit, or set realtime_priority 0 to silence this)")
 
     def _run_realtime(self) -> None:
         next_deadline = time.monotonic()
@@ -295,6 +314,9 @@ class PlantNode(Node):
         self.pub_status.publish(msg)
 
     def start(self) -> None:
+        # The loop thread must get the GIL back as soon as its deadline comes, not after
+        # the default 5 ms switch interval of a callback running in the executor thread.
+        sys.setswitchinterval(1e-4)
         self._thread.start()
 
     def stop(self) -> None:
@@ -305,24 +327,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlantNode()
-        node.start()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:   # an invalid parameter at start-up
-        print(f"plant: {exc}", flush=True)
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin(PlantNode, "plant", args, start=PlantNode.start, stop=PlantNode.stop)
 
 
 if __name__ == "__main__":

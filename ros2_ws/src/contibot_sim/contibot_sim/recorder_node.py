@@ -16,7 +16,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
 import importlib
 from std_srvs.srv import Trigger
 
-from .bag import BagWriter
+from .bag import BagError, BagWriter
+from .node_util import spin
 from .ros_params import ParameterSet, Spec
 
 IGNORED = {"/rosout", "/parameter_events"}
@@ -114,20 +115,4 @@ class Recorder(Node):
 
 
 def main(args=None) -> None:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Recorder()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception as exc:
-        print(f"recorder: {exc}", flush=True)
-        raise SystemExit(2)
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin(Recorder, "recorder", args, stop=Recorder.close, errors=(ValueError, BagError, OSError))

@@ -1,0 +1,296 @@
+"""contibot benchmark suite: prints a table and writes JSON.
+
+Sections (``--only a,b``): dynamics, offline, batched, realtime, lockstep, recorder, player.
+The DDS sections start real node processes (the built workspace) on this run's
+ROS_DOMAIN_ID, bounded in time, and stop every process they started.
+Run through ``scripts/bench.sh``, which sets up, builds and sets the environment.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))   # graph helpers shared with the graph tests
+
+SECTIONS = ("dynamics", "offline", "batched", "realtime", "lockstep", "recorder", "player")
+TARGETS = {
+    "forward_dynamics_us": ("<=", 20.0),
+    "symbolic_ratio": (">=", 14.0),
+    "offline_realtime_factor": (">=", 20.0),
+    "batched_us_per_plant_step_N1000": ("<=", 1.0),
+    "realtime_1000Hz_late_pct": ("<", 1.0),
+    "lockstep_steps_per_s": (">=", 1000.0),
+    "recorder_max_lossless_rate": (">=", 5000.0),
+}
+
+
+def best_us(fn, number: int, repeat: int = 7) -> float:
+    return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
+
+
+def bench_dynamics(out: dict) -> None:
+    from contibot_sim.dynamics import ContinuumParams, accelerations, forward_dynamics, rest_state
+    from contibot_sim.symbolic import SymbolicDynamics
+    p = ContinuumParams()
+    rng = np.random.default_rng(3)
+    q = [float(x) for x in rest_state(p) + rng.uniform(-0.1, 0.1, 6)]
+    qd = [float(x) for x in rng.uniform(-1, 1, 6)]
+    u = [float(x) for x in rng.uniform(-5, 5, 6)]
+    t0 = time.perf_counter()
+    sym = SymbolicDynamics(p)
+    derive_s = time.perf_counter() - t0
+    out["forward_dynamics_us"] = best_us(lambda: forward_dynamics(q, qd, u, p), 5000)
+    out["accelerations_hot_path_us"] = best_us(lambda: accelerations(q, qd, u, p._coeffs), 5000)
+    out["symbolic_lambdify_us"] = best_us(lambda: sym.forward_dynamics(q, qd, u), 1000)
+    out["symbolic_ratio"] = out["symbolic_lambdify_us"] / out["forward_dynamics_us"]
+    out["symbolic_derivation_s"] = derive_s
+    diff = np.abs(sym.forward_dynamics(q, qd, u) - forward_dynamics(q, qd, u, p)).max()
+    out["symbolic_max_abs_difference"] = float(diff)
+
+
+def bench_offline(out: dict) -> None:
+    from contibot_control.closed_loop import simulate
+    from contibot_control.laws import build, defaults
+    from contibot_control.reference import Reference
+    from contibot_sim.dynamics import ContinuumParams, rest_state
+    from contibot_sim.plant import Plant
+    p = ContinuumParams()
+    plant = Plant(p, rest_state(p) + np.array([0, 0, 0, 0.3, -0.2, 0.1]), [0.0] * 6, dt=1e-3)
+    u = [2.0, 1.0, 1.5, 0.5, 0.3, 0.2]
+    sim = 10.0
+    t0 = time.perf_counter()
+    plant.advance(u, sim)
+    wall = time.perf_counter() - t0
+    out["offline_realtime_factor"] = sim / wall
+    out["offline_us_per_step"] = wall / plant.steps * 1e6
+    t0 = time.perf_counter()
+    simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=4.0)
+    out["offline_closed_loop_pd_fsmc_realtime_factor"] = 4.0 / (time.perf_counter() - t0)
+
+
+def bench_batched(out: dict) -> None:
+    from contibot_sim.batch import BatchPlant
+    from contibot_sim.dynamics import ContinuumParams, rest_state
+    rng = np.random.default_rng(5)
+    base = ContinuumParams()
+    for n in (1, 10, 100, 1000, 10000):
+        params = [base.scaled(*rng.uniform(0.8, 1.2, 2)) for _ in range(n)]
+        plant = BatchPlant(params, rest_state(base), np.zeros(6))
+        u = rng.uniform(-2, 2, (n, 6))
+        steps = max(20, 20000 // n)
+        t0 = time.perf_counter()
+        plant.advance(u, steps * plant.dt)
+        wall = time.perf_counter() - t0
+        out[f"batched_us_per_plant_step_N{n}"] = wall / (steps * n) * 1e6
+
+
+class Graph:
+    """Node processes and a probe node for one DDS measurement."""
+
+    def __init__(self, tag: str) -> None:
+        from graph import Probe, Processes
+        self.dir = Path(tempfile.mkdtemp(prefix=f"contibot-bench-{tag}-"))
+        self.procs = Processes(self.dir)
+        self.probe = Probe(f"bench_{tag}")
+
+    def loop(self, mode: str, rate: float, direct: bool = False) -> None:
+        """plant + reference + pd controller (+ manager unless direct)."""
+        self.procs.start("contibot_sim", "plant", {"mode": mode, "publish_rate": float(rate),
+                                                    "status_rate": 1.0})
+        self.procs.start("contibot_control", "reference")
+        remap = ["-r", "~/actuator_forces:=actuator_forces"] if direct else None
+        self.procs.start("contibot_control", "pd_controller", extra=remap)
+        if not direct:
+            self.procs.start("contibot_control", "controller_manager",
+                             {"active_controller": "pd", "fallback_controller": "pd"})
+
+    def close(self) -> None:
+        self.procs.close()
+        self.probe.close()
+
+
+def _status_window(graph: Graph, warmup: float, window: float):
+    from contibot_msgs.msg import PlantStatus
+    from graph import wait_for
+    status = graph.probe.collect(PlantStatus, "status")
+    wait_for(lambda: any(m.steps > 0 for _, m in status), 30, "the plant to run")
+    time.sleep(warmup)
+    first = status[-1][1]
+    t0 = time.monotonic()
+    time.sleep(window)
+    n = len(status)
+    wait_for(lambda: len(status) > n, 5, "a fresh status")
+    last = status[-1][1]
+    return first, last, time.monotonic() - t0
+
+
+def bench_realtime(out: dict) -> None:
+    for rate in (500, 1000):
+        graph = Graph(f"rt{rate}")
+        try:
+            graph.loop("realtime", rate)
+            first, last, _ = _status_window(graph, 3.0, 10.0)
+            cycles = max(1, last.steps - first.steps)
+            out[f"realtime_{rate}Hz_late_pct"] = 100.0 * (last.late_cycles - first.late_cycles) / cycles
+            out[f"realtime_{rate}Hz_achieved_hz"] = last.publish_rate_achieved
+            out[f"realtime_{rate}Hz_latency_p50_ms"] = last.latency_p50 * 1e3
+            out[f"realtime_{rate}Hz_latency_p99_ms"] = last.latency_p99 * 1e3
+            out[f"realtime_{rate}Hz_command_timeouts"] = last.command_timeouts
+        finally:
+            graph.close()
+
+
+def bench_lockstep(out: dict) -> None:
+    for direct in (True, False):
+        graph = Graph("lock")
+        try:
+            graph.loop("lockstep", 500, direct=direct)
+            first, last, wall = _status_window(graph, 2.0, 10.0)
+            key = "lockstep_steps_per_s" if direct else "lockstep_with_manager_steps_per_s"
+            out[key] = (last.steps - first.steps) / wall
+            out[key.replace("steps_per_s", "latency_p50_ms")] = last.latency_p50 * 1e3
+        finally:
+            graph.close()
+
+
+def bench_recorder(out: dict) -> None:
+    from contibot_sim.bag import iter_records
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from contibot_sim.conversions import joint_state_msg
+    from graph import wait_for
+    best = 0.0
+    results = {}
+    for rate in (1000, 2000, 5000, 10000):
+        graph = Graph(f"rec{rate}")
+        try:
+            bag = graph.dir / "bag"
+            pub = graph.probe.node.create_publisher(
+                JointState, "bench_load", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+            rec = graph.procs.start("contibot_sim", "recorder", {"output": str(bag), "topics": ["/bench_load"]})
+            wait_for(lambda: pub.get_subscription_count() > 0, 30, "the recorder to subscribe")
+            time.sleep(0.5)
+            msg = joint_state_msg(0.0, [0.3] * 6, [0.0] * 6, [0.0] * 6)
+            duration, sent = 3.0, 0
+            t0 = time.perf_counter()
+            while (elapsed := time.perf_counter() - t0) < duration:
+                due = int(elapsed * rate)
+                while sent < due:
+                    msg.header.stamp.nanosec = sent
+                    pub.publish(msg)
+                    sent += 1
+                time.sleep(0.0005)
+            achieved = sent / (time.perf_counter() - t0)
+            time.sleep(1.0)
+            graph.procs.stop(rec)
+            written = sum(1 for _ in iter_records(bag))
+            results[rate] = {"sent": sent, "written": written, "achieved_rate": achieved}
+            if written == sent:
+                best = max(best, achieved)
+        finally:
+            graph.close()
+    out["recorder_runs"] = results
+    out["recorder_max_lossless_rate"] = best
+
+
+def bench_player(out: dict) -> None:
+    from contibot_sim.bag import BagWriter
+    from contibot_sim.conversions import joint_state_msg
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from graph import wait_for
+    graph = Graph("play")
+    try:
+        bag = graph.dir / "bag"
+        writer = BagWriter(bag)
+        writer.add_topic("/joint_states", "sensor_msgs/msg/JointState", "")
+        n, period = 2500, 0.002                       # 5 s at 500 Hz
+        for k in range(n):
+            t = k * period
+            data = serialize_message(joint_state_msg(t, [0.3] * 6, [0.0] * 6, [0.0] * 6))
+            writer.write("/joint_states", data, int(1e9 + t * 1e9), int(1e9 + t * 1e9))
+        writer.close()
+        got = graph.probe.collect(JointState, "joint_states", qos=1000)
+        graph.procs.start("contibot_sim", "player", {"bag": str(bag)})
+        wait_for(lambda: len(got) >= n, 30, "the played messages")
+        recv = np.array([t for t, _ in got])
+        sent = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in got])
+        err = np.abs((recv - recv[0]) - (sent - sent[0])) * 1e3
+        out["player_timing_error_p50_ms"] = float(np.percentile(err, 50))
+        out["player_timing_error_p99_ms"] = float(np.percentile(err, 99))
+        out["player_messages"] = len(got)
+    finally:
+        graph.close()
+
+
+def check(out: dict) -> dict:
+    verdicts = {}
+    for key, (op, target) in TARGETS.items():
+        if key in out:
+            v = out[key]
+            verdicts[key] = {"target": f"{op} {target:g}",
+                             "met": bool(v <= target if op == "<=" else v >= target if op == ">=" else v < target)}
+    return verdicts
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=",".join(SECTIONS),
+                    help=f"comma-separated sections out of {', '.join(SECTIONS)}")
+    ap.add_argument("--json", type=Path, help="where to write the JSON (default results/bench-<time>.json)")
+    args = ap.parse_args(argv)
+    chosen = [s.strip() for s in args.only.split(",") if s.strip()]
+    unknown = [s for s in chosen if s not in SECTIONS]
+    if unknown:
+        print(f"bench: unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}", file=sys.stderr)
+        return 2
+    out: dict = {}
+    needs_ros = any(s in chosen for s in ("realtime", "lockstep", "recorder", "player"))
+    if needs_ros:
+        import rclpy
+        rclpy.init()
+    try:
+        for section in SECTIONS:
+            if section in chosen:
+                print(f"bench: {section} ...", flush=True)
+                t0 = time.perf_counter()
+                globals()[f"bench_{section}"](out)
+                print(f"bench: {section} done in {time.perf_counter() - t0:.1f} s", flush=True)
+    finally:
+        if needs_ros:
+            import rclpy
+            rclpy.try_shutdown()
+    verdicts = check(out)
+    machine = {"cpus": os.cpu_count(), "machine": platform.machine(), "python": platform.python_version(),
+               "processor": platform.processor() or platform.machine(),
+               "ros_domain_id": os.environ.get("ROS_DOMAIN_ID")}
+    report = {"machine": machine, "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "figures": out,
+              "targets": verdicts}
+    print(f"\n{'figure':48s} {'value':>14s}  target")
+    for key, value in out.items():
+        if isinstance(value, dict):
+            for sub, row in value.items():
+                print(f"  {key}[{sub}]: {row}")
+            continue
+        v = verdicts.get(key)
+        mark = "" if v is None else f"{v['target']:>10s}  {'met' if v['met'] else 'NOT MET'}"
+        print(f"{key:48s} {value:14.4g}  {mark}")
+    path = args.json or ROOT / "results" / f"bench-{time.strftime('%Y%m%d-%H%M%S')}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report, indent=2))
+    print(f"\nbench: wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,62 @@
+"""The Jazzy spin idiom shared by every contibot node's main().
+
+Nodes spin on rclpy's EventsExecutor (callbacks dispatched from C++, several times less
+CPU per message than the SingleThreadedExecutor, which matters with seven Python nodes
+on two cores at 1 kHz). ``CONTIBOT_EXECUTOR=single`` selects the SingleThreadedExecutor.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+EXECUTORS = ("events", "single")
+
+
+def make_executor():
+    choice = os.environ.get("CONTIBOT_EXECUTOR", "events")
+    if choice not in EXECUTORS:
+        raise ValueError(f"CONTIBOT_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {choice!r}")
+    if choice == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def spin(make: Callable[[], Node], label: str, args=None,
+         start: Callable[[Node], None] | None = None,
+         stop: Callable[[Node], None] | None = None,
+         errors: tuple[type[Exception], ...] = (ValueError,)) -> None:
+    """Create the node, spin until SIGINT/SIGTERM, and shut down cleanly.
+
+    ``start``/``stop`` run after creation and before destruction (threads, files).
+    An invalid start-up parameter (``errors``, ValueError by default) ends the process with
+    one line and code 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        executor = make_executor()
+        node = make()
+        if start is not None:
+            start(node)
+        executor.add_node(node)
+        # spin_once in a loop, not spin(): the Jazzy EventsExecutor's spin() neither
+        # fires timers nor returns on SIGINT here.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except errors as exc:
+        print(f"{label}: {exc}", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+    finally:
+        if node is not None:
+            if stop is not None:
+                stop(node)
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Sets up and builds when needed, then runs the benchmark suite (bench/bench.py):
+# prints a table and writes results/bench-<time>.json. Arguments go to bench.py, e.g.
+#   ./scripts/bench.sh --only dynamics,offline,batched
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+"$root/scripts/setup.sh"
+"$root/scripts/build.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 200 + $$ % 30 ))}"
+# shellcheck disable=SC1091
+. "$root/scripts/env.sh"
+exec python "$root/bench/bench.py" "$@"
