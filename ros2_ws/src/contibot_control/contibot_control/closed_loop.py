@@ -43,10 +43,11 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     n = int(round(duration / period))
     rows = []
     pending = [np.zeros(6)] * delay_periods
-    for _ in range(n):
+    for k in range(n):
         q, qd = np.array(plant.q), np.array(plant.qd)
         ref = reference.sample(plant.t)
-        out = law.update(plant.t, period, q, qd, ref)
+        # dt = 0 at the first update, as a controller node that has seen no state yet.
+        out = law.update(plant.t, period if k else 0.0, q, qd, ref)
         rows.append((plant.t, q, qd, ref.q, out.u, out.surface))
         pending.append(out.u)
         plant.advance(pending.pop(0), period)

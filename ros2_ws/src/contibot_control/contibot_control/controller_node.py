@@ -12,8 +12,9 @@ from collections import OrderedDict
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
 from contibot_sim.conversions import (forces_msg, joint_state_arrays, reference_arrays, stamp_key,
@@ -25,6 +26,8 @@ from .law import ReferenceSample
 from contibot_sim.node_util import spin
 
 QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 KEEP = 50   # unmatched messages kept while waiting for their partner
 
 
@@ -41,7 +44,26 @@ class ControllerNode(Node):
         self.pub_state = self.create_publisher(ControllerState, "~/state", QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, QOS)
         self.create_subscription(Reference, "reference", self._on_reference, QOS)
+        # Which controller the manager relays (latched). A standby law keeps computing
+        # from every state but freezes its adaptation (anti-windup, see pd_fsmc); with
+        # no manager in the graph a controller counts as active.
+        self.active = True
+        self._first_active_msg = True
+        self.create_subscription(String, "active_controller", self._on_active, LATCHED)
         self.get_logger().info(f"{law_name} controller ready")
+
+    def _on_active(self, msg: String) -> None:
+        active = msg.data == self.law_name
+        if self._first_active_msg and not active:
+            # What it adapted before it heard from the manager came from another law's
+            # errors (or from none): start the standby clean.
+            self.law.reset()
+        self._first_active_msg = False
+        if active != self.active:
+            self.get_logger().info("active: forces reach the plant" if active else
+                                   "standby: tracking, adaptation frozen")
+        self.active = active
+        self.law.adapting = active
 
     def _on_change(self, changes: dict) -> str:
         try:
@@ -49,6 +71,7 @@ class ControllerNode(Node):
         except ValueError as exc:
             return str(exc)
         laws.carry_state(self.law, new)
+        new.adapting = self.active
         self.law = new
         return ""
 

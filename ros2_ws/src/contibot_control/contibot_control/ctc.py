@@ -17,6 +17,7 @@ from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
 
 class CTCLaw:
     name = "ctc"
+    adapting = True   # no adaptive state: nothing to freeze in standby
 
     def __init__(self, kp=400.0, kv=40.0, model: ContinuumParams | None = None) -> None:
         self.kp = positive("kp", kp)

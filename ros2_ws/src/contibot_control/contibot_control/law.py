@@ -43,6 +43,7 @@ class ControlLaw(Protocol):
     """reset() then update() once per control period, like a ros2_control controller."""
 
     name: str
+    adapting: bool   # False freezes adaptive states (a standby controller: anti-windup)
 
     def reset(self) -> None:
         """Forget internal state (integrators, adapted weights)."""

@@ -5,7 +5,15 @@ active one's to ``actuator_forces`` (a multiplexer, so that two controllers can 
 drive the plant at once). ``active_controller`` is a parameter, set at runtime through
 the standard SetParameters service (``ros2 param set /controller_manager
 active_controller smc``). A switch takes effect with the next message of the new
-controller; every switch is published on ``controller_switch`` with the force jump.
+controller (or with the answer it already sent to the newest state). The transfer is
+bumpless: over ``blend_time`` the relayed forces move linearly from the old controller's
+output (which keeps tracking as a standby) to the new one's, the way a bumpless transfer
+between two regulators is done in process control; ``blend_time = 0`` switches hard.
+Every switch is published on ``controller_switch`` when its blend ends, stamped with the
+state at which it began, with the gap between the two outputs and the largest step of
+the relayed forces. The name of the relayed controller is also on the latched topic
+``active_controller`` (std_msgs/String), published at once, so that standby
+controllers freeze their adaptation.
 If the active controller falls silent for ``fallback_timeout``, the manager switches to
 ``fallback_controller``.
 """
@@ -17,8 +25,10 @@ import time
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from std_msgs.msg import String
+
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch
-from contibot_sim.conversions import forces_from_msg, time_to_msg
+from contibot_sim.conversions import forces_from_msg, forces_msg, stamp_key, time_to_msg
 from contibot_sim.ros_params import ParameterSet, Spec
 
 from .laws import LAW_NAMES
@@ -27,31 +37,51 @@ from contibot_sim.node_util import spin
 QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+ACTIVE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SPECS = [
     Spec("active_controller", "pd", "controller whose forces reach the plant", choices=LAW_NAMES),
     Spec("fallback_controller", "pd", "taken over when the active one falls silent",
          choices=LAW_NAMES),
+    Spec("blend_time", 0.05, "bumpless transfer: after a switch the forces move linearly from "
+         "the old controller's output to the new one's over this time (0: hard switch) [s]",
+         0.0, 5.0),
     Spec("fallback_timeout", 0.25, "silence of the active controller before fallback [s]",
          0.0, 10.0, open_lo=True),
 ]
+
+
+class _Blend:
+    """A switch in progress: forces move from the old output to the new one."""
+
+    def __init__(self, previous: str, reason: str, held: list[float] | None) -> None:
+        self.previous = previous
+        self.reason = reason
+        self.held = held            # fallback: the last relayed forces, held
+        self.start: float | None = None   # stamp [s] of the first blended command
+        self.gap = math.nan         # |new - old| at the start: what a hard switch applies
+        self.jump = 0.0             # largest change between consecutive commands
 
 
 class ControllerManager(Node):
     def __init__(self) -> None:
         super().__init__("controller_manager")
         self._last_seen: dict[str, float] = {}
-        self._last_stamp: dict[str, float] = {}
         self.params = ParameterSet(self, SPECS, self._on_change)
         self.active = self.params["active_controller"]
         self._last_relayed: list[float] | None = None
-        self._pending_jump: tuple[str, str, str, float] | None = None
+        self._latest: dict[str, ActuatorForces] = {}
+        self._relayed_key = -1
+        self._blend: _Blend | None = None
         self.pub = self.create_publisher(ActuatorForces, "actuator_forces", QOS)
         self.pub_switch = self.create_publisher(ControllerSwitch, "controller_switch", LATCHED)
+        self.pub_active = self.create_publisher(String, "active_controller", ACTIVE_QOS)
+        self.pub_active.publish(String(data=self.active))
         for name in LAW_NAMES:
             self.create_subscription(ActuatorForces, f"{name}_controller/actuator_forces",
                                      lambda msg, n=name: self._on_forces(n, msg), QOS)
         self.create_timer(0.01, self._watchdog)
-        self._announce("", self.active, "startup")
+        self._announce(0.0, "", self.active, "startup", math.nan, math.nan)
 
     def _alive(self, name: str) -> bool:
         seen = self._last_seen.get(name)
@@ -69,30 +99,72 @@ class ControllerManager(Node):
 
     def _switch(self, name: str, reason: str) -> None:
         previous, self.active = self.active, name
-        self._pending_jump = (previous, name, reason, time.monotonic())
+        if self._blend is not None:       # switching again mid-blend: finish that one
+            self._finish_blend()
+        self._blend = _Blend(previous, reason, self._last_relayed if reason == "fallback" else None)
+        self.pub_active.publish(String(data=name))
         self.get_logger().info(f"active controller: {previous} -> {name} ({reason})")
+        # The new controller may already have answered the newest state (a standby
+        # tracks every state): relay that answer now instead of waiting for the next one.
+        latest = self._latest.get(name)
+        if latest is not None and stamp_key(latest.header.stamp) > self._relayed_key:
+            self._relay(latest)
 
-    def _announce(self, previous: str, active: str, reason: str, jump: float = math.nan) -> None:
+    def _announce(self, stamp: float, previous: str, active: str, reason: str, gap: float,
+                  jump: float) -> None:
         msg = ControllerSwitch()
-        msg.header.stamp = time_to_msg(self._last_stamp.get(active, 0.0)) if active else msg.header.stamp
-        msg.previous, msg.active, msg.reason, msg.force_jump = previous, active, reason, jump
+        msg.header.stamp = time_to_msg(stamp)
+        msg.previous, msg.active, msg.reason = previous, active, reason
+        msg.force_gap, msg.force_jump = gap, jump
+        msg.blend_time = self.params["blend_time"] if previous else 0.0
         self.pub_switch.publish(msg)
+
+    def _finish_blend(self) -> None:
+        b, self._blend = self._blend, None
+        if b is not None and b.start is not None:
+            self._announce(b.start, b.previous, self.active, b.reason, b.gap, b.jump)
+            self.get_logger().info(
+                f"switch {b.previous} -> {self.active} done: outputs differed by {b.gap:.3f} N, "
+                f"largest step of the relayed forces {b.jump:.3f} N")
 
     def _on_forces(self, name: str, msg: ActuatorForces) -> None:
         self._last_seen[name] = time.monotonic()
-        self._last_stamp[name] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        if name != self.active:
-            return
+        self._latest[name] = msg
+        # One command per state: a second answer to the same stamp (the plant repeats its
+        # first state until the loop is up) is not relayed again.
+        if name == self.active and stamp_key(msg.header.stamp) != self._relayed_key:
+            self._relay(msg)
+
+    def _relay(self, msg: ActuatorForces) -> None:
+        key = stamp_key(msg.header.stamp)
         u = forces_from_msg(msg)
+        b = self._blend
+        if b is not None:
+            t = key * 1e-9
+            if b.start is None:
+                b.start = t
+            old = b.held
+            if old is None and b.previous in self._latest:
+                old = forces_from_msg(self._latest[b.previous])
+            if old is None:
+                old = u
+            if math.isnan(b.gap):
+                b.gap = max(abs(x - y) for x, y in zip(u, old))
+            duration = self.params["blend_time"]
+            # The first blended command already moves one period's share towards the new.
+            step = t - self._relayed_key * 1e-9 if self._relayed_key >= 0 else 0.0
+            alpha = 1.0 if duration <= 0.0 else min(1.0, (t - b.start + step) / duration)
+            if alpha < 1.0:
+                u = [(1.0 - alpha) * y + alpha * x for x, y in zip(u, old)]
+                msg = forces_msg(u, msg.header.stamp)
+            if self._last_relayed is not None:
+                b.jump = max(b.jump, max(abs(x - y) for x, y in zip(u, self._last_relayed)))
+        self._relayed_key = key
         self.pub.publish(msg)
-        if self._pending_jump is not None:
-            previous, active, reason, _ = self._pending_jump
-            jump = (max(abs(a - b) for a, b in zip(u, self._last_relayed))
-                    if self._last_relayed is not None else math.nan)
-            self._pending_jump = None
-            self._announce(previous, active, reason, jump)
-            self.get_logger().info(f"switch {previous} -> {active}: force jump {jump:.3f} N")
         self._last_relayed = u
+        if b is not None and (self.params["blend_time"] <= 0.0 or
+                              key * 1e-9 - b.start >= self.params["blend_time"]):
+            self._finish_blend()
 
     def _watchdog(self) -> None:
         seen = self._last_seen.get(self.active)

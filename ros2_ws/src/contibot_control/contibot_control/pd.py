@@ -19,6 +19,7 @@ DEFAULT_KV = [30.0, 30.0, 20.0, 1.0, 0.2, 0.02]
 
 class PDLaw:
     name = "pd"
+    adapting = True   # no adaptive state: nothing to freeze in standby
 
     def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, geometry: ContinuumParams | None = None) -> None:
         self.kp = positive("kp", kp)

@@ -52,6 +52,9 @@ class PDFSMCLaw:
                                positive("theta_max", theta_max))
         self.model = model or ContinuumParams()
         self.v = np.zeros(6)
+        # Anti-windup for a standby controller: while another law drives the robot the
+        # error is not this law's doing, so its adaptive states must not integrate it.
+        self.adapting = True
 
     def reset(self) -> None:
         self.fuzzy.reset()
@@ -70,7 +73,8 @@ class PDFSMCLaw:
         tau_sliding = D @ (self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st)
         tau = tau_pd + tau_fuzzy + tau_sliding
         # Update the adaptive states after using them: the output depends on the past only.
-        self.fuzzy.adapt(S, zeta, dt)
-        self.v = np.where(inside, self.v + self.k2 * sgn * dt, self.v)
+        if self.adapting:
+            self.fuzzy.adapt(S, zeta, dt)
+            self.v = np.where(inside, self.v + self.k2 * sgn * dt, self.v)
         return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
                              tau_pd=tau_pd, tau_fuzzy=tau_fuzzy, tau_sliding=tau_sliding, surface=S)

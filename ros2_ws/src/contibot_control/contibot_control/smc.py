@@ -27,6 +27,7 @@ def sat(x: np.ndarray) -> np.ndarray:
 
 class SMCLaw:
     name = "smc"
+    adapting = True   # no adaptive state: nothing to freeze in standby
 
     def __init__(self, lam=20.0, k=20.0, phi=0.05, model: ContinuumParams | None = None) -> None:
         self.lam = positive("lambda", lam)

@@ -1,0 +1,166 @@
+"""Controllers and the controller manager closing the loop with the plant over DDS."""
+import signal
+
+import numpy as np
+from rcl_interfaces.srv import GetParameters
+from sensor_msgs.msg import JointState
+
+from contibot_control.closed_loop import simulate
+from contibot_control.laws import build, defaults
+from contibot_control.reference import Reference
+from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
+from contibot_sim.conversions import forces_from_msg, joint_state_arrays, stamp_key, time_from_msg
+
+from graph import call, set_parameters, wait_for
+
+PERIOD = 0.002
+PERIOD_NS = 2_000_000
+
+
+def latest_key(box) -> int:
+    return stamp_key(box[-1][1].header.stamp) if box else -1
+
+
+def start_graph(procs, active="pd", laws=("pd", "smc", "pd_fsmc"), fallback="pd", plant=None,
+                blend_time=0.05):
+    """Lockstep plant, reference, the given controllers and the manager."""
+    procs.start("contibot_sim", "plant", {"mode": "lockstep", **(plant or {})})
+    procs.start("contibot_control", "reference")
+    controllers = {law: procs.start("contibot_control", f"{law}_controller") for law in laws}
+    procs.start("contibot_control", "controller_manager",
+                {"active_controller": active, "fallback_controller": fallback,
+                 "blend_time": blend_time})
+    return controllers
+
+
+def by_stamp(box):
+    return {stamp_key(m.header.stamp): m for _, m in box}
+
+
+def assert_from(relayed, box):
+    """Each relayed command equals the source's for its stamp (the probe, matched late
+    or briefly stalled, may have missed a few of the source's messages)."""
+    last = max(stamp_key(m.header.stamp) for m in relayed)
+    wait_for(lambda: latest_key(box) >= last, 30, "the source's messages")
+    source = by_stamp(box)
+    found = [m for m in relayed if stamp_key(m.header.stamp) in source]
+    assert len(found) >= 0.8 * len(relayed), (len(found), len(relayed))
+    for m in found:
+        assert forces_from_msg(m) == forces_from_msg(source[stamp_key(m.header.stamp)])
+
+
+def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe):
+    states = probe.collect(JointState, "joint_states", qos=1000)
+    start_graph(procs, active="pd_fsmc", laws=("pd_fsmc",), fallback="pd_fsmc")
+    wait_for(lambda: len(states) > 751, 60, "1.5 s of lockstep states")
+    got = {round(time_from_msg(m.header.stamp), 6): joint_state_arrays(m) for _, m in states}
+    # The same law and reference offline: lockstep over DDS must give the same states.
+    trace = simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=1.5)
+    # (The probe may match the plant a few states after the controllers do.)
+    compared = 0
+    for t, q, qd in zip(trace.t, trace.q, trace.qd):
+        if round(t, 6) in got:
+            np.testing.assert_allclose(got[round(t, 6)][0], q, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(got[round(t, 6)][1], qd, rtol=0, atol=1e-9)
+            compared += 1
+    assert compared > 0.9 * len(trace.t), compared
+    late = trace.t >= 0.75
+    rms = np.sqrt(np.mean((trace.ref[late] - trace.q[late]) ** 2, axis=0))
+    amplitude = np.ptp(trace.ref, axis=0)
+    print(f"pd_fsmc RMS error over 0.75..1.5 s: {rms}")
+    assert np.all(rms < 0.1 * amplitude + 1e-4), rms
+
+
+def test_runtime_switch_through_set_parameters(procs, probe):
+    relayed = probe.collect(ActuatorForces, "actuator_forces", qos=1000)
+    smc = probe.collect(ActuatorForces, "smc_controller/actuator_forces", qos=1000)
+    pd = probe.collect(ActuatorForces, "pd_controller/actuator_forces", qos=1000)
+    switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
+    start_graph(procs, active="pd", laws=("pd", "smc"), blend_time=0.0)   # a hard switch
+    wait_for(lambda: len(relayed) > 200 and len(smc) > 10, 60, "the loop under pd")
+    result = set_parameters(probe, "controller_manager", active_controller="smc")[0]
+    assert result.successful, result.reason
+    wait_for(lambda: any(m.active == "smc" for _, m in switches), 10, "the switch message")
+    switch = next(m for _, m in switches if m.active == "smc")
+    t_switch = stamp_key(switch.header.stamp)
+    # (The probe may lag the loop: wait for the stamps, not for a count.)
+    wait_for(lambda: latest_key(relayed) > t_switch + 100 * PERIOD_NS, 30, "the loop under smc")
+    after = [m for _, m in relayed if stamp_key(m.header.stamp) >= t_switch + 2 * PERIOD_NS]
+    before = [m for _, m in relayed if stamp_key(m.header.stamp) < t_switch]
+    assert after and before, (t_switch, [stamp_key(m.header.stamp) for _, m in relayed][-5:])
+    # Every relayed message two periods after the switch is smc's, before it pd's.
+    assert_from(after, smc)
+    assert_from(before[-50:], pd)
+    # At most one relayed message per state: one controller in charge at a time.
+    keys = [stamp_key(m.header.stamp) for _, m in relayed]
+    assert len(keys) == len(set(keys))
+    print(f"hard switch pd -> smc at t={time_from_msg(switch.header.stamp):.3f} s, "
+          f"force jump {switch.force_jump:.3f} N")
+    assert switch.blend_time == 0.0 and np.isfinite(switch.force_gap) and np.isfinite(switch.force_jump)
+
+
+def test_bad_names_and_gains_are_refused_with_reasons(procs, probe):
+    start_graph(procs, active="pd", laws=("pd", "smc"))
+    states = probe.collect(JointState, "joint_states")
+    wait_for(lambda: len(states) > 20, 60, "the loop")
+    for name, words in (("foo", "pd"), ("ctc", "not running")):
+        result = set_parameters(probe, "controller_manager", active_controller=name)[0]
+        assert not result.successful
+        assert words in result.reason, result.reason
+    result = set_parameters(probe, "pd_controller", kp=[-1.0] * 6)[0]
+    assert not result.successful and "kp" in result.reason, result.reason
+    result = set_parameters(probe, "smc_controller", phi=[0.0] * 6)[0]
+    assert not result.successful and "phi" in result.reason, result.reason
+    request = GetParameters.Request(names=["active_controller"])
+    value = call(probe, GetParameters, "controller_manager/get_parameters", request).values[0]
+    assert value.string_value == "pd"
+    request = GetParameters.Request(names=["kp"])
+    value = call(probe, GetParameters, "pd_controller/get_parameters", request).values[0]
+    assert list(value.double_array_value) == defaults("pd")["kp"]
+
+
+def test_killing_the_active_controller_falls_back(procs, probe):
+    switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
+    relayed = probe.collect(ActuatorForces, "actuator_forces", qos=1000)
+    pd = probe.collect(ActuatorForces, "pd_controller/actuator_forces", qos=1000)
+    status = probe.collect(PlantStatus, "status")
+    controllers = start_graph(procs, active="smc", laws=("pd", "smc"), fallback="pd")
+    wait_for(lambda: len(relayed) > 200, 60, "the loop under smc")
+    procs.stop(controllers["smc"], signal.SIGKILL)
+    wait_for(lambda: any(m.reason == "fallback" and m.active == "pd" for _, m in switches), 10,
+             "the fallback switch")
+    switch = next(m for _, m in switches if m.reason == "fallback")
+    t_switch = stamp_key(switch.header.stamp)
+    wait_for(lambda: latest_key(relayed) > t_switch + 100 * PERIOD_NS, 30, "the loop under pd")
+    after = [m for _, m in relayed if stamp_key(m.header.stamp) > t_switch + 30 * PERIOD_NS]
+    assert_from(after, pd)
+    print(f"fallback smc -> pd at t={t_switch * 1e-9:.3f} s: outputs {switch.force_gap:.3f} N apart, "
+          f"largest step {switch.force_jump:.3f} N")
+    wait_for(lambda: len(status) > 1, 10, "plant status")
+    assert status[-1][1].running
+
+
+def test_realtime_loop_latency_and_bumpless_switch(procs, probe):
+    status = probe.collect(PlantStatus, "status")
+    switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
+    relayed = probe.collect(ActuatorForces, "actuator_forces", qos=1000)
+    start_graph(procs, active="pd", laws=("pd", "pd_fsmc"), blend_time=0.1,
+                plant={"mode": "realtime", "publish_rate": 500.0, "status_rate": 1.0})
+    wait_for(lambda: any(m.steps > 1000 for _, m in status), 60, "2 s of realtime")
+    assert set_parameters(probe, "controller_manager", active_controller="pd_fsmc")[0].successful
+    wait_for(lambda: any(m.active == "pd_fsmc" for _, m in switches), 10, "the switch")
+    n = len(status)
+    wait_for(lambda: len(status) > n + 2, 10, "fresh status")
+    last = status[-1][1]
+    switch = next(m for _, m in switches if m.active == "pd_fsmc")
+    print(f"realtime 500 Hz: state-to-force latency p50 {last.latency_p50 * 1e3:.2f} ms, "
+          f"p99 {last.latency_p99 * 1e3:.2f} ms; late cycles {last.late_cycles}/{last.steps}; "
+          f"switch pd -> pd_fsmc: outputs {switch.force_gap:.3f} N apart, largest step of the "
+          f"relayed forces {switch.force_jump:.3f} N over {switch.blend_time} s")
+    assert last.running and last.command_timeouts == 0
+    assert 0.0 < last.latency_p50 < last.latency_p99 < 0.1
+    # The standby tracked without winding up, and the blend leaves no kick: no step of
+    # the relayed forces beyond a few newtons (the force limit is 200 N).
+    assert switch.blend_time == 0.1 and switch.force_gap < 10.0 and switch.force_jump < 5.0
+    keys = [stamp_key(m.header.stamp) for _, m in relayed]
+    assert len(keys) == len(set(keys))
