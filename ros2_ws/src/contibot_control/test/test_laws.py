@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from contibot_control.closed_loop import simulate
+from contibot_control.laws import build, defaults
 from contibot_control.ctc import CTCLaw
 from contibot_control.fuzzy import FuzzyBank
 from contibot_control.nominal import nominal_model
@@ -53,3 +54,15 @@ def test_pd_fsmc_tracks_better_than_pd(disturbance, mass_error):
     pd = simulate(PDLaw(), Reference(), duration=4.0, disturbance=disturbance)
     fsmc = simulate(PDFSMCLaw(model=model), Reference(), duration=4.0, disturbance=disturbance)
     assert rms(fsmc).mean() < 0.6 * rms(pd).mean()
+
+
+@pytest.mark.parametrize("mass_error", [0.0, 0.2])
+def test_smc_reaches_and_stays_in_its_boundary_layer(mass_error):
+    values = {**defaults("smc"), "mass_error": mass_error}
+    trace = simulate(build("smc", values), Reference(), duration=3.0)
+    S = np.abs(trace.surface)
+    phi = np.asarray(values["phi"])
+    assert np.all(S[0] > phi)                        # starts outside the layer
+    reached = trace.t >= 0.1
+    # Within 0.1 s every coordinate is inside the boundary layer |S| < phi, and stays.
+    assert np.all(S[reached] < phi), S[reached].max(axis=0)
