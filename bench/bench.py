@@ -221,14 +221,29 @@ def bench_player(out: dict) -> None:
             writer.write("/joint_states", data, int(1e9 + t * 1e9), int(1e9 + t * 1e9))
         writer.close()
         got = graph.probe.collect(JointState, "joint_states", qos=1000)
-        graph.procs.start("contibot_sim", "player", {"bag": str(bag)})
+        from std_srvs.srv import Trigger
+        from graph import call
+        graph.procs.start("contibot_sim", "player", {"bag": str(bag), "start_paused": True})
+        wait_for(lambda: graph.probe.node.count_publishers("joint_states") > 0, 30, "the player")
+        time.sleep(1.0)
+        call(graph.probe, Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: len(got) >= n, 30, "the played messages")
         recv = np.array([t for t, _ in got])
         sent = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in got])
-        err = np.abs((recv - recv[0]) - (sent - sent[0])) * 1e3
+        # Arrival time against recorded time, both from the first message; the constant
+        # transport delay (the median) taken out.
+        drift = (recv - recv[0]) - (sent - sent[0])
+        err = np.abs(drift - np.median(drift)) * 1e3
         out["player_timing_error_p50_ms"] = float(np.percentile(err, 50))
         out["player_timing_error_p99_ms"] = float(np.percentile(err, 99))
         out["player_messages"] = len(got)
+        player = graph.procs.procs[-1][1]
+        wait_for(lambda: player.poll() is not None, 15, "the player to finish")
+        import re
+        found = re.search(r"p50 ([0-9.]+) ms, p99 ([0-9.]+) ms", graph.procs.log(player))
+        if found:
+            out["player_own_lateness_p50_ms"] = float(found.group(1))
+            out["player_own_lateness_p99_ms"] = float(found.group(2))
     finally:
         graph.close()
 

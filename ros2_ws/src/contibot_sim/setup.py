@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "plant = contibot_sim.plant_node:main",
             "recorder = contibot_sim.recorder_node:main",
+            "player = contibot_sim.player_node:main",
         ],
     },
 )

@@ -103,12 +103,27 @@ class TopicStats:
 
 
 @dataclass
+class _File:
+    path: str
+    start: int | None = None
+    end: int | None = None
+    count: int = 0
+
+
+@dataclass
 class BagWriter:
-    """Writes one MCAP file of a rosbag2 bag folder, and its metadata.yaml at close."""
+    """Writes the MCAP files of a rosbag2 bag folder, and its metadata.yaml at close.
+
+    Files are ``<folder>_<i>.mcap``; a new one starts when the current one exceeds
+    ``max_bag_size`` bytes or spans ``max_bag_duration`` seconds of log time (0: no limit),
+    like ``ros2 bag record --max-bag-size / --max-bag-duration``.
+    """
 
     folder: Path
     compression: str = "zstd"
     chunk_size: int = 1024 * 1024
+    max_bag_size: int = 0
+    max_bag_duration: float = 0.0
     topics: dict[str, TopicStats] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -117,36 +132,72 @@ class BagWriter:
             raise BagError(f"output folder {self.folder} exists and is not empty")
         if self.compression not in ("zstd", "lz4", "none"):
             raise BagError(f"compression must be zstd, lz4 or none, got {self.compression!r}")
+        if self.max_bag_size < 0 or self.max_bag_duration < 0:
+            raise BagError("max_bag_size and max_bag_duration must be >= 0 (0: no splitting)")
         self.folder.mkdir(parents=True, exist_ok=True)
-        self.file_name = f"{self.folder.name}_0.mcap"
-        self._stream = open(self.folder / self.file_name, "wb")
+        self.files: list[_File] = []
+        self._topic_types: dict[str, tuple[str, str]] = {}
+        self._closed = False
+        self._open()
+
+    def _open(self) -> None:
+        name = f"{self.folder.name}_{len(self.files)}.mcap"
+        self.files.append(_File(name))
+        self._stream = open(self.folder / name, "wb")
         self._writer = Writer(self._stream, chunk_size=self.chunk_size,
                               compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                                            "none": CompressionType.NONE}[self.compression])
         self._writer.start(profile="ros2", library="contibot-recorder")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._closed = False
+        for topic, (type_name, qos) in self._topic_types.items():
+            self._register(topic, type_name, qos)
 
-    def add_topic(self, topic: str, type_name: str, qos_yaml: str) -> None:
-        if topic in self._channels:
-            return
+    def _finish_file(self) -> str:
+        text = yaml.safe_dump(self.metadata(), sort_keys=False)
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": text, "ROS_DISTRO": "jazzy"})
+        self._writer.finish()
+        self._stream.close()
+        return text
+
+    def _register(self, topic: str, type_name: str, qos_yaml: str) -> None:
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
                 name=type_name, encoding="ros2msg", data=schema_text(type_name).encode())
         self._channels[topic] = self._writer.register_channel(
             topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
             metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash(type_name)})
+
+    def add_topic(self, topic: str, type_name: str, qos_yaml: str) -> None:
+        if topic in self._channels:
+            return
+        self._register(topic, type_name, qos_yaml)
+        self._topic_types[topic] = (type_name, qos_yaml)
         self.topics[topic] = TopicStats(type_name, qos_yaml)
+
+    def _split_due(self, log_time_ns: int) -> bool:
+        current = self.files[-1]
+        if current.count == 0:
+            return False
+        if self.max_bag_duration > 0 and log_time_ns - current.start >= self.max_bag_duration * 1e9:
+            return True
+        return self.max_bag_size > 0 and self._stream.tell() >= self.max_bag_size
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> None:
         stats = self.topics[topic]
         stats.received += 1
+        if self._split_due(log_time_ns):
+            self._finish_file()
+            self._open()
         self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data,
                                  publish_time=publish_time_ns, sequence=stats.written)
         stats.written += 1
         stats.first_ns = log_time_ns if stats.first_ns is None else min(stats.first_ns, log_time_ns)
         stats.last_ns = log_time_ns if stats.last_ns is None else max(stats.last_ns, log_time_ns)
+        current = self.files[-1]
+        current.count += 1
+        current.start = log_time_ns if current.start is None else min(current.start, log_time_ns)
+        current.end = log_time_ns if current.end is None else max(current.end, log_time_ns)
 
     def metadata(self) -> dict:
         firsts = [s.first_ns for s in self.topics.values() if s.first_ns is not None]
@@ -165,74 +216,84 @@ class BagWriter:
                                     "type_description_hash": type_hash(s.type_name)},
                  "message_count": s.written} for t, s in self.topics.items()],
             "compression_format": "", "compression_mode": "",
-            "relative_file_paths": [self.file_name],
-            "files": [{"path": self.file_name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration}, "message_count": count}],
+            "relative_file_paths": [f.path for f in self.files],
+            "files": [{"path": f.path,
+                       "starting_time": {"nanoseconds_since_epoch": f.start or 0},
+                       "duration": {"nanoseconds": (f.end or 0) - (f.start or 0)},
+                       "message_count": f.count} for f in self.files],
             "custom_data": None, "ros_distro": "jazzy"}}
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
-        meta = self.metadata()
-        text = yaml.safe_dump(meta, sort_keys=False)
-        self._writer.add_metadata("rosbag2", {"serialized_metadata": text, "ROS_DISTRO": "jazzy"})
-        self._writer.finish()
-        self._stream.close()
+        text = self._finish_file()
         (self.folder / "metadata.yaml").write_text(text)
 
 
-def bag_file(path: Path | str) -> Path:
-    """The .mcap file of a bag given as a folder or a file. Raises BagError."""
+def _file_index(path: Path) -> tuple[int, str]:
+    m = re.search(r"_(\d+)\.mcap$", path.name)
+    return (int(m.group(1)) if m else 0, path.name)
+
+
+def bag_files(path: Path | str) -> list[Path]:
+    """The .mcap files of a bag (a folder, in split order, or one file). Raises BagError."""
     path = Path(path)
     if path.is_dir():
-        files = sorted(path.glob("*.mcap"))
+        files = sorted(path.glob("*.mcap"), key=_file_index)
         if not files:
             raise BagError(f"{path}: no .mcap file in this folder")
-        return files[0]
-    if not path.exists():
+    elif not path.exists():
         raise BagError(f"{path}: no such bag")
-    if path.stat().st_size == 0:
-        raise BagError(f"{path}: empty file")
-    return path
+    else:
+        files = [path]
+    for file in files:
+        if file.stat().st_size == 0:
+            raise BagError(f"{file}: empty file")
+    return files
+
+
+def bag_file(path: Path | str) -> Path:
+    """The first .mcap file of a bag given as a folder or a file. Raises BagError."""
+    return bag_files(path)[0]
 
 
 def iter_records(path: Path | str) -> Iterator[tuple[Schema, Channel, Message]]:
     """Every message of a bag in file order, also from a file whose writer was killed.
 
-    An indexed file is read through its summary; a truncated one record by record up to
-    the last complete chunk. Raises BagError for files that are not MCAP at all.
+    Files are read record by record; a truncated file (killed writer) yields everything
+    up to its last complete chunk. Raises BagError for files that are not MCAP at all.
     """
-    file = bag_file(path)
-    with open(file, "rb") as stream:
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        try:
-            for record in StreamReader(stream, skip_magic=False, emit_chunks=False).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    channel = channels[record.channel_id]
-                    yield schemas.get(channel.schema_id), channel, record
-        except (McapError, EOFError, ValueError, KeyError) as exc:
-            if not schemas and not channels:
-                raise BagError(f"{file}: not a readable MCAP file ({exc})") from None
-            # truncated tail (killed writer): keep what was complete
+    for file in bag_files(path):
+        with open(file, "rb") as stream:
+            schemas: dict[int, Schema] = {}
+            channels: dict[int, Channel] = {}
+            try:
+                for record in StreamReader(stream, skip_magic=False, emit_chunks=False).records:
+                    if isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                    elif isinstance(record, Message):
+                        channel = channels[record.channel_id]
+                        yield schemas.get(channel.schema_id), channel, record
+            except (McapError, EOFError, ValueError, KeyError) as exc:
+                if not schemas and not channels:
+                    raise BagError(f"{file}: not a readable MCAP file ({exc})") from None
+                # truncated tail (killed writer): keep what was complete
 
 
 def read_messages(path: Path | str, topics: set[str] | None = None):
     """Decoded (topic, log_time_ns, message) for the given topics, via mcap_ros2."""
     from mcap_ros2.decoder import DecoderFactory
     factory = DecoderFactory()
-    decoders: dict[int, object] = {}
+    decoders: dict[str, object] = {}   # by topic: channel ids are per file
     for schema, channel, message in iter_records(path):
         if topics is not None and channel.topic not in topics:
             continue
-        decoder = decoders.get(channel.id)
+        decoder = decoders.get(channel.topic)
         if decoder is None:
-            decoder = decoders[channel.id] = factory.decoder_for("cdr", schema)
+            decoder = decoders[channel.topic] = factory.decoder_for("cdr", schema)
         yield channel.topic, message.log_time, decoder(message.data)
 
 

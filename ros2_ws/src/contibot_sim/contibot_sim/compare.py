@@ -25,10 +25,10 @@ FORCE_ORDER = ("F11", "F21", "F12", "F22", "F13", "F23")
 
 
 def load_run(path: Path) -> dict:
-    file = bag_file(path)
+    bag_file(path)   # a clear error for a missing or empty bag
     names = None
     states, refs, forces, switches = [], {}, {}, []
-    for topic, _, msg in read_messages(file):
+    for topic, _, msg in read_messages(path):
         if topic.endswith("joint_states") and not topic.endswith("_controller/joint_states"):
             states.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
                            list(msg.position)))

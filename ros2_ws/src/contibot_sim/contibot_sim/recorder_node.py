@@ -27,6 +27,10 @@ SPECS = [
     Spec("namespace", "/", "with 'all': only topics under this namespace (and /clock)", runtime=False),
     Spec("compression", "zstd", "chunk compression", runtime=False, choices=("zstd", "lz4", "none")),
     Spec("chunk_size", 262144, "chunk size [bytes]", 1024, 64 * 1024 * 1024, runtime=False),
+    Spec("max_bag_size", 0, "start a new file of the bag beyond this size (0: never) [bytes]",
+         0, 2**62, runtime=False),
+    Spec("max_bag_duration", 0.0, "start a new file after this much log time (0: never) [s]",
+         0.0, 1e9, runtime=False),
     Spec("discovery_period", 0.2, "how often new topics are looked for [s]", 0.01, 10.0, runtime=False),
 ]
 
@@ -51,7 +55,12 @@ class Recorder(Node):
         super().__init__("recorder")
         self.params = ParameterSet(self, SPECS)
         v = self.params.values
-        self.bag = BagWriter(Path(v["output"]), compression=v["compression"], chunk_size=v["chunk_size"])
+        self.bag = BagWriter(Path(v["output"]), compression=v["compression"], chunk_size=v["chunk_size"],
+                             max_bag_size=v["max_bag_size"], max_bag_duration=v["max_bag_duration"])
+        # Loss detection: gaps in the publisher's sequence numbers (topics with one publisher).
+        self._single_publisher: dict[str, bool] = {}
+        self._last_seq: dict[str, int] = {}
+        self.lost: dict[str, int] = {}
         self.paused = False
         self._subs = {}
         self.create_service(Trigger, "~/pause", self._pause)
@@ -88,6 +97,7 @@ class Recorder(Node):
                 self.get_logger().warn(f"cannot record {topic} ({type_name}): {exc}")
                 self._subs[topic] = None
                 continue
+            self._single_publisher[topic] = len(infos) == 1
             self._subs[topic] = self.create_subscription(
                 msg_type, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
             self.get_logger().info(f"recording {topic} [{type_name}]")
@@ -96,6 +106,14 @@ class Recorder(Node):
         if self.paused:
             return
         now = self.get_clock().now().nanoseconds
+        seq = info.get("publication_sequence_number")
+        if seq and self._single_publisher.get(topic):
+            last = self._last_seq.get(topic)
+            if last is not None and seq > last + 1:
+                self.lost[topic] = self.lost.get(topic, 0) + seq - last - 1
+                self.get_logger().warn(f"{topic}: {seq - last - 1} message(s) lost before this one",
+                                       throttle_duration_sec=1.0)
+            self._last_seq[topic] = seq
         self.bag.write(topic, data, now, int(info.get("source_timestamp", now)))
 
     def _pause(self, request, response):
@@ -108,10 +126,12 @@ class Recorder(Node):
 
     def close(self) -> None:
         self.bag.close()
-        counts = {t: (s.received, s.written) for t, s in self.bag.topics.items()}
-        lost = {t: r - w for t, (r, w) in counts.items() if r != w}
-        self.get_logger().info(f"bag closed: {sum(w for _, w in counts.values())} messages, "
-                               f"per topic {counts}; lost {lost or 'none'}")
+        counts = {t: s.written for t, s in self.bag.topics.items()}
+        lost = {t: n for t, n in self.lost.items() if n}
+        lost.update({t: s.received - s.written for t, s in self.bag.topics.items() if s.received != s.written})
+        self.get_logger().info(f"bag closed: {sum(counts.values())} messages in "
+                               f"{len(self.bag.files)} file(s), per topic {counts}; "
+                               f"lost {lost or 'none'}")
 
 
 def main(args=None) -> None:
