@@ -83,13 +83,18 @@ start() {  # start PACKAGE EXECUTABLE [ros args...]
   pids+=($!) names+=("${ns:+$ns/}$exe")
 }
 
-start contibot_sim plant -p "mode:=$mode" -p "publish_rate:=$rate.0" -p "end_time:=$(printf %.6f "$sim_duration")" -p "disturbance_level:=$(printf %.6f "$disturbance")" -p "disturbance_seed:=$seed"
+paused=false
+if [ -n "$record" ]; then
+  # The recorder comes first and the plant starts paused: time starts only once the
+  # recorder listens to every topic, so the bag holds the run from t = 0.
+  start contibot_sim recorder -p "output:=$record" ${ns:+-p "namespace:=/$ns"}
+  paused=true
+fi
+start contibot_sim plant -p "start_paused:=$paused" -p "mode:=$mode" -p "publish_rate:=$rate.0" -p "end_time:=$(printf %.6f "$sim_duration")" -p "disturbance_level:=$(printf %.6f "$disturbance")" -p "disturbance_seed:=$seed"
+plant_index=$((${#pids[@]} - 1))
 start contibot_control reference
 for law in pd smc pd_fsmc ctc; do start contibot_control "${law}_controller"; done
 start contibot_control controller_manager -p "active_controller:=$controller" -p "fallback_controller:=$controller"
-if [ -n "$record" ]; then
-  start contibot_sim recorder -p "output:=$record" ${ns:+-p "namespace:=/$ns"}
-fi
 sleep 2
 for i in "${!pids[@]}"; do
   if ! kill -0 "${pids[$i]}" 2>/dev/null; then
@@ -99,8 +104,17 @@ for i in "${!pids[@]}"; do
   fi
 done
 echo "launch.sh: started ${names[*]} (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, logs in $logs)"
+if [ "$paused" = true ]; then
+  p="${ns:+/$ns}"
+  subs=("$p/joint_states=6" "$p/reference=5" "$p/actuator_forces=2" "$p/controller_switch=1"
+        "$p/status=1" "$p/active_controller=5" "/clock=1")
+  for law in pd smc pd_fsmc ctc; do subs+=("$p/${law}_controller/actuator_forces=2" "$p/${law}_controller/state=1"); done
+  python -m contibot_sim.ros_cli --timeout 60 wait-subscribed "${subs[@]}" \
+    || { echo "launch.sh: the recorder did not subscribe to the graph; stopping" >&2; stop_all; exit 1; }
+  python -m contibot_sim.ros_cli trigger "$p/plant/resume" || { stop_all; exit 1; }
+fi
 if [ "$sim_duration" != 0 ]; then
-  wait "${pids[0]}" || true   # the plant exits at its end_time
+  wait "${pids[$plant_index]}" || true   # the plant exits at its end_time
   stop_all
 elif [ -n "$duration" ]; then
   sleep "$duration" & wait $! || true

@@ -11,4 +11,4 @@ fi
 . "$root/scripts/env.sh"
 ns=""
 [ "${2:-}" = "--namespace" ] && ns="/${3:?--namespace needs a value}"
-exec python -m contibot_sim.param_cli "$ns/controller_manager" active_controller "$1"
+exec python -m contibot_sim.ros_cli param-set "$ns/controller_manager" active_controller "$1"

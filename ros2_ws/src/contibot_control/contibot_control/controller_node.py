@@ -23,9 +23,8 @@ from contibot_sim.ros_params import ParameterSet
 
 from . import laws
 from .law import ReferenceSample
-from contibot_sim.node_util import spin
+from contibot_sim.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 
-QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 KEEP = 50   # unmatched messages kept while waiting for their partner
@@ -40,10 +39,10 @@ class ControllerNode(Node):
         self._states: OrderedDict[int, JointState] = OrderedDict()
         self._refs: OrderedDict[int, Reference] = OrderedDict()
         self._last_t: float | None = None
-        self.pub_forces = self.create_publisher(ActuatorForces, "~/actuator_forces", QOS)
-        self.pub_state = self.create_publisher(ControllerState, "~/state", QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, QOS)
-        self.create_subscription(Reference, "reference", self._on_reference, QOS)
+        self.pub_forces = self.create_publisher(ActuatorForces, "~/actuator_forces", LOOP_WRITE_QOS)
+        self.pub_state = self.create_publisher(ControllerState, "~/state", LOOP_WRITE_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
+        self.create_subscription(Reference, "reference", self._on_reference, LOOP_READ_QOS)
         # Which controller the manager relays (latched). A standby law keeps computing
         # from every state but freezes its adaptation (anti-windup, see pd_fsmc); with
         # no manager in the graph a controller counts as active.

@@ -32,9 +32,8 @@ from contibot_sim.conversions import forces_from_msg, forces_msg, stamp_key, tim
 from contibot_sim.ros_params import ParameterSet, Spec
 
 from .laws import LAW_NAMES
-from contibot_sim.node_util import spin
+from contibot_sim.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 
-QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 ACTIVE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -73,13 +72,13 @@ class ControllerManager(Node):
         self._latest: dict[str, ActuatorForces] = {}
         self._relayed_key = -1
         self._blend: _Blend | None = None
-        self.pub = self.create_publisher(ActuatorForces, "actuator_forces", QOS)
+        self.pub = self.create_publisher(ActuatorForces, "actuator_forces", LOOP_WRITE_QOS)
         self.pub_switch = self.create_publisher(ControllerSwitch, "controller_switch", LATCHED)
         self.pub_active = self.create_publisher(String, "active_controller", ACTIVE_QOS)
         self.pub_active.publish(String(data=self.active))
         for name in LAW_NAMES:
             self.create_subscription(ActuatorForces, f"{name}_controller/actuator_forces",
-                                     lambda msg, n=name: self._on_forces(n, msg), QOS)
+                                     lambda msg, n=name: self._on_forces(n, msg), LOOP_READ_QOS)
         self.create_timer(0.01, self._watchdog)
         self._announce(0.0, "", self.active, "startup", math.nan, math.nan)
 

@@ -14,10 +14,9 @@ from contibot_sim.conversions import time_from_msg
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_sim.ros_params import ParameterSet, Spec
 
-from contibot_sim.node_util import spin
+from contibot_sim.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from .reference import DEFAULT_AMPLITUDE, Reference
 
-QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 SPECS = [
     Spec("kind", "sine", "trajectory shape", choices=("sine", "step", "constant")),
     Spec("amplitude", list(DEFAULT_AMPLITUDE), "amplitude per coordinate [m | rad]", -1.0, 1.0, length=6),
@@ -33,8 +32,8 @@ class ReferenceNode(Node):
         super().__init__("reference")
         self.params = ParameterSet(self, SPECS, self._on_change)
         self.reference = self._make(self.params.values)
-        self.pub = self.create_publisher(ReferenceMsg, "reference", QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, QOS)
+        self.pub = self.create_publisher(ReferenceMsg, "reference", LOOP_WRITE_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
 
     @staticmethod
     def _make(v: dict) -> Reference:

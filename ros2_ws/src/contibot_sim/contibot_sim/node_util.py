@@ -13,12 +13,19 @@ from typing import Callable
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+# Readers in the loop keep only the newest sample (no queue, no added latency); writers
+# keep a deep history so that a reliable reader that falls behind for a moment (the
+# recorder on a busy machine) still gets every sample instead of losing overwritten ones.
+LOOP_READ_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+LOOP_WRITE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 EXECUTORS = ("events", "single")
 
 
-def make_executor():
-    choice = os.environ.get("CONTIBOT_EXECUTOR", "events")
+def make_executor(default: str = "events"):
+    choice = os.environ.get("CONTIBOT_EXECUTOR", default)
     if choice not in EXECUTORS:
         raise ValueError(f"CONTIBOT_EXECUTOR must be one of {', '.join(EXECUTORS)}, got {choice!r}")
     if choice == "events":
@@ -30,25 +37,26 @@ def make_executor():
 def spin(make: Callable[[], Node], label: str, args=None,
          start: Callable[[Node], None] | None = None,
          stop: Callable[[Node], None] | None = None,
-         errors: tuple[type[Exception], ...] = (ValueError,)) -> None:
+         errors: tuple[type[Exception], ...] = (ValueError,), executor: str = "events") -> None:
     """Create the node, spin until SIGINT/SIGTERM, and shut down cleanly.
 
     ``start``/``stop`` run after creation and before destruction (threads, files).
     An invalid start-up parameter (``errors``, ValueError by default) ends the process with
-    one line and code 2.
+    one line and code 2. ``executor`` is the default kind for this node ("single" for
+    nodes with raw subscriptions, which the Jazzy EventsExecutor cannot dispatch).
     """
     rclpy.init(args=args)
     node = None
     try:
-        executor = make_executor()
+        runner = make_executor(executor)
         node = make()
         if start is not None:
             start(node)
-        executor.add_node(node)
+        runner.add_node(node)
         # spin_once in a loop, not spin(): the Jazzy EventsExecutor's spin() neither
         # fires timers nor returns on SIGINT here.
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.2)
+            runner.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except errors as exc:

@@ -27,12 +27,11 @@ from contibot_msgs.msg import ActuatorForces, PlantStatus
 from .conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
 from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
-from .node_util import spin
+from .node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from .plant import Plant, PlantFault, check_command
 from .ros_params import ParameterSet, Spec
 
 DEFAULT = ContinuumParams()
-QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 PHYSICAL = ("mass", "inertia", "k1", "k2", "c1", "c2", "s0", "l", "g")
 DISTURBANCE = ("disturbance_level", "disturbance_sample_time", "disturbance_seed")
 
@@ -52,9 +51,11 @@ SPECS = [
          "state before advancing with the last ones [s]", 0.0, 60.0, open_lo=True),
     Spec("end_time", 0.0, "sim time at which the plant stops and the node exits cleanly "
          "(0: never) [s]", 0.0, 1e9, runtime=False),
-    Spec("realtime_priority", 50, "SCHED_FIFO priority of the loop thread "
+    Spec("realtime_priority", 50, "realtime mode: SCHED_FIFO priority of the loop thread "
          "(0: normal scheduling); falls back with a warning when not permitted", 0, 99,
          runtime=False),
+    Spec("start_paused", False, "hold the initial state, publishing nothing, until ~/resume "
+         "(set up the whole graph and its recorder first, then start time)", runtime=False),
     Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
     Spec("disturbance_level", 0.0, "band-limited white noise on the forces, relative to the "
          "input (0.4 = the paper's 40 %)", 0.0, 10.0),
@@ -107,11 +108,16 @@ class PlantNode(Node):
         self._rate_mark = (time.monotonic(), 0)
         self._achieved = 0.0
 
-        self.pub_state = self.create_publisher(JointState, "joint_states", QOS)
-        self.pub_clock = self.create_publisher(Clock, "/clock", QOS)
-        self.pub_status = self.create_publisher(PlantStatus, "status", QOS)
-        self.create_subscription(ActuatorForces, "actuator_forces", self._on_forces, QOS)
+        self.pub_state = self.create_publisher(JointState, "joint_states", LOOP_WRITE_QOS)
+        self.pub_clock = self.create_publisher(Clock, "/clock", LOOP_WRITE_QOS)
+        self.pub_status = self.create_publisher(PlantStatus, "status", LOOP_WRITE_QOS)
+        self.create_subscription(ActuatorForces, "actuator_forces", self._on_forces, LOOP_READ_QOS)
         self.create_service(Trigger, "reset", self._on_reset)
+        self._running = threading.Event()
+        if not v["start_paused"]:
+            self._running.set()
+        self.create_service(Trigger, "~/pause", self._on_pause)
+        self.create_service(Trigger, "~/resume", self._on_resume)
         self.create_timer(1.0 / v["status_rate"], self._publish_status)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="plant-loop", daemon=True)
@@ -183,6 +189,23 @@ class PlantNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    def _on_pause(self, request, response):
+        self._running.clear()
+        response.success, response.message = True, f"paused at t = {self.plant.t:.3f} s"
+        return response
+
+    def _on_resume(self, request, response):
+        self._running.set()
+        response.success, response.message = True, f"running from t = {self.plant.t:.3f} s"
+        return response
+
+    def _wait_running(self) -> bool:
+        """Block while paused; False when stopping."""
+        while not self._running.wait(0.1):
+            if self._stop.is_set():
+                return False
+        return not self._stop.is_set()
+
     # -- the loop ---------------------------------------------------------------------
     def _current_forces(self) -> list[float]:
         if self.plant.t - self._command_time > self.params["command_timeout"] and not self._timed_out:
@@ -223,7 +246,6 @@ class PlantNode(Node):
                 self.get_logger().error(f"integration stopped until reset: {exc}")
 
     def _run(self) -> None:
-        self._realtime_priority()
         try:
             if self.mode == "lockstep":
                 self._run_lockstep()
@@ -250,8 +272,13 @@ class PlantNode(Node):
                 "or an rtprio limit, or set realtime_priority 0 to silence this)")
 
     def _run_realtime(self) -> None:
+        self._realtime_priority()
         next_deadline = time.monotonic()
         while not self._stop.is_set():
+            if not self._running.is_set():
+                if not self._wait_running():
+                    return
+                next_deadline = time.monotonic()
             if self.plant.running:
                 self._publish()
             next_deadline += self.period
@@ -267,6 +294,8 @@ class PlantNode(Node):
     def _run_lockstep(self) -> None:
         first = True
         while not self._stop.is_set():
+            if not self._running.is_set() and not self._wait_running():
+                return
             if not self.plant.running:
                 self._stop.wait(self.period)
                 continue
@@ -322,6 +351,7 @@ class PlantNode(Node):
     def stop(self) -> None:
         self._stop.set()
         self._answered.set()
+        self._running.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
 

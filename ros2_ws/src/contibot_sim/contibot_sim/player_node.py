@@ -57,21 +57,25 @@ def parse_remap(text: str) -> dict[str, str]:
 
 
 def qos_from_yaml(text: str) -> QoSProfile:
-    """The recorded offered QoS (the first publisher's), or reliable/volatile depth 10."""
+    """Reliability and durability as recorded (the first publisher's offer), KEEP_LAST 1000.
+
+    DDS discovery does not carry history and depth, so a recorded offer holds no usable
+    values for them (rosbag2's player does the same: it takes depth from its own setting).
+    """
+    reliability, durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
     try:
         profiles = yaml.safe_load(text) if text else None
-    except yaml.YAMLError:
-        profiles = None
-    if not profiles or not isinstance(profiles, list) or not isinstance(profiles[0], dict):
-        return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    p = profiles[0]
-    try:
-        return QoSProfile(history=HistoryPolicy(int(p.get("history", 1))),
-                          depth=max(1, int(p.get("depth", 10))),
-                          reliability=ReliabilityPolicy(int(p.get("reliability", 1))),
-                          durability=DurabilityPolicy(int(p.get("durability", 2))))
-    except (ValueError, TypeError):
-        return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        if profiles and isinstance(profiles, list) and isinstance(profiles[0], dict):
+            r = int(profiles[0].get("reliability", 1))
+            d = int(profiles[0].get("durability", 2))
+            if r in (1, 2):
+                reliability = ReliabilityPolicy(r)
+            if d in (1, 2):
+                durability = DurabilityPolicy(d)
+    except (yaml.YAMLError, ValueError, TypeError):
+        pass
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=reliability,
+                      durability=durability)
 
 
 def message_class(type_name: str):

@@ -135,4 +135,4 @@ class Recorder(Node):
 
 
 def main(args=None) -> None:
-    spin(Recorder, "recorder", args, stop=Recorder.close, errors=(ValueError, BagError, OSError))
+    spin(Recorder, "recorder", args, stop=Recorder.close, errors=(ValueError, BagError, OSError), executor="single")
