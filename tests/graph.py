@@ -90,6 +90,7 @@ class Probe:
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._stop = False
+        self.topics: list[str] = []
         self._thread.start()
 
     def _spin(self) -> None:
@@ -100,7 +101,14 @@ class Probe:
         """Subscribe and return the list the messages (with receive time) land in."""
         box: list = []
         self.node.create_subscription(msg_type, topic, lambda m: box.append((time.monotonic(), m)), qos)
+        self.topics.append(topic)
         return box
+
+    def wait_discovered(self, timeout: float = 30.0) -> None:
+        """Until every collected topic has a publisher known to this node (so that a
+        paused plant can be resumed without the probe missing the start)."""
+        wait_for(lambda: all(self.node.count_publishers(t) > 0 for t in self.topics), timeout,
+                 f"publishers of {self.topics}")
 
     def close(self) -> None:
         self._stop = True
