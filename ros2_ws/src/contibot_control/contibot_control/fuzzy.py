@@ -10,7 +10,8 @@ For input x (the sliding surface S_j of coordinate j) and M membership functions
 wind the weights up without bound. Membership functions span [-span, span] evenly;
 Gaussian (width = spacing) or triangular (feet at the neighbouring centres, shoulders
 beyond the outer ones so that every input fires).
-All arrays are (n, M) for n parallel systems (n = 6 coordinates).
+All arrays are (n, M) for n parallel systems (n = 6 coordinates), or (B, n, M) for B
+such banks side by side (``batch=B``, one per plant of a batched sweep).
 """
 from __future__ import annotations
 
@@ -34,10 +35,12 @@ class FuzzyBank:
     shape : membership function shape
     gamma : (n,) adaptation gains (>= 0)
     theta_max : (n,) bound of each consequent (> 0)
+    batch : None, or B for B independent banks (inputs (B, n))
     """
 
     def __init__(self, span: np.ndarray, n_rules: int = 7, shape: Shape | str = Shape.GAUSSIAN,
-                 gamma: np.ndarray | float = 0.0, theta_max: np.ndarray | float = np.inf) -> None:
+                 gamma: np.ndarray | float = 0.0, theta_max: np.ndarray | float = np.inf,
+                 batch: int | None = None) -> None:
         span = np.asarray(span, dtype=float).reshape(-1)
         if n_rules < 2:
             raise ValueError(f"n_rules must be >= 2, got {n_rules}")
@@ -50,33 +53,33 @@ class FuzzyBank:
         self.spacing = span * 2.0 / (n_rules - 1)              # (n,)
         self.gamma = np.broadcast_to(np.asarray(gamma, dtype=float), (self.n,)).copy()
         self.theta_max = np.broadcast_to(np.asarray(theta_max, dtype=float), (self.n,)).copy()
-        self.theta = np.zeros((self.n, n_rules))
+        self.theta = np.zeros((self.n, n_rules) if batch is None else (batch, self.n, n_rules))
 
     def reset(self) -> None:
         self.theta[:] = 0.0
 
     def memberships(self, x: np.ndarray) -> np.ndarray:
-        """mu_m(x_j): (n, M), each in [0, 1]."""
-        d = (np.asarray(x, dtype=float)[:, None] - self.centers) / self.spacing[:, None]
+        """mu_m(x_j): (..., n, M), each in [0, 1]."""
+        d = (np.asarray(x, dtype=float)[..., None] - self.centers) / self.spacing[:, None]
         if self.shape is Shape.GAUSSIAN:
             return np.exp(-0.5 * d * d)
         mu = np.clip(1.0 - np.abs(d), 0.0, 1.0)
         # Shoulders: the outer sets stay fully on beyond their centres.
-        mu[:, 0] = np.where(d[:, 0] < 0, 1.0, mu[:, 0])
-        mu[:, -1] = np.where(d[:, -1] > 0, 1.0, mu[:, -1])
+        mu[..., 0] = np.where(d[..., 0] < 0, 1.0, mu[..., 0])
+        mu[..., -1] = np.where(d[..., -1] > 0, 1.0, mu[..., -1])
         return mu
 
     def firing(self, x: np.ndarray) -> np.ndarray:
         """Normalised firing strengths zeta(x): (n, M), rows summing to 1."""
         mu = self.memberships(x)
-        return mu / mu.sum(axis=1, keepdims=True)
+        return mu / mu.sum(axis=-1, keepdims=True)
 
     def output(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(f(x), zeta(x)): f (n,) = row-wise theta . zeta."""
         zeta = self.firing(x)
-        return np.einsum("nm,nm->n", self.theta, zeta), zeta
+        return np.einsum("...nm,...nm->...n", self.theta, zeta), zeta
 
     def adapt(self, x: np.ndarray, zeta: np.ndarray, dt: float) -> None:
         """One Euler step of theta' = gamma x zeta, projected onto |theta| <= theta_max."""
-        self.theta += (self.gamma * np.asarray(x, dtype=float) * dt)[:, None] * zeta
+        self.theta += (self.gamma * np.asarray(x, dtype=float) * dt)[..., None] * zeta
         np.clip(self.theta, -self.theta_max[:, None], self.theta_max[:, None], out=self.theta)

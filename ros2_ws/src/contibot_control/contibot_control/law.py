@@ -1,5 +1,8 @@
 """What every control law shares: the reference sample, the output, the interface.
 
+Every law works on one state (q of shape (6,)) or on N states at once ((N, 6), one
+plant each, for batched sweeps): the same code, so batched and single runs agree.
+
 Sign convention (MODEL.md section 2): e = q_d - q, e' = q_d' - q'. Every law computes a
 generalized force tau (6,) [N, N, N, N m, N m, N m] and maps it to actuator forces with
 ``u = force_coefficients(q)^-1 tau`` (u = [F11, F21, F12, F22, F13, F23] in N).
@@ -11,7 +14,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, force_coefficients
+from contibot_sim.dynamics import ContinuumParams, actuator_forces
 
 ZERO = np.zeros(6)
 
@@ -54,8 +57,9 @@ class ControlLaw(Protocol):
 
 
 def to_actuators(q: np.ndarray, tau: np.ndarray, geometry: ContinuumParams) -> np.ndarray:
-    """u = Fcoeff(q)^-1 tau. Fcoeff depends only on q and l, which a controller knows."""
-    return np.linalg.solve(force_coefficients(q, geometry), tau)
+    """u = Fcoeff(q)^-1 tau, for (6,) or (N, 6). Fcoeff depends only on q and l, which a
+    controller knows."""
+    return actuator_forces(q, tau, geometry.l)
 
 
 def errors(q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> tuple[np.ndarray, np.ndarray]:

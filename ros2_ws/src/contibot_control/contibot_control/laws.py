@@ -51,8 +51,11 @@ SPECS: dict[str, list[Spec]] = {
 }
 
 
-def build(name: str, values: dict[str, Any]) -> ControlLaw:
-    """A law from parameter values (names as in SPECS). Raises ValueError when invalid."""
+def build(name: str, values: dict[str, Any], batch: int | None = None) -> ControlLaw:
+    """A law from parameter values (names as in SPECS). Raises ValueError when invalid.
+
+    batch: None for one robot, or N to run the law on N states at once ((N, 6) arrays).
+    """
     model = nominal_model(values.get("mass_error", 0.0), values.get("spring_error", 0.0),
                           values.get("damping_error", 0.0))
     makers: dict[str, Callable[[], ControlLaw]] = {
@@ -62,7 +65,8 @@ def build(name: str, values: dict[str, Any]) -> ControlLaw:
         "pd_fsmc": lambda: PDFSMCLaw(values["kp"], values["kv"], values["lambda"], values["gamma"],
                                      values["span"], values["n_rules"], values["shape"],
                                      values["theta_max"], values["k"], values["phi"],
-                                     values["k1"], values["k2"], values["dead_zone"], model=model),
+                                     values["k1"], values["k2"], values["dead_zone"], model=model,
+                                     batch=batch),
     }
     if name not in makers:
         raise ValueError(f"unknown controller {name!r}; known: {list(LAW_NAMES)}")

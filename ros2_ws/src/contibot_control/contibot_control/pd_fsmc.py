@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, mass_matrix
+from contibot_sim.dynamics import ContinuumParams, mass_times
 
 from .fuzzy import FuzzyBank, Shape
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
@@ -38,7 +38,8 @@ class PDFSMCLaw:
     def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, lam=20.0, gamma=DEFAULT_GAMMA,
                  span=DEFAULT_SPAN, n_rules: int = 5, shape: str = "gaussian",
                  theta_max=DEFAULT_THETA_MAX, k=5.0, phi=0.5, k1=2.0, k2=20.0,
-                 dead_zone=0.05, model: ContinuumParams | None = None) -> None:
+                 dead_zone=0.05, model: ContinuumParams | None = None,
+                 batch: int | None = None) -> None:
         self.kp = positive("kp", kp)
         self.kv = positive("kv", kv, allow_zero=True)
         self.lam = positive("lambda", lam)
@@ -49,9 +50,9 @@ class PDFSMCLaw:
         self.dead_zone = positive("dead_zone", dead_zone, allow_zero=True)
         self.fuzzy = FuzzyBank(positive("span", span), n_rules, Shape(shape),
                                positive("gamma", gamma, allow_zero=True),
-                               positive("theta_max", theta_max))
+                               positive("theta_max", theta_max), batch=batch)
         self.model = model or ContinuumParams()
-        self.v = np.zeros(6)
+        self.v = np.zeros(6 if batch is None else (batch, 6))   # super-twisting integrals
         # Anti-windup for a standby controller: while another law drives the robot the
         # error is not this law's doing, so its adaptive states must not integrate it.
         self.adapting = True
@@ -69,8 +70,7 @@ class PDFSMCLaw:
         inside = np.abs(S) < self.dead_zone
         sgn = np.sign(S)
         u_st = np.where(inside, self.k1 * np.sqrt(np.abs(S)) * sgn + self.v, 0.0)
-        D = mass_matrix(q, self.model)
-        tau_sliding = D @ (self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st)
+        tau_sliding = mass_times(q, self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st, self.model)
         tau = tau_pd + tau_fuzzy + tau_sliding
         # Update the adaptive states after using them: the output depends on the past only.
         if self.adapting:

@@ -66,3 +66,35 @@ def test_smc_reaches_and_stays_in_its_boundary_layer(mass_error):
     reached = trace.t >= 0.1
     # Within 0.1 s every coordinate is inside the boundary layer |S| < phi, and stays.
     assert np.all(S[reached] < phi), S[reached].max(axis=0)
+
+
+@pytest.mark.parametrize("name", ["pd", "smc", "pd_fsmc", "ctc"])
+def test_batched_laws_match_single_laws(name):
+    # N states at once through the same law code: each row equals the single-state update.
+    rng = np.random.default_rng(4)
+    n = 7
+    ref_gen = Reference()
+    single = [build(name, defaults(name)) for _ in range(n)]
+    batched = build(name, defaults(name), batch=n)
+    base = ContinuumParams()
+    for step in range(5):   # a few steps, so that adaptive states are compared too
+        t = 0.1 + 0.002 * step
+        q = np.array([ref_gen.sample(t).q for _ in range(n)]) + rng.normal(0, 0.02, (n, 6))
+        qd = rng.normal(0, 0.3, (n, 6))
+        ref = ref_gen.sample(t)
+        out = batched.update(t, 0.002, q, qd, ref)
+        for i, law in enumerate(single):
+            one = law.update(t, 0.002, q[i], qd[i], ref)
+            np.testing.assert_allclose(out.u[i], one.u, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(out.tau[i], one.tau, rtol=1e-12, atol=1e-12)
+    assert base.l == 0.1
+
+
+def test_sweep_chunk_equals_single_runs():
+    from contibot_control.sweep import draw_params, simulate_batch
+    params = draw_params(3, 0.2, seed=5)
+    run = simulate_batch("pd_fsmc", params, duration=0.3, disturbance=0.4, seeds=[11, 12, 13])
+    for i, p in enumerate(params):
+        trace = simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=0.3,
+                         plant_params=p, disturbance=0.4, seed=11 + i)
+        np.testing.assert_allclose(run["q"][:, i, :], trace.q, rtol=0, atol=1e-12)

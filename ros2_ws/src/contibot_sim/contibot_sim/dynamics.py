@@ -401,3 +401,57 @@ def accelerations(q: list[Any], qd: list[Any], u: list[Any] | None, c: _Coeffs,
 def batch_coeffs(params: Sequence[ContinuumParams]) -> _Coeffs:
     """Stack the parameters of N plants into (N,) arrays for ``accelerations``."""
     return _Coeffs(*(np.array(col, dtype=float) for col in zip(*(p._coeffs for p in params))))
+
+
+# -- model operations on one state (6,) or N states (N, 6), for model-based controllers --
+
+def _columns(x) -> list[Any]:
+    a = np.asarray(x, dtype=float)
+    return [float(v) for v in a] if a.ndim == 1 else [a[:, j] for j in range(NDOF)]
+
+
+def _stack(cols: list[Any], like: np.ndarray) -> np.ndarray:
+    if np.ndim(like) == 1:
+        return np.array([float(c) for c in cols])
+    n = like.shape[0]
+    return np.stack([np.broadcast_to(c, (n,)) for c in cols], axis=1)
+
+
+def mass_times(q, a, p: ContinuumParams) -> np.ndarray:
+    """D(q) @ a for q, a of shape (6,) or (N, 6) (one model p for all N states)."""
+    qc = _columns(q)
+    trig = (np.sin, np.cos) if isinstance(qc[0], np.ndarray) else (math.sin, math.cos)
+    D, _ = _kernel(qc, [0.0] * 6, None, p._coeffs, *trig)
+    ac = _columns(a)
+    return _stack([sum(D[i][j] * ac[j] for j in range(NDOF)) for i in range(NDOF)], np.asarray(q))
+
+
+def bias_batch(q, qd, p: ContinuumParams) -> np.ndarray:
+    """bias_forces for q, qd of shape (6,) or (N, 6)."""
+    qc = _columns(q)
+    trig = (np.sin, np.cos) if isinstance(qc[0], np.ndarray) else (math.sin, math.cos)
+    _, rhs = _kernel(qc, _columns(qd), None, p._coeffs, *trig)
+    return -_stack(rhs, np.asarray(q))
+
+
+def actuator_forces(q, tau, l: float) -> np.ndarray:
+    """u = force_coefficients(q)^-1 tau in closed form, for (6,) or (N, 6).
+
+    Fcoeff is block triangular: with p_i = F1i + F2i and n_i = F1i - F2i the rows read
+    p3 = tau_s3, p2 = tau_s2 - cos(th2) p3, p1 = tau_s1 - cos(th1) p2 - cos(th1+th2) p3,
+    (l/2) n3 = tau_th3, (l/2)(n2 + n3) = tau_th2, (l/2)(n1 + n2 + n3) + s2 sin(th2) p3 = tau_th1.
+    """
+    qc, tc = _columns(q), _columns(tau)
+    arrays = isinstance(qc[0], np.ndarray)
+    sin, cos = (np.sin, np.cos) if arrays else (math.sin, math.cos)
+    _, s2, _, t1, t2, _ = qc
+    h = 0.5 * l
+    p3 = tc[2]
+    p2 = tc[1] - cos(t2) * p3
+    p1 = tc[0] - cos(t1) * p2 - cos(t1 + t2) * p3
+    n3 = tc[5] / h
+    n2 = tc[4] / h - n3
+    n1 = (tc[3] - s2 * sin(t2) * p3) / h - n2 - n3
+    u = [0.5 * (p1 + n1), 0.5 * (p1 - n1), 0.5 * (p2 + n2), 0.5 * (p2 - n2),
+         0.5 * (p3 + n3), 0.5 * (p3 - n3)]
+    return _stack(u, np.asarray(q))
