@@ -22,7 +22,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))   # graph helpers shared with the graph tests
 
-SECTIONS = ("dynamics", "offline", "batched", "realtime", "lockstep", "recorder", "player")
+SECTIONS = ("dynamics", "offline", "batched", "realtime", "lockstep", "recorder", "player", "robots")
 TARGETS = {
     "forward_dynamics_us": ("<=", 20.0),
     "symbolic_ratio": (">=", 14.0),
@@ -248,6 +248,82 @@ def bench_player(out: dict) -> None:
         graph.close()
 
 
+def _descendants(pid: int) -> list[int]:
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                ppid = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(entry.name))
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo.extend(children.get(p, []))
+    return out
+
+
+def _cpu_ticks(pids: list[int]) -> int:
+    total = 0
+    for p in pids:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            total += int(fields[11]) + int(fields[12])
+        except (OSError, IndexError, ValueError):
+            pass
+    return total
+
+
+def bench_robots(out: dict) -> None:
+    """K robots (plant, reference, 4 controllers, manager each) in realtime at 200 Hz."""
+    import signal
+    import subprocess
+    from contibot_msgs.msg import PlantStatus
+    from graph import Probe, wait_for
+    rate = 200
+    rows = {}
+    for k in (1, 2, 4, 8):
+        probe = Probe(f"bench_robots{k}")
+        boxes = {r: probe.collect(PlantStatus, f"/robot{r}/status") for r in range(1, k + 1)}
+        logs = Path(tempfile.mkdtemp(prefix=f"contibot-bench-robots{k}-"))
+        launch = subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--robots", str(k), "--rate", str(rate),
+                                   "--logs", str(logs)], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                                  start_new_session=True)
+        try:
+            try:
+                wait_for(lambda: all(any(m.steps > rate for _, m in b) for b in boxes.values()), 120,
+                         f"{k} robots running")
+            except AssertionError as exc:
+                rows[k] = {"error": str(exc), "logs": str(logs)}
+                print(f"bench: {k} robot(s): {exc}", flush=True)
+                continue
+            time.sleep(3.0)
+            pids = _descendants(launch.pid)
+            first = {r: b[-1][1] for r, b in boxes.items()}
+            c0, t0 = _cpu_ticks(pids), time.monotonic()
+            time.sleep(10.0)
+            c1, wall = _cpu_ticks(pids), time.monotonic() - t0
+            last = {r: b[-1][1] for r, b in boxes.items()}
+            cycles = sum(last[r].steps - first[r].steps for r in boxes)
+            late = sum(last[r].late_cycles - first[r].late_cycles for r in boxes)
+            rows[k] = {"processes": len(pids) - 1,
+                       "cpu_cores_used": (c1 - c0) / os.sysconf("SC_CLK_TCK") / wall,
+                       "late_pct": 100.0 * late / max(1, cycles),
+                       "achieved_hz_mean": float(np.mean([last[r].publish_rate_achieved for r in boxes])),
+                       "latency_p99_ms_max": max(last[r].latency_p99 for r in boxes) * 1e3}
+            print(f"bench: {k} robot(s): {rows[k]}", flush=True)
+        finally:
+            launch.send_signal(signal.SIGINT)
+            try:
+                launch.wait(60)
+            except subprocess.TimeoutExpired:
+                launch.kill()
+            probe.close()
+    out["robots_realtime_200Hz"] = rows
+
+
 def check(out: dict) -> dict:
     verdicts = {}
     for key, (op, target) in TARGETS.items():
@@ -270,7 +346,7 @@ def main(argv=None) -> int:
         print(f"bench: unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}", file=sys.stderr)
         return 2
     out: dict = {}
-    needs_ros = any(s in chosen for s in ("realtime", "lockstep", "recorder", "player"))
+    needs_ros = any(s in chosen for s in ("realtime", "lockstep", "recorder", "player", "robots"))
     if needs_ros:
         import rclpy
         rclpy.init()

@@ -14,13 +14,16 @@ usage: launch.sh [options]
   --seed N              disturbance seed (default 1)
   --rate HZ             plant publish (and control) rate (default 500)
   --namespace NS        namespace of the robot, e.g. robot1 (default: none)
+  --robots K            K robots, each with plant, reference, controllers and manager in
+                        its own namespace robot1..robotK (under NS if given), one recorder
+                        for all; default: one robot in NS
   --params-file FILE    ROS parameters YAML passed to every node (--ros-args --params-file)
   --record DIR          also run the recorder, writing the bag into DIR
   --logs DIR            where node logs go (default: a new temporary folder)
   -h, --help            this text
 USAGE
 }
-sim_duration=0 controller=pd rate=500 mode=realtime duration="" disturbance=0.0 seed=1 ns="" params_file="" record="" logs=""
+robots=0 sim_duration=0 controller=pd rate=500 mode=realtime duration="" disturbance=0.0 seed=1 ns="" params_file="" record="" logs=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --controller) controller="${2:?--controller needs a value}"; shift 2;;
@@ -31,6 +34,7 @@ while [ $# -gt 0 ]; do
     --rate) rate="${2:?--rate needs a value}"; shift 2;;
     --seed) seed="${2:?--seed needs a value}"; shift 2;;
     --namespace) ns="${2:?--namespace needs a value}"; shift 2;;
+    --robots) robots="${2:?--robots needs a value}"; shift 2;;
     --params-file) params_file="${2:?--params-file needs a value}"; shift 2;;
     --record) record="${2:?--record needs a value}"; shift 2;;
     --logs) logs="${2:?--logs needs a value}"; shift 2;;
@@ -45,6 +49,9 @@ if [ -n "$duration" ] && ! [[ "$duration" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
 fi
 if ! [[ "$sim_duration" =~ ^[0-9]+([.][0-9]+)?$ ]]; then
   echo "launch.sh: --sim-duration must be a number of seconds, got '$sim_duration'" >&2; exit 2
+fi
+if ! [[ "$robots" =~ ^[0-9]+$ ]] || { [ "$robots" != 0 ] && { [ "$robots" -lt 1 ] || [ "$robots" -gt 32 ]; }; }; then
+  echo "launch.sh: --robots must be a whole number from 1 to 32, got '$robots'" >&2; exit 2
 fi
 if ! [[ "$rate" =~ ^[0-9]+$ ]]; then
   echo "launch.sh: --rate must be a whole number of Hz, got '$rate'" >&2; exit 2
@@ -74,47 +81,71 @@ stop_all() {
 trap 'stop_all; exit 130' INT
 trap 'stop_all; exit 143' TERM
 
-start() {  # start PACKAGE EXECUTABLE [ros args...]
+logfiles=()
+start() {  # start PACKAGE EXECUTABLE [ros args...]  (in namespace $ns)
   local pkg="$1" exe="$2"; shift 2
   local args=(--ros-args)
   [ -n "$ns" ] && args+=(-r "__ns:=/$ns")
   [ -n "$params_file" ] && args+=(--params-file "$params_file")
-  "$install/$pkg/lib/$pkg/$exe" "${args[@]}" "$@" > "$logs/${ns:+$ns-}$exe.log" 2>&1 &
-  pids+=($!) names+=("${ns:+$ns/}$exe")
+  local log="$logs/${ns:+$ns-}$exe.log"
+  "$install/$pkg/lib/$pkg/$exe" "${args[@]}" "$@" > "$log" 2>&1 &
+  pids+=($!) names+=("${ns:+$ns/}$exe") logfiles+=("$log")
 }
 
+# One robot in --namespace (or none), or K robots in robot1..robotK.
+namespaces=("$ns")
+if [ "$robots" -ge 1 ]; then
+  namespaces=()
+  for ((r=1; r<=robots; r++)); do namespaces+=("${ns:+$ns/}robot$r"); done
+fi
 paused=false
 if [ -n "$record" ]; then
-  # The recorder comes first and the plant starts paused: time starts only once the
+  # The recorder comes first and the plants start paused: time starts only once the
   # recorder listens to every topic, so the bag holds the run from t = 0.
-  start contibot_sim recorder -p "output:=$record" ${ns:+-p "namespace:=/$ns"}
+  # One recorder for all robots.
+  rec_ns="$ns"; ns=""
+  start contibot_sim recorder -p "output:=$record" ${rec_ns:+-p "namespace:=/$rec_ns"}
+  ns="$rec_ns"
   paused=true
 fi
-start contibot_sim plant -p "start_paused:=$paused" -p "mode:=$mode" -p "publish_rate:=$rate.0" -p "end_time:=$(printf %.6f "$sim_duration")" -p "disturbance_level:=$(printf %.6f "$disturbance")" -p "disturbance_seed:=$seed"
-plant_index=$((${#pids[@]} - 1))
-start contibot_control reference
-for law in pd smc pd_fsmc ctc; do start contibot_control "${law}_controller"; done
-start contibot_control controller_manager -p "active_controller:=$controller" -p "fallback_controller:=$controller"
-sleep 2
+# With several robots each has its own time (in its joint_states stamps): no /clock.
+clock=true; [ "$robots" -gt 1 ] && clock=false
+plant_pids=()
+for ns in "${namespaces[@]}"; do
+  start contibot_sim plant -p "start_paused:=$paused" -p "publish_clock:=$clock" -p "mode:=$mode" \
+    -p "publish_rate:=$rate.0" -p "end_time:=$(printf %.6f "$sim_duration")" \
+    -p "disturbance_level:=$(printf %.6f "$disturbance")" -p "disturbance_seed:=$seed"
+  plant_pids+=("${pids[-1]}")
+  start contibot_control reference
+  for law in pd smc pd_fsmc ctc; do start contibot_control "${law}_controller"; done
+  start contibot_control controller_manager -p "active_controller:=$controller" -p "fallback_controller:=$controller"
+done
+sleep $(( 2 + robots / 2 ))
 for i in "${!pids[@]}"; do
   if ! kill -0 "${pids[$i]}" 2>/dev/null; then
-    echo "launch.sh: node ${names[$i]} failed to start; its log ($logs):" >&2
-    tail -n 20 "$logs/$(basename "${names[$i]}").log" >&2 || true
+    echo "launch.sh: node ${names[$i]} failed to start; its log (${logfiles[$i]}):" >&2
+    tail -n 20 "${logfiles[$i]}" >&2 || true
     stop_all; exit 1
   fi
 done
-echo "launch.sh: started ${names[*]} (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, logs in $logs)"
+echo "launch.sh: started ${#pids[@]} nodes for ${#namespaces[@]} robot(s) (ROS_DOMAIN_ID=$ROS_DOMAIN_ID, logs in $logs)"
 if [ "$paused" = true ]; then
-  p="${ns:+/$ns}"
-  subs=("$p/joint_states=6" "$p/reference=5" "$p/actuator_forces=2" "$p/controller_switch=1"
-        "$p/status=1" "$p/active_controller=5" "/clock=1")
-  for law in pd smc pd_fsmc ctc; do subs+=("$p/${law}_controller/actuator_forces=2" "$p/${law}_controller/state=1"); done
+  subs=()
+  for ns in "${namespaces[@]}"; do
+    p="${ns:+/$ns}"
+    subs+=("$p/joint_states=6" "$p/reference=5" "$p/actuator_forces=2" "$p/controller_switch=1"
+           "$p/status=1" "$p/active_controller=5")
+    for law in pd smc pd_fsmc ctc; do subs+=("$p/${law}_controller/actuator_forces=2" "$p/${law}_controller/state=1"); done
+  done
+  [ "$clock" = true ] && subs+=("/clock=1")
   python -m contibot_sim.ros_cli --timeout 60 wait-subscribed "${subs[@]}" \
     || { echo "launch.sh: the recorder did not subscribe to the graph; stopping" >&2; stop_all; exit 1; }
-  python -m contibot_sim.ros_cli trigger "$p/plant/resume" || { stop_all; exit 1; }
+  for ns in "${namespaces[@]}"; do
+    python -m contibot_sim.ros_cli trigger "${ns:+/$ns}/plant/resume" || { stop_all; exit 1; }
+  done
 fi
 if [ "$sim_duration" != 0 ]; then
-  wait "${pids[$plant_index]}" || true   # the plant exits at its end_time
+  for pid in "${plant_pids[@]}"; do wait "$pid" || true; done   # plants exit at their end_time
   stop_all
 elif [ -n "$duration" ]; then
   sleep "$duration" & wait $! || true

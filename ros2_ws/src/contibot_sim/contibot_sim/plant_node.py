@@ -54,6 +54,8 @@ SPECS = [
     Spec("realtime_priority", 50, "realtime mode: SCHED_FIFO priority of the loop thread "
          "(0: normal scheduling); falls back with a warning when not permitted", 0, 99,
          runtime=False),
+    Spec("publish_clock", True, "publish /clock (off when several plants share a graph)",
+         runtime=False),
     Spec("start_paused", False, "hold the initial state, publishing nothing, until ~/resume "
          "(set up the whole graph and its recorder first, then start time)", runtime=False),
     Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
@@ -109,7 +111,8 @@ class PlantNode(Node):
         self._achieved = 0.0
 
         self.pub_state = self.create_publisher(JointState, "joint_states", LOOP_WRITE_QOS)
-        self.pub_clock = self.create_publisher(Clock, "/clock", LOOP_WRITE_QOS)
+        self._publish_clock = v["publish_clock"]
+        self.pub_clock = self.create_publisher(Clock, "/clock", LOOP_WRITE_QOS) if self._publish_clock else None
         self.pub_status = self.create_publisher(PlantStatus, "status", LOOP_WRITE_QOS)
         self.create_subscription(ActuatorForces, "actuator_forces", self._on_forces, LOOP_READ_QOS)
         self.create_service(Trigger, "reset", self._on_reset)
@@ -227,7 +230,8 @@ class PlantNode(Node):
             for k in list(self._sent_wall)[:2000]:
                 del self._sent_wall[k]
         self.pub_state.publish(msg)      # first: the controllers wait for it
-        self.pub_clock.publish(Clock(clock=msg.header.stamp))
+        if self._publish_clock:
+            self.pub_clock.publish(Clock(clock=msg.header.stamp))
         return key
 
     def _step(self) -> None:

@@ -1,0 +1,32 @@
+"""Lockstep runs repeat bit for bit, also on a busy machine."""
+import os
+import subprocess
+import sys
+
+from contibot_sim.bag import iter_records
+
+from graph import ROOT
+
+HOG = "import time\nend = time.monotonic() + 60\nwhile time.monotonic() < end: pass\n"
+
+
+def run(bag, logs):
+    done = subprocess.run([str(ROOT / "scripts" / "launch.sh"), "--mode", "lockstep", "--controller", "pd_fsmc",
+                           "--disturbance", "0.4", "--sim-duration", "1.0", "--record", str(bag),
+                           "--logs", str(logs)], capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return [m.data for _, c, m in iter_records(bag) if c.topic == "/joint_states"]
+
+
+def test_same_lockstep_run_twice_gives_identical_joint_states(tmp_path):
+    quiet = run(tmp_path / "quiet", tmp_path / "logs-quiet")
+    # The second time with every core kept busy by processes of this test.
+    hogs = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(os.cpu_count() or 2)]
+    try:
+        busy = run(tmp_path / "busy", tmp_path / "logs-busy")
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert len(quiet) == len(busy) == 501      # t = 0 .. 1 s at 500 Hz, from t = 0 on
+    assert quiet == busy                       # serialized payloads, byte for byte
