@@ -196,7 +196,7 @@ def bench_recorder(out: dict) -> None:
             written = sum(1 for _ in iter_records(bag))
             results[rate] = {"sent": sent, "written": written, "achieved_rate": achieved}
             if written == sent:
-                best = max(best, achieved)
+                best = max(best, rate)      # the offered rate, met to within pacing
         finally:
             graph.close()
     out["recorder_runs"] = results

@@ -4,10 +4,7 @@
 #   ./scripts/bench.sh --only dynamics,offline,batched
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
-"$root/scripts/setup.sh"
-"$root/scripts/build.sh"
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 200 + $$ % 30 ))}"
 # shellcheck disable=SC1091
-. "$root/scripts/env.sh"
+. "$root/scripts/prepare.sh"
 exec python "$root/bench/bench.py" "$@"

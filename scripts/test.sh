@@ -4,12 +4,9 @@
 # Extra arguments go to pytest (e.g. -k plant).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
-"$root/scripts/setup.sh"
-"$root/scripts/build.sh"
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${CONTIBOT_TEST_DOMAIN:-$(( 100 + $$ % 100 ))}"
 # shellcheck disable=SC1091
-. "$root/scripts/env.sh"
+. "$root/scripts/prepare.sh"
 cd "$root"
 echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
 python -m pytest -p no:cacheprovider -q \
