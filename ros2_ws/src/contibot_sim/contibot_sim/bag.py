@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
@@ -277,7 +278,7 @@ def iter_records(path: Path | str) -> Iterator[tuple[Schema, Channel, Message]]:
                     elif isinstance(record, Message):
                         channel = channels[record.channel_id]
                         yield schemas.get(channel.schema_id), channel, record
-            except (McapError, EOFError, ValueError, KeyError) as exc:
+            except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:
                 if not schemas and not channels:
                     raise BagError(f"{file}: not a readable MCAP file ({exc})") from None
                 # truncated tail (killed writer): keep what was complete
