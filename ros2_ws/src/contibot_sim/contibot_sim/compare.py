@@ -126,6 +126,44 @@ def _lag_and_reach(run: dict, j: int, center: float, amplitude: float, start: fl
     return lag, float(np.max(np.abs(q)) / abs(amplitude)) if amplitude else 1.0
 
 
+def switch_figure(path: Path, out: Path) -> tuple[str, list[str]]:
+    """Trajectories of a run with runtime switches, the switches marked. (file, notes)"""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    states, refs, switches = [], {}, []
+    for topic, _, msg in read_messages(path):
+        if topic.endswith("joint_states"):
+            states.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, list(msg.position)))
+        elif topic.endswith("/reference"):
+            refs[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = list(msg.position)
+        elif topic.endswith("/controller_switch") and msg.previous:
+            switches.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, msg))
+    if not states or not switches:
+        raise BagError(f"{path}: no joint_states or no controller switch in this bag")
+    t = np.array([s[0] for s in states])
+    q = np.array([s[1] for s in states])
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    ref_t = sorted(refs)
+    rt = np.array([a + b * 1e-9 for a, b in ref_t])
+    rq = np.array([refs[k] for k in ref_t])
+    for j, ax in enumerate(axes.T.flat):
+        ax.plot(rt, rq[:, j], "k--", lw=1.0, label="reference")
+        ax.plot(t, q[:, j], lw=1.0, label="robot")
+        for ts, msg in switches:
+            ax.axvline(ts, color="r", lw=0.8)
+        ax.set_title(JOINT_NAMES[j])
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Runtime switch: " + ", ".join(f"{m.previous} -> {m.active} at {ts:.2f} s" for ts, m in switches))
+    fig.tight_layout()
+    fig.savefig(out / "switch_demo.png", dpi=90)
+    plt.close(fig)
+    notes = [f"- {m.previous} -> {m.active} ({m.reason}) at t = {ts:.3f} s: the two outputs were "
+             f"{m.force_gap:.3f} N apart; over the {m.blend_time:g} s blend the relayed forces moved by at "
+             f"most {m.force_jump:.3f} N per period." for ts, m in switches]
+    return "switch_demo.png", notes
+
+
 def findings(rows: list[dict], runs: list[dict], amplitude: np.ndarray, center: np.ndarray,
              period: float) -> list[str]:
     """What the numbers say against the paper's claims, computed from the runs."""
@@ -215,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="results", help="output folder (default results/)")
     parser.add_argument("--period", type=float, default=2.0, help="reference period [s] (default 2)")
     parser.add_argument("--params", help="YAML of the parameters used, copied into the report")
+    parser.add_argument("--switch-demo", help="bag of a run with runtime controller switches, plotted apart")
     args = parser.parse_args(argv)
     try:
         if not (args.period > 0):
@@ -230,6 +269,11 @@ def main(argv: list[str] | None = None) -> int:
         figs = figures(runs, out)
         params = yaml.safe_load(Path(args.params).read_text()) if args.params else {}
         notes = findings(rows, runs, amplitude, center, args.period)
+        if args.switch_demo:
+            fig, switch_notes = switch_figure(Path(args.switch_demo), out)
+            figs.append(fig)
+            notes += ["", "Runtime switching (switched through the SetParameters service while the arm "
+                      "moved; figure `switch_demo.png`):", *switch_notes]
         (out / "report.md").write_text(report(rows, figs, params, notes))
     except (BagError, OSError, yaml.YAMLError) as exc:
         print(f"compare: {exc}", file=sys.stderr)
