@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))   # graph helpers shared with the graph tests
 
 SECTIONS = ("dynamics", "offline", "batched", "realtime", "lockstep", "recorder", "player", "robots")
+ROBOT_COUNTS = (1, 2, 4, 8)
 TARGETS = {
     "forward_dynamics_us": ("<=", 20.0),
     "symbolic_ratio": (">=", 14.0),
@@ -284,7 +285,7 @@ def bench_robots(out: dict) -> None:
     from graph import Probe, wait_for
     rate = 200
     rows = {}
-    for k in (1, 2, 4, 8):
+    for k in ROBOT_COUNTS:
         probe = Probe(f"bench_robots{k}")
         boxes = {r: probe.collect(PlantStatus, f"/robot{r}/status") for r in range(1, k + 1)}
         logs = Path(tempfile.mkdtemp(prefix=f"contibot-bench-robots{k}-"))
@@ -338,12 +339,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default=",".join(SECTIONS),
                     help=f"comma-separated sections out of {', '.join(SECTIONS)}")
+    ap.add_argument("--robots", default="1,2,4,8", help="robot counts for the robots section (default 1,2,4,8)")
     ap.add_argument("--json", type=Path, help="where to write the JSON (default results/bench-<time>.json)")
     args = ap.parse_args(argv)
     chosen = [s.strip() for s in args.only.split(",") if s.strip()]
     unknown = [s for s in chosen if s not in SECTIONS]
     if unknown:
         print(f"bench: unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}", file=sys.stderr)
+        return 2
+    global ROBOT_COUNTS
+    try:
+        ROBOT_COUNTS = tuple(int(x) for x in args.robots.split(","))
+        if not all(1 <= k <= 32 for k in ROBOT_COUNTS):
+            raise ValueError
+    except ValueError:
+        print(f"bench: --robots must be counts from 1 to 32 separated by commas, got {args.robots!r}",
+              file=sys.stderr)
         return 2
     out: dict = {}
     needs_ros = any(s in chosen for s in ("realtime", "lockstep", "recorder", "player", "robots"))

@@ -1,6 +1,5 @@
 """Graph-test fixtures. Sets the DDS environment before rclpy is imported anywhere."""
 import os
-import tempfile
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

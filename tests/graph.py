@@ -5,7 +5,6 @@ every process started here is stopped by its pid when the test ends, pass or fai
 """
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import threading

@@ -12,7 +12,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
+from contibot_msgs.msg import ActuatorForces
 from contibot_sim.bag import BagWriter, bag_files, iter_records, type_hash
 from contibot_sim.conversions import joint_state_msg, stamp_key
 from contibot_sim.player_node import message_class

@@ -6,7 +6,6 @@ Publishing the sample for exactly the state's time keeps controllers determinist
 from __future__ import annotations
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from contibot_msgs.msg import Reference as ReferenceMsg

@@ -17,7 +17,6 @@ from typing import Iterator
 
 import yaml
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
