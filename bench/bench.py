@@ -307,12 +307,15 @@ def bench_robots(out: dict) -> None:
             time.sleep(10.0)
             c1, wall = _cpu_ticks(pids), time.monotonic() - t0
             last = {r: b[-1][1] for r, b in boxes.items()}
-            cycles = sum(last[r].steps - first[r].steps for r in boxes)
+            # Late over the cycles that should have run (skipped ones count as late).
+            cycles = k * rate * wall
             late = sum(last[r].late_cycles - first[r].late_cycles for r in boxes)
             rows[k] = {"processes": len(pids) - 1,
                        "cpu_cores_used": (c1 - c0) / os.sysconf("SC_CLK_TCK") / wall,
                        "late_pct": 100.0 * late / max(1, cycles),
                        "achieved_hz_mean": float(np.mean([last[r].publish_rate_achieved for r in boxes])),
+                       # robots whose arm went unstable and whose plant stopped (fault until reset)
+                       "robots_faulted": sum(1 for r in boxes if not last[r].running),
                        "latency_p99_ms_max": max(last[r].latency_p99 for r in boxes) * 1e3}
             print(f"bench: {k} robot(s): {rows[k]}", flush=True)
         finally:

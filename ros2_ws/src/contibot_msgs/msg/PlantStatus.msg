@@ -7,7 +7,7 @@ float64 sim_time                # simulated time [s]
 uint64 steps                    # publish periods simulated
 float64 publish_rate_target     # [Hz]
 float64 publish_rate_achieved   # over the last status period [Hz]
-uint64 late_cycles              # realtime: periods that started late
+uint64 late_cycles              # realtime: periods whose work ended after their deadline, plus periods skipped when the loop fell over 10 periods behind
 uint64 refused_commands         # NaN/Inf or malformed forces refused
 uint64 clamped_commands         # forces beyond max_force clamped
 uint64 command_timeouts         # times the command timeout zeroed the forces

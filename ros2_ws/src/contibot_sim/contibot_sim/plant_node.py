@@ -292,6 +292,8 @@ class PlantNode(Node):
             else:
                 self.counts["late"] += 1
                 if delay < -10 * self.period:   # far behind: re-anchor, do not burst
+                    # the cycles skipped over are late too (they never ran on time)
+                    self.counts["late"] += int(-delay / self.period)
                     next_deadline = time.monotonic()
 
     def _run_lockstep(self) -> None:
