@@ -95,7 +95,14 @@ def test_round_trip_no_loss_and_an_independent_reader(procs, probe, tmp_path):
             for channel in summary.channels.values():
                 schema = summary.schemas[channel.schema_id]
                 assert channel.message_encoding == "cdr"
-                assert "offered_qos_profiles" in channel.metadata
+                # rosbag2 (metadata version 9) reads the policies as rmw's strings
+                offers = yaml.safe_load(channel.metadata["offered_qos_profiles"])
+                assert offers and all(o["reliability"] in ("reliable", "best_effort") and
+                                      o["durability"] in ("volatile", "transient_local") and
+                                      o["history"] in ("keep_last", "keep_all", "unknown") and
+                                      set(o["deadline"]) == {"sec", "nsec"} for o in offers), offers
+                if channel.topic == "/controller_switch":
+                    assert offers[0]["durability"] == "transient_local"
                 assert channel.metadata["topic_type_hash"] == type_hash(schema.name)
                 assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
             rosbag2 = [m for m in reader.iter_metadata() if m.name == "rosbag2"]

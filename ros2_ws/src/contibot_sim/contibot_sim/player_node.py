@@ -65,15 +65,16 @@ def qos_from_yaml(text: str) -> QoSProfile:
     reliability, durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
     try:
         profiles = yaml.safe_load(text) if text else None
-        if profiles and isinstance(profiles, list) and isinstance(profiles[0], dict):
-            r = int(profiles[0].get("reliability", 1))
-            d = int(profiles[0].get("durability", 2))
-            if r in (1, 2):
-                reliability = ReliabilityPolicy(r)
-            if d in (1, 2):
-                durability = DurabilityPolicy(d)
-    except (yaml.YAMLError, ValueError, TypeError):
-        pass
+    except yaml.YAMLError:
+        profiles = None
+    if profiles and isinstance(profiles, list) and isinstance(profiles[0], dict):
+        # version 9 writes strings ("reliable"), older bags integers (1)
+        r = str(profiles[0].get("reliability", "")).lower()
+        d = str(profiles[0].get("durability", "")).lower()
+        if r in ("best_effort", "2"):
+            reliability = ReliabilityPolicy.BEST_EFFORT
+        if d in ("transient_local", "1"):
+            durability = DurabilityPolicy.TRANSIENT_LOCAL
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=reliability,
                       durability=durability)
 

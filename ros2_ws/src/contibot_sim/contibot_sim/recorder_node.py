@@ -35,18 +35,33 @@ SPECS = [
 ]
 
 
+# rosbag2 metadata version 9 writes the policies as rmw's strings (rmw_qos_*_to_str).
+HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all"}
+RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 4: "best_available"}
+DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 4: "best_available"}
+LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 5: "best_available"}
+INFINITE = {"sec": 9223372036, "nsec": 854775807}   # RMW_DURATION_INFINITE
+
+
+def _duration(d) -> dict:
+    ns = int(getattr(d, "nanoseconds", 0) or 0)
+    if ns <= 0 or ns >= 9223372036854775807:
+        return dict(INFINITE)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
 def qos_yaml(infos) -> str:
-    """offered_qos_profiles as rosbag2 writes it (enums as integers)."""
+    """offered_qos_profiles as rosbag2 (metadata version 9) writes it."""
     out = []
     for info in infos:
         q = info.qos_profile
-        out.append({"history": int(q.history), "depth": int(q.depth),
-                    "reliability": int(q.reliability), "durability": int(q.durability),
-                    "deadline": {"sec": 9223372036, "nsec": 854775807},
-                    "lifespan": {"sec": 9223372036, "nsec": 854775807},
-                    "liveliness": int(q.liveliness),
-                    "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
-                    "avoid_ros_namespace_conventions": False})
+        out.append({"history": HISTORY.get(int(q.history), "unknown"), "depth": int(q.depth),
+                    "reliability": RELIABILITY.get(int(q.reliability), "unknown"),
+                    "durability": DURABILITY.get(int(q.durability), "unknown"),
+                    "deadline": _duration(q.deadline), "lifespan": _duration(q.lifespan),
+                    "liveliness": LIVELINESS.get(int(q.liveliness), "unknown"),
+                    "liveliness_lease_duration": _duration(q.liveliness_lease_duration),
+                    "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions)})
     return yaml.safe_dump(out, sort_keys=False)
 
 
