@@ -11,7 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from .dynamics import ContinuumParams, accelerations, batch_coeffs
-from .integrators import INTEGRATORS
+from .integrators import INTEGRATORS, rk4_step
 
 
 class BatchPlant:
@@ -46,10 +46,40 @@ class BatchPlant:
         """Integrate ``duration`` seconds with actuator forces u (N, 6) held."""
         cols = [np.ascontiguousarray(u[:, j]) for j in range(6)]
         c = self.coeffs
-        for _ in range(max(1, round(duration / self.dt))):
+        n = max(1, round(duration / self.dt))
+        # Stacked (6, N) temporaries only while they stay small (about 100 kB): larger
+        # ones go through mmap at every operation and cost more than they save.
+        if self._step is rk4_step and self.n <= 2048:
+            self._advance_rk4(cols, n)
+            return
+        for _ in range(n):
             self.q, self.qd = self._step(lambda a, b: accelerations(a, b, cols, c), self.q, self.qd, self.dt)
             self.steps += 1
             self.t = self.steps * self.dt
+
+    def _advance_rk4(self, cols: list[np.ndarray], n: int) -> None:
+        """rk4_step on the state stacked as (6, N) arrays: the same arithmetic as the
+        list version, in a few whole-array operations instead of six per update."""
+        c, dt = self.coeffs, self.dt
+        h, s = 0.5 * dt, dt / 6.0
+        q, v = np.array(self.q), np.array(self.qd)
+
+        def accel(x, y):
+            return np.array(accelerations(list(x), list(y), cols, c))
+
+        for _ in range(n):
+            a1 = accel(q, v)
+            v2 = v + h * a1
+            a2 = accel(q + h * v, v2)
+            v3 = v + h * a2
+            a3 = accel(q + h * v2, v3)
+            v4 = v + dt * a3
+            a4 = accel(q + dt * v3, v4)
+            q = q + s * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v = v + s * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            self.steps += 1
+            self.t = self.steps * dt
+        self.q, self.qd = list(q), list(v)
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd) as (N, 6) arrays."""

@@ -75,6 +75,23 @@ class _Coeffs(NamedTuple):
     s03: Any
     l: Any
     g: Any
+    # derived once per parameter set (the kernel would recompute them at every call)
+    hl: Any     # l / 2
+    m23: Any    # m2 + m3
+    mtot: Any   # m1 + m2 + m3
+    i23: Any    # I2 + I3
+    i123: Any   # I1 + I2 + I3
+    gy2: Any    # m2 g
+    gy3: Any    # m3 g
+    gy23: Any   # (m2 + m3) g
+    gtot: Any   # (m1 + m2 + m3) g
+
+
+def _make_coeffs(m, inertia, k1, k2, c1, c2, s0, l, g) -> _Coeffs:
+    return _Coeffs(*m, *inertia, *k1, *k2, *c1, *c2, *s0, l, g,
+                   0.5 * l, m[1] + m[2], m[0] + m[1] + m[2], inertia[1] + inertia[2],
+                   inertia[0] + inertia[1] + inertia[2], m[1] * g, m[2] * g, (m[1] + m[2]) * g,
+                   (m[0] + m[1] + m[2]) * g)
 
 
 @dataclass(frozen=True)
@@ -128,9 +145,9 @@ class ContinuumParams:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "l", l)
         object.__setattr__(self, "g", g)
-        object.__setattr__(self, "_coeffs", _Coeffs(
-            *values["m"], *values["I"], *values["k1"], *values["k2"], *values["c1"],
-            *values["c2"], *values["s0"], l, g))
+        object.__setattr__(self, "_coeffs", _make_coeffs(
+            values["m"], values["I"], values["k1"], values["k2"], values["c1"],
+            values["c2"], values["s0"], l, g))
 
     def scaled(self, mass: float = 1.0, spring: float = 1.0, damping: float = 1.0) -> "ContinuumParams":
         """A copy with masses (and inertias), springs and dampers multiplied by factors."""
@@ -157,15 +174,13 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
     s1, s2, s3, t1, t2, t3 = q
     v1, v2, v3, w1, w2, w3 = qd
     m1, m2, m3, i1, i2, i3, k11, k12, k13, k21, k22, k23, \
-        c11, c12, c13, c21, c22, c23, s01, s02, s03, l, g = c
+        c11, c12, c13, c21, c22, c23, s01, s02, s03, l, g, \
+        hl, m23, mtot, i23, i123, gy2, gy3, gy23, gtot = c
     sa1 = sin(t1)
     ca1 = cos(t1)
     a12 = t1 + t2
     sa12 = sin(a12)
     ca12 = cos(a12)
-    hl = 0.5 * l
-    m23 = m2 + m3
-    i23 = i2 + i3
 
     # Jacobian columns (x, y) of p2 and p3; p1 only moves with s1: (0, 1).
     #   p2: ds1 (0, 1), ds2 (sa1, ca1), dth1 (s2 ca1, -s2 sa1)
@@ -187,10 +202,10 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
     d13 = m2 * (sa1 * x2t1 + ca1 * y2t1) + m3 * (sa1 * x3t1 + ca1 * y3t1)
     d14 = m3 * (sa1 * x3t2 + ca1 * y3t2)
     d23 = m3 * (sa12 * x3t1 + ca12 * y3t1)
-    d33 = m2 * (x2t1 * x2t1 + y2t1 * y2t1) + m3 * (x3t1 * x3t1 + y3t1 * y3t1) + i1 + i23
+    d33 = m2 * (x2t1 * x2t1 + y2t1 * y2t1) + m3 * (x3t1 * x3t1 + y3t1 * y3t1) + i123
     d34 = m3 * (x3t1 * x3t2 + y3t1 * y3t2) + i23
     d44 = m3 * (x3t2 * x3t2 + y3t2 * y3t2) + i23
-    D = [[m1 + m23, d01, d02, d03, d04, 0.0],
+    D = [[mtot, d01, d02, d03, d04, 0.0],
          [d01, m23, d12, d13, d14, 0.0],
          [d02, d12, m3, d23, 0.0, 0.0],
          [d03, d13, d23, d33, d34, i3],
@@ -206,19 +221,20 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
 
     # Spring + damper force of each actuator along its length s_i +/- (l/2) theta_i;
     # d/ds_i of P and R gives f1 + f2, d/dtheta_i gives (l/2)(f1 - f2).
-    f11 = k11 * (s1 + hl * t1 - s01) + c11 * (v1 + hl * w1)
-    f21 = k21 * (s1 - hl * t1 - s01) + c21 * (v1 - hl * w1)
-    f12 = k12 * (s2 + hl * t2 - s02) + c12 * (v2 + hl * w2)
-    f22 = k22 * (s2 - hl * t2 - s02) + c22 * (v2 - hl * w2)
-    f13 = k13 * (s3 + hl * t3 - s03) + c13 * (v3 + hl * w3)
-    f23 = k23 * (s3 - hl * t3 - s03) + c23 * (v3 - hl * w3)
+    e1, e2, e3 = s1 - s01, s2 - s02, s3 - s03          # extension beyond rest
+    b1, b2, b3 = hl * t1, hl * t2, hl * t3              # length change from bending
+    r1_, r2_, r3_ = hl * w1, hl * w2, hl * w3           # its rate
+    f11 = k11 * (e1 + b1) + c11 * (v1 + r1_)
+    f21 = k21 * (e1 - b1) + c21 * (v1 - r1_)
+    f12 = k12 * (e2 + b2) + c12 * (v2 + r2_)
+    f22 = k22 * (e2 - b2) + c22 * (v2 - r2_)
+    f13 = k13 * (e3 + b3) + c13 * (v3 + r3_)
+    f23 = k23 * (e3 - b3) + c23 * (v3 - r3_)
 
     # -bias = -(sum m_i J_i^T a_i + dR/dqd + dP/dq); gravity enters dP/dq as -m g dy/dq.
-    gy2 = m2 * g
-    gy3 = m3 * g
-    r0 = -(m2 * ay2 + m3 * ay3) + (m1 * g + gy2 + gy3) - f11 - f21
+    r0 = -(m2 * ay2 + m3 * ay3) + gtot - f11 - f21
     r1 = -(m2 * (sa1 * ax2 + ca1 * ay2) + m3 * (sa1 * ax3 + ca1 * ay3)) \
-        + (gy2 + gy3) * ca1 - f12 - f22
+        + gy23 * ca1 - f12 - f22
     r2 = -m3 * (sa12 * ax3 + ca12 * ay3) + gy3 * ca12 - f13 - f23
     r3 = -(m2 * (x2t1 * ax2 + y2t1 * ay2) + m3 * (x3t1 * ax3 + y3t1 * ay3)) \
         + gy2 * y2t1 + gy3 * y3t1 - hl * (f11 - f21)
@@ -232,9 +248,13 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
         p3 = u13 + u23
         n3 = u13 - u23
         r0 = r0 + ca1 * p2 + ca12 * p3 + p1
-        r1 = r1 + p2 + cos(t2) * p3
+        # cos/sin of theta2 from those of theta1 and theta1 + theta2 (two products
+        # instead of two transcendental calls, which dominate the batched cost)
+        ct2 = ca12 * ca1 + sa12 * sa1
+        st2 = sa12 * ca1 - ca12 * sa1
+        r1 = r1 + p2 + ct2 * p3
         r2 = r2 + p3
-        r3 = r3 + hl * (u11 - u21 + u12 - u22 + n3) + s2 * sin(t2) * p3
+        r3 = r3 + hl * (u11 - u21 + u12 - u22 + n3) + s2 * st2 * p3
         r4 = r4 + hl * (u12 - u22 + n3)
         r5 = r5 + hl * n3
     return D, [r0, r1, r2, r3, r4, r5]
