@@ -7,7 +7,8 @@ model. Each chunk of plants is one batched simulation (``BatchPlant`` + the laws
 of a chunk is exactly the single-plant run of its parameters. Chunks run in parallel on
 every core (a process pool), or on a Dask cluster with ``--dask ADDRESS`` (optional:
 ``pip install "dask[distributed]"``; the chunk function is a plain picklable function,
-so any ``concurrent.futures``-style executor serves).
+so any ``concurrent.futures``-style executor serves). Checked against a two-worker
+LocalCluster on 127.0.0.1: the same rows as the local pool, to the bit.
 
     python -m contibot_control.sweep --plants 200 --spread 0.2 --out results/sweep
 
@@ -202,7 +203,8 @@ def main(argv: list[str] | None = None) -> int:
                                                       "duration": args.duration, "wall_s": wall,
                                                       "rows": rows}, indent=1))
     summary = summarize(rows, args)
-    summary += (f"\n{len(jobs)} batched chunks on {args.workers} worker(s) in {wall:.1f} s "
+    where = f"the Dask cluster at {args.dask}" if args.dask else f"{args.workers} worker process(es)"
+    summary += (f"\n{len(jobs)} batched chunks on {where} in {wall:.1f} s "
                 f"({args.plants * len(LAWS) * args.duration / wall:.1f} plant-seconds per second).\n")
     (args.out / "summary.md").write_text(summary)
     plot(rows, args.out / "sweep.png")
