@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, bias_batch, mass_times
+from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
 
@@ -30,8 +30,9 @@ class CTCLaw:
     def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
                ref: ReferenceSample) -> ControlOutput:
         e, ed = errors(q, qd, ref)
-        tau_pd = mass_times(q, self.kp * e + self.kv * ed, self.model)
-        tau_model = mass_times(q, ref.qdd, self.model) + bias_batch(q, qd, self.model)
+        model = ModelTerms(q, qd, self.model)
+        tau_pd = model.times(self.kp * e + self.kv * ed)
+        tau_model = model.times(ref.qdd) + model.bias
         tau = tau_pd + tau_model
         return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
                              tau_pd=tau_pd, tau_model=tau_model)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, mass_times
+from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .fuzzy import FuzzyBank, Shape
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
@@ -70,7 +70,7 @@ class PDFSMCLaw:
         inside = np.abs(S) < self.dead_zone
         sgn = np.sign(S)
         u_st = np.where(inside, self.k1 * np.sqrt(np.abs(S)) * sgn + self.v, 0.0)
-        tau_sliding = mass_times(q, self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st, self.model)
+        tau_sliding = ModelTerms(q, qd, self.model).times(self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st)
         tau = tau_pd + tau_fuzzy + tau_sliding
         # Update the adaptive states after using them: the output depends on the past only.
         if self.adapting:

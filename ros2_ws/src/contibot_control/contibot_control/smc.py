@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, bias_batch, mass_times
+from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
 
@@ -42,8 +42,9 @@ class SMCLaw:
                ref: ReferenceSample) -> ControlOutput:
         e, ed = errors(q, qd, ref)
         S = ed + self.lam * e
-        tau_model = mass_times(q, ref.qdd + self.lam * ed, self.model) + bias_batch(q, qd, self.model)
-        tau_sw = mass_times(q, self.k * sat(S / self.phi), self.model)
+        model = ModelTerms(q, qd, self.model)
+        tau_model = model.times(ref.qdd + self.lam * ed) + model.bias
+        tau_sw = model.times(self.k * sat(S / self.phi))
         tau = tau_model + tau_sw
         return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
                              tau_model=tau_model, tau_sliding=tau_sw, surface=S)

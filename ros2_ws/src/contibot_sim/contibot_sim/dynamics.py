@@ -437,21 +437,24 @@ def _stack(cols: list[Any], like: np.ndarray) -> np.ndarray:
     return np.stack([np.broadcast_to(c, (n,)) for c in cols], axis=1)
 
 
-def mass_times(q, a, p: ContinuumParams) -> np.ndarray:
-    """D(q) @ a for q, a of shape (6,) or (N, 6) (one model p for all N states)."""
-    qc = _columns(q)
-    trig = (np.sin, np.cos) if isinstance(qc[0], np.ndarray) else (math.sin, math.cos)
-    D, _ = _kernel(qc, [0.0] * 6, None, p._coeffs, *trig)
-    ac = _columns(a)
-    return _stack([sum(D[i][j] * ac[j] for j in range(NDOF)) for i in range(NDOF)], np.asarray(q))
+class ModelTerms:
+    """D(q) and bias(q, qd) of one state (6,) or N states (N, 6), from one kernel call.
 
+    For model-based controllers, which need ``D @ a`` for several a and the bias once:
+    ``terms.times(a)`` is D(q) @ a, ``terms.bias`` the bias forces, both shaped like q.
+    """
 
-def bias_batch(q, qd, p: ContinuumParams) -> np.ndarray:
-    """bias_forces for q, qd of shape (6,) or (N, 6)."""
-    qc = _columns(q)
-    trig = (np.sin, np.cos) if isinstance(qc[0], np.ndarray) else (math.sin, math.cos)
-    _, rhs = _kernel(qc, _columns(qd), None, p._coeffs, *trig)
-    return -_stack(rhs, np.asarray(q))
+    def __init__(self, q, qd, p: ContinuumParams) -> None:
+        self._like = np.asarray(q, dtype=float)
+        qc = _columns(q)
+        trig = (np.sin, np.cos) if isinstance(qc[0], np.ndarray) else (math.sin, math.cos)
+        self._D, rhs = _kernel(qc, _columns(qd), None, p._coeffs, *trig)
+        self.bias = -_stack(rhs, self._like)
+
+    def times(self, a) -> np.ndarray:
+        ac = _columns(a)
+        D = self._D
+        return _stack([sum(D[i][j] * ac[j] for j in range(NDOF)) for i in range(NDOF)], self._like)
 
 
 def actuator_forces(q, tau, l: float) -> np.ndarray:

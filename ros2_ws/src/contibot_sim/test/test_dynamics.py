@@ -199,3 +199,19 @@ def test_agrees_with_sympy_derivation_of_the_lagrangian():
         np.testing.assert_allclose(mass_matrix(q, p), sym.mass_matrix(q), rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(forward_dynamics(q, qd, u, p), expected,
                                    rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+
+
+def test_model_terms_and_actuator_forces_match_the_matrices():
+    from contibot_sim.dynamics import ModelTerms, actuator_forces
+    rng = np.random.default_rng(9)
+    Q = np.array([random_state(rng)[0] for _ in range(5)])
+    QD = rng.uniform(-1, 1, (5, 6))
+    A = rng.normal(0, 1, (5, 6))
+    batch = ModelTerms(Q, QD, P)
+    U = actuator_forces(Q, A, P.l)
+    for i in range(5):
+        one = ModelTerms(Q[i], QD[i], P)
+        np.testing.assert_allclose(batch.times(A)[i], mass_matrix(Q[i], P) @ A[i], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(one.times(A[i]), batch.times(A)[i], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(batch.bias[i], bias_forces(Q[i], QD[i], P), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(U[i], np.linalg.solve(force_coefficients(Q[i], P), A[i]), rtol=1e-10, atol=1e-10)
