@@ -1,8 +1,9 @@
 """Closed loop without DDS: the plant core and a control law, sampled like lockstep.
 
-Each control period T the law sees the state at t_k and its forces are held over
+Each control period T the law sees the state at t_k and its forces, through the plant
+node's own command gate (refusal, clamp at ``max_force``, timeout), are held over
 [t_k, t_k + T] — exactly what the plant node does in lockstep mode, so offline results
-and recorded lockstep runs agree.
+and recorded lockstep runs agree, clamp included.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contibot_sim.command_gate import CommandGate
 from contibot_sim.disturbance import BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_sim.plant import Plant
@@ -30,11 +32,14 @@ class Trace:
 
 def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, period: float = 0.002,
              plant_params: ContinuumParams | None = None, disturbance: float = 0.0,
-             seed: int = 1, dt: float = 0.001, delay_periods: int = 0) -> Trace:
+             seed: int = 1, dt: float = 0.001, delay_periods: int = 0,
+             max_force: float = 200.0, command_timeout: float = 0.1) -> Trace:
     """Run law against a plant starting at rest for ``duration`` seconds.
 
     delay_periods: how many periods late the forces are applied (0 = lockstep; realtime
     over DDS answers within a period, so its forces act one period late: 1).
+    max_force, command_timeout: the plant node's parameters of the same names (defaults
+    equal). ``u`` in the trace is what the law commanded, before the gate.
     """
     params = plant_params or ContinuumParams()
     noise = BandLimitedNoise(disturbance, seed=seed) if disturbance > 0 else None
@@ -42,14 +47,18 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     law.reset()
     n = int(round(duration / period))
     rows = []
-    pending = [np.zeros(6)] * delay_periods
+    gate = CommandGate(max_force, command_timeout)
+    pending: list[tuple[int, np.ndarray]] = []
     for k in range(n):
         q, qd = np.array(plant.q), np.array(plant.qd)
         ref = reference.sample(plant.t)
         # dt = 0 at the first update, as a controller node that has seen no state yet.
         out = law.update(plant.t, period if k else 0.0, q, qd, ref)
         rows.append((plant.t, q, qd, ref.q, out.u, out.surface))
-        pending.append(out.u)
-        plant.advance(pending.pop(0), period)
+        pending.append((int(round(plant.t * 1e9)), out.u))
+        if len(pending) > delay_periods:
+            key, u = pending.pop(0)
+            gate.receive(key, u, plant.t)
+        plant.advance(gate.forces(plant.t)[0], period)
     t, q, qd, r, u, s = zip(*rows)
     return Trace(np.array(t), np.array(q), np.array(qd), np.array(r), np.array(u), np.array(s))

@@ -39,6 +39,9 @@ class ControllerNode(Node):
         self._states: OrderedDict[int, JointState] = OrderedDict()
         self._refs: OrderedDict[int, Reference] = OrderedDict()
         self._last_t: float | None = None
+        # The answer to the newest state, sent again unchanged when that state comes
+        # again (the plant re-sends a state nobody answered): answering twice is harmless.
+        self._last_answer: tuple[int, ActuatorForces, ControllerState] | None = None
         self.pub_forces = self.create_publisher(ActuatorForces, "~/actuator_forces", LOOP_WRITE_QOS)
         self.pub_state = self.create_publisher(ControllerState, "~/state", LOOP_WRITE_QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
@@ -82,6 +85,10 @@ class ControllerNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         key = stamp_key(msg.header.stamp)
+        if self._last_answer is not None and key == self._last_answer[0]:
+            self.pub_forces.publish(self._last_answer[1])
+            self.pub_state.publish(self._last_answer[2])
+            return
         ref = self._refs.pop(key, None)
         if ref is None:
             self._remember(self._states, key, msg)
@@ -118,7 +125,8 @@ class ControllerNode(Node):
             self.get_logger().error("law produced non-finite forces; not published",
                                     throttle_duration_sec=1.0)
             return
-        self.pub_forces.publish(forces_msg(out.u, state.header.stamp))
+        forces = forces_msg(out.u, state.header.stamp)
+        self.pub_forces.publish(forces)
         msg = ControllerState()
         msg.header.stamp = state.header.stamp
         msg.controller = self.law_name
@@ -127,6 +135,7 @@ class ControllerNode(Node):
         msg.tau_fuzzy, msg.tau_sliding = out.tau_fuzzy, out.tau_sliding
         msg.compute_time = elapsed
         self.pub_state.publish(msg)
+        self._last_answer = (stamp_key(state.header.stamp), forces, msg)
 
 
 def main_pd(args=None) -> None:

@@ -14,8 +14,12 @@ state at which it began, with the gap between the two outputs and the largest st
 the relayed forces. The name of the relayed controller is also on the latched topic
 ``active_controller`` (std_msgs/String), published at once, so that standby
 controllers freeze their adaptation.
-If the active controller falls silent for ``fallback_timeout``, the manager switches to
-``fallback_controller``.
+If the active controller leaves the plant's states unanswered for ``fallback_timeout``
+(wall time since the first unanswered state arrived), the manager switches to
+``fallback_controller`` and sets its own ``active_controller`` parameter to it. Silence
+while no state arrives (the plant paused or not started) is not a controller fault.
+A state the plant sends again (lockstep re-sends a state nobody answered) gets the same
+relayed command again: relaying is idempotent per stamp.
 """
 from __future__ import annotations
 
@@ -23,8 +27,10 @@ import math
 import time
 
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch
@@ -66,6 +72,9 @@ class ControllerManager(Node):
     def __init__(self) -> None:
         super().__init__("controller_manager")
         self._last_seen: dict[str, float] = {}
+        self._state_key = -1                    # newest joint state seen (stamp key)
+        self._unanswered_since: float | None = None   # wall time the newest unanswered state came
+        self._relayed_msg: ActuatorForces | None = None
         self.params = ParameterSet(self, SPECS, self._on_change)
         self.active = self.params["active_controller"]
         self._last_relayed: list[float] | None = None
@@ -79,12 +88,32 @@ class ControllerManager(Node):
         for name in LAW_NAMES:
             self.create_subscription(ActuatorForces, f"{name}_controller/actuator_forces",
                                      lambda msg, n=name: self._on_forces(n, msg), LOOP_READ_QOS)
-        self.create_timer(0.01, self._watchdog)
+        self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
+        self.create_timer(0.005, self._watchdog)
         self._announce(0.0, "", self.active, "startup", math.nan, math.nan)
 
     def _alive(self, name: str) -> bool:
+        """Running: its publisher is in the graph and it answered recently or answered the
+        newest state (so a controller stays selectable while the plant is paused)."""
+        if self.count_publishers(f"{name}_controller/actuator_forces") == 0:
+            return False
         seen = self._last_seen.get(name)
-        return seen is not None and time.monotonic() - seen < self.params["fallback_timeout"] * 4 + 0.5
+        if seen is None:
+            return False
+        latest = self._latest.get(name)
+        up_to_date = latest is not None and stamp_key(latest.header.stamp) >= self._state_key
+        return up_to_date or time.monotonic() - seen < self.params["fallback_timeout"] * 4 + 0.5
+
+    def _on_state(self, msg: JointState) -> None:
+        key = stamp_key(msg.header.stamp)
+        if key < self._state_key and key != 0:
+            return        # an old state arriving late (key 0: the plant was reset)
+        self._state_key = key
+        latest = self._latest.get(self.active)
+        answered = latest is not None and stamp_key(latest.header.stamp) == key
+        if not answered and self._unanswered_since is None:
+            self._unanswered_since = time.monotonic()
+        self._watchdog()
 
     def _on_change(self, changes: dict) -> str:
         name = changes.get("active_controller")
@@ -129,10 +158,17 @@ class ControllerManager(Node):
     def _on_forces(self, name: str, msg: ActuatorForces) -> None:
         self._last_seen[name] = time.monotonic()
         self._latest[name] = msg
-        # One command per state: a second answer to the same stamp (the plant repeats its
-        # first state until the loop is up) is not relayed again.
-        if name == self.active and stamp_key(msg.header.stamp) != self._relayed_key:
+        if name != self.active:
+            return
+        key = stamp_key(msg.header.stamp)
+        if key >= self._state_key:
+            self._unanswered_since = None
+        if key != self._relayed_key:
             self._relay(msg)
+        elif self._relayed_msg is not None:
+            # A second answer to the same stamp (the plant sent that state again because
+            # the first command did not reach it): send the same command again.
+            self.pub.publish(self._relayed_msg)
 
     def _relay(self, msg: ActuatorForces) -> None:
         key = stamp_key(msg.header.stamp)
@@ -159,6 +195,7 @@ class ControllerManager(Node):
             if self._last_relayed is not None:
                 b.jump = max(b.jump, max(abs(x - y) for x, y in zip(u, self._last_relayed)))
         self._relayed_key = key
+        self._relayed_msg = msg
         self.pub.publish(msg)
         self._last_relayed = u
         if b is not None and (self.params["blend_time"] <= 0.0 or
@@ -166,19 +203,27 @@ class ControllerManager(Node):
             self._finish_blend()
 
     def _watchdog(self) -> None:
-        seen = self._last_seen.get(self.active)
-        if seen is None or time.monotonic() - seen < self.params["fallback_timeout"]:
+        since = self._unanswered_since
+        timeout = self.params["fallback_timeout"]
+        if since is None or time.monotonic() - since < timeout:
             return
         fallback = self.params["fallback_controller"]
         if fallback == self.active or not self._alive(fallback):
-            self.get_logger().error(f"active controller {self.active!r} is silent and fallback "
-                                    f"{fallback!r} is not available", throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f"active controller {self.active!r} has left the plant's states unanswered for "
+                f"{time.monotonic() - since:.1f} s and fallback {fallback!r} is not available",
+                throttle_duration_sec=1.0)
             return
-        self.get_logger().warn(f"{self.active!r} silent for {self.params['fallback_timeout']} s: "
+        self.get_logger().warn(f"{self.active!r} left states unanswered for {timeout} s: "
                                f"falling back to {fallback!r}")
+        self._unanswered_since = None
         self._switch(fallback, "fallback")
-        # keep the parameter truthful for `ros2 param get`
-        self.params.values["active_controller"] = fallback
+        # The parameter itself, so that `ros2 param get` (GetParameters) tells the truth;
+        # the on-set callback sees the new value already active and accepts it.
+        result = self.set_parameters([Parameter("active_controller", value=fallback)])[0]
+        if not result.successful:
+            self.get_logger().error(f"could not set active_controller to {fallback!r}: "
+                                    f"{result.reason}")
 
 
 def main(args=None) -> None:

@@ -12,5 +12,7 @@ uint64 refused_commands         # NaN/Inf or malformed forces refused
 uint64 clamped_commands         # forces beyond max_force clamped
 uint64 command_timeouts         # times the command timeout zeroed the forces
 uint64 lockstep_timeouts        # lockstep: periods advanced without matching forces
+uint64 lockstep_resends         # lockstep: states sent again because no answer came in lockstep_resend
+bool paused                     # held by ~/pause (or start_paused) until ~/resume
 float64 latency_p50             # state-to-force latency, wall clock [s]
 float64 latency_p99             # [s]

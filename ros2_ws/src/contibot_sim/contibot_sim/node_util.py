@@ -37,13 +37,16 @@ def make_executor(default: str = "events"):
 def spin(make: Callable[[], Node], label: str, args=None,
          start: Callable[[Node], None] | None = None,
          stop: Callable[[Node], None] | None = None,
-         errors: tuple[type[Exception], ...] = (ValueError,), executor: str = "events") -> None:
+         errors: tuple[type[Exception], ...] = (ValueError,), executor: str = "events",
+         finished: Callable[[Node], bool] | None = None) -> None:
     """Create the node, spin until SIGINT/SIGTERM, and shut down cleanly.
 
     ``start``/``stop`` run after creation and before destruction (threads, files).
     An invalid start-up parameter (``errors``, ValueError by default) ends the process with
     one line and code 2. ``executor`` is the default kind for this node ("single" for
     nodes with raw subscriptions, which the Jazzy EventsExecutor cannot dispatch).
+    ``finished(node)`` True ends the spin loop and shuts down cleanly, as at SIGINT (a
+    node whose work is done; it never sends itself a signal).
     """
     rclpy.init(args=args)
     node = None
@@ -55,7 +58,7 @@ def spin(make: Callable[[], Node], label: str, args=None,
         runner.add_node(node)
         # spin_once in a loop, not spin(): the Jazzy EventsExecutor's spin() neither
         # fires timers nor returns on SIGINT here.
-        while rclpy.ok():
+        while rclpy.ok() and not (finished is not None and finished(node)):
             runner.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

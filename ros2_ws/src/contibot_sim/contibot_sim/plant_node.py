@@ -8,11 +8,9 @@ The integration runs in its own thread so that the executor's callbacks never de
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import threading
 import time
-from collections import deque
 
 import numpy as np
 import rclpy
@@ -23,11 +21,12 @@ from std_srvs.srv import Trigger
 
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
+from .command_gate import CommandGate
 from .conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
 from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
 from .node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
-from .plant import Plant, PlantFault, check_command
+from .plant import Plant, PlantFault
 from .ros_params import ParameterSet, Spec
 
 DEFAULT = ContinuumParams()
@@ -46,8 +45,12 @@ SPECS = [
          0.0, 1e6, open_lo=True),
     Spec("command_timeout", 0.1, "no valid command for this long (sim time) zeroes the forces [s]",
          0.0, 60.0, open_lo=True),
-    Spec("lockstep_timeout", 1.0, "lockstep: wall time to wait for the forces answering a "
-         "state before advancing with the last ones [s]", 0.0, 60.0, open_lo=True),
+    Spec("lockstep_timeout", 5.0, "lockstep: wall time to wait for the forces answering a "
+         "state (re-sending it every lockstep_resend) before advancing with the last ones; "
+         "counted in status.lockstep_timeouts. The first state waits for the graph to come "
+         "up and is re-sent until answered [s]", 0.0, 600.0, open_lo=True),
+    Spec("lockstep_resend", 0.05, "lockstep: wall time after which an unanswered state is "
+         "sent again (the same stamp: answering it twice is harmless) [s]", 0.001, 10.0),
     Spec("end_time", 0.0, "sim time at which the plant stops and the node exits cleanly "
          "(0: never) [s]", 0.0, 1e9, runtime=False),
     Spec("realtime_priority", 50, "realtime mode: SCHED_FIFO priority of the loop thread "
@@ -98,14 +101,11 @@ class PlantNode(Node):
                            v["initial_velocity"], dt=dt, integrator=v["integrator"],
                            disturbance=self._disturbance(v))
         self.mode = v["mode"]
-        self._command = [0.0] * 6
-        self._command_time = 0.0          # sim time of the last valid command
-        self._timed_out = True            # no command yet: zero forces, no warning
+        self.gate = CommandGate(v["max_force"], v["command_timeout"])
         self._answer_key: int | None = None
         self._answered = threading.Event()
-        self._sent_wall: dict[int, float] = {}
-        self._latency: deque[float] = deque(maxlen=2000)
-        self.counts = dict(refused=0, clamped=0, timeouts=0, lockstep_timeouts=0, late=0)
+        self._last_msg: JointState | None = None
+        self.counts = dict(lockstep_timeouts=0, late=0, resent=0)
         self._rate_mark = (time.monotonic(), 0)
         self._achieved = 0.0
 
@@ -122,6 +122,7 @@ class PlantNode(Node):
         self.create_service(Trigger, "~/resume", self._on_resume)
         self.create_timer(1.0 / v["status_rate"], self._publish_status)
         self._stop = threading.Event()
+        self.finished = threading.Event()
         self._thread = threading.Thread(target=self._run, name="plant-loop", daemon=True)
         self.get_logger().info(
             f"plant: mode={self.mode} publish_rate={1.0 / self.period:.1f} Hz "
@@ -149,6 +150,8 @@ class PlantNode(Node):
         if min(q0[:3]) <= 0.0:
             return f"initial_offset makes a module length <= 0: {q0[:3]}"
         with self._lock:
+            self.gate.max_force = merged["max_force"]
+            self.gate.command_timeout = merged["command_timeout"]
             self.plant.params = physical
             self.plant.q0, self.plant.qd0 = q0, list(merged["initial_velocity"])
             if any(k in changes for k in DISTURBANCE):
@@ -159,33 +162,25 @@ class PlantNode(Node):
     def _on_forces(self, msg: ActuatorForces) -> None:
         now = time.monotonic()
         key = stamp_key(msg.header.stamp)
-        result = check_command(forces_from_msg(msg), self.params["max_force"])
         with self._lock:
-            if result.forces is None:
-                self.counts["refused"] += 1
-                self.get_logger().warn(f"refused actuator_forces: {result.reason}",
-                                       throttle_duration_sec=1.0)
-                return
-            if result.clamped:
-                self.counts["clamped"] += 1
-                self.get_logger().warn(result.reason, throttle_duration_sec=1.0)
-            self._command = result.forces
-            self._command_time = self.plant.t
-            if self._timed_out and self.counts["timeouts"]:
-                self.get_logger().info("actuator_forces back: commands applied again")
-            self._timed_out = False
-            sent = self._sent_wall.get(key)
-            if sent is not None:
-                self._latency.append(now - sent)
-            if key == self._answer_key:
-                self._answered.set()
+            result = self.gate.receive(key, forces_from_msg(msg), self.plant.t, now)
+        if result.stale:
+            return
+        if not result.accepted:
+            self.get_logger().warn(f"refused actuator_forces: {result.reason}",
+                                   throttle_duration_sec=1.0)
+            return
+        if result.clamped:
+            self.get_logger().warn(result.reason, throttle_duration_sec=1.0)
+        if result.resumed:
+            self.get_logger().info("actuator_forces back: commands applied again")
+        if key == self._answer_key:
+            self._answered.set()
 
     def _on_reset(self, request, response):
         with self._lock:
             self.plant.reset()
-            self._command = [0.0] * 6
-            self._command_time = 0.0
-            self._sent_wall.clear()
+            self.gate.reset()
         response.success = True
         response.message = "plant reset to the initial state at t = 0"
         self.get_logger().info(response.message)
@@ -210,24 +205,26 @@ class PlantNode(Node):
 
     # -- the loop ---------------------------------------------------------------------
     def _current_forces(self) -> list[float]:
-        if self.plant.t - self._command_time > self.params["command_timeout"] and not self._timed_out:
-            self._timed_out = True
-            self.counts["timeouts"] += 1
+        forces, just_timed_out = self.gate.forces(self.plant.t)
+        if just_timed_out:
             self.get_logger().warn(
-                f"no actuator_forces for {self.params['command_timeout']} s: forces set to zero")
-        return [0.0] * 6 if self._timed_out else self._command
+                f"no actuator_forces for {self.gate.command_timeout} s: forces set to zero")
+        return forces
 
-    def _publish(self) -> int:
+    def _publish(self, again: bool = False) -> int:
+        """Send the current state (``again``: the same message once more)."""
         with self._lock:
-            t = self.plant.t
-            msg = joint_state_msg(t, self.plant.q, self.plant.qd, self.plant.generalized_forces())
+            if again and self._last_msg is not None:
+                msg = self._last_msg
+            else:
+                msg = joint_state_msg(self.plant.t, self.plant.q, self.plant.qd,
+                                      self.plant.generalized_forces())
+                self._last_msg = msg
         key = stamp_key(msg.header.stamp)
         self._answer_key = key
-        self._answered.clear()
-        self._sent_wall[key] = time.monotonic()
-        if len(self._sent_wall) > 4000:
-            for k in list(self._sent_wall)[:2000]:
-                del self._sent_wall[k]
+        if not again:
+            self._answered.clear()
+        self.gate.state_sent(key, time.monotonic())
         self.pub_state.publish(msg)      # first: the controllers wait for it
         if self._publish_clock:
             self.pub_clock.publish(Clock(clock=msg.header.stamp))
@@ -237,8 +234,8 @@ class PlantNode(Node):
         end = self.params["end_time"]
         if end > 0.0 and self.plant.t >= end - 1e-9:
             self.get_logger().info(f"end_time {end} s reached: stopping")
+            self.finished.set()      # main() sees it, leaves the spin loop and shuts down
             self._stop.set()
-            os.kill(os.getpid(), signal.SIGINT)   # the usual clean shutdown path
             return
         with self._lock:
             if not self.plant.running:
@@ -305,21 +302,43 @@ class PlantNode(Node):
                 self._stop.wait(self.period)
                 continue
             self._publish()
-            timeout = self.params["lockstep_timeout"]
-            # The first state is sent again until a controller answers, so that the run
-            # starts the same way whenever the graph comes up.
-            while not self._answered.wait(timeout):
-                if self._stop.is_set():
-                    return
-                if first:
-                    self._publish()
-                    continue
-                self.counts["lockstep_timeouts"] += 1
-                self.get_logger().warn(f"lockstep: no answer within {timeout} s, advancing",
-                                       throttle_duration_sec=1.0)
-                break
+            if not self._await_answer(first):
+                continue
             first = False
             self._step()
+
+    def _await_answer(self, first: bool) -> bool:
+        """Wait for the forces answering the state just sent, re-sending it every
+        ``lockstep_resend`` s (a lost state, a lost answer, or a subscription matched
+        late: each answer again). After ``lockstep_timeout`` (not for the first state,
+        which waits for the graph) advance with the last forces. False: stopping or
+        paused (the state is sent again on resume)."""
+        start = time.monotonic()
+        told = start
+        while not self._answered.wait(self.params["lockstep_resend"]):
+            if self._stop.is_set():
+                return False
+            if not self._running.is_set():
+                return False
+            now = time.monotonic()
+            timeout = self.params["lockstep_timeout"]
+            if not first and now - start >= timeout:
+                self.counts["lockstep_timeouts"] += 1
+                self.get_logger().warn(
+                    f"lockstep: no forces answering the state at t={self.plant.t:.3f} s "
+                    f"within {timeout} s: advancing with the last ones",
+                    throttle_duration_sec=1.0)
+                return True
+            if now - told >= 5.0:
+                told = now
+                self.get_logger().warn(
+                    f"lockstep: the state at t={self.plant.t:.3f} s has waited "
+                    f"{now - start:.0f} s for forces answering it (re-sent "
+                    f"{self.counts['resent']} times so far); is a controller and the "
+                    "controller_manager running?")
+            self.counts["resent"] += 1
+            self._publish(again=True)
+        return True
 
     def _publish_status(self) -> None:
         now = time.monotonic()
@@ -328,7 +347,8 @@ class PlantNode(Node):
         if now > mark_t:
             self._achieved = (steps - mark_steps) / (now - mark_t)
         self._rate_mark = (now, steps)
-        lat = np.array(self._latency) if self._latency else np.zeros(1)
+        latencies = self.gate.latencies()
+        lat = np.array(latencies) if latencies else np.zeros(1)
         msg = PlantStatus()
         msg.header.stamp = time_to_msg(self.plant.t)
         msg.mode = self.mode
@@ -339,10 +359,12 @@ class PlantNode(Node):
         msg.publish_rate_target = 1.0 / self.period
         msg.publish_rate_achieved = self._achieved
         msg.late_cycles = self.counts["late"]
-        msg.refused_commands = self.counts["refused"]
-        msg.clamped_commands = self.counts["clamped"]
-        msg.command_timeouts = self.counts["timeouts"]
+        msg.refused_commands = self.gate.counts["refused"]
+        msg.clamped_commands = self.gate.counts["clamped"]
+        msg.command_timeouts = self.gate.counts["timeouts"]
         msg.lockstep_timeouts = self.counts["lockstep_timeouts"]
+        msg.lockstep_resends = self.counts["resent"]
+        msg.paused = not self._running.is_set()
         msg.latency_p50 = float(np.percentile(lat, 50))
         msg.latency_p99 = float(np.percentile(lat, 99))
         self.pub_status.publish(msg)
@@ -362,7 +384,8 @@ class PlantNode(Node):
 
 
 def main(args=None) -> None:
-    spin(PlantNode, "plant", args, start=PlantNode.start, stop=PlantNode.stop)
+    spin(PlantNode, "plant", args, start=PlantNode.start, stop=PlantNode.stop,
+         finished=lambda node: node.finished.is_set())
 
 
 if __name__ == "__main__":

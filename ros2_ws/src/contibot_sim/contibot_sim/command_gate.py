@@ -1,0 +1,109 @@
+"""What reaches the actuators, without ROS: the plant's command gate.
+
+The plant node and the offline loop (``contibot_control.closed_loop``) both put every
+command through a :class:`CommandGate`, so that "offline equals lockstep" holds by
+construction, clamp and timeout included. The gate
+
+- refuses non-finite or malformed commands (counted, the previous command stays),
+- clamps forces beyond ``+/- max_force`` [N] (counted),
+- ignores a command older than the one applied (a late duplicate of an answer the plant
+  already has: the plant re-sends unanswered states in lockstep),
+- zeroes the forces when no valid command came for ``command_timeout`` seconds of sim
+  time, and
+- measures the state-to-command latency by stamp (wall time from sending a state to
+  receiving the command that answers it).
+
+It is thread-safe: the plant node's loop thread and its executor both call it.
+"""
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict, deque
+from dataclasses import dataclass
+from typing import Sequence
+
+from .plant import check_command
+
+HISTORY = 4000   # states whose send time is kept for the latency measurement
+
+
+@dataclass(frozen=True)
+class GateResult:
+    """Outcome of one command at the gate."""
+
+    accepted: bool      # it is now the applied command
+    clamped: bool
+    stale: bool         # older than the applied one: ignored without complaint
+    reason: str         # why it was refused or clamped ("" when fine)
+    resumed: bool       # the first valid command after a timeout
+
+
+class CommandGate:
+    """Parameters
+    ----------
+    max_force : actuator force limit [N], > 0
+    command_timeout : sim time without a valid command after which forces are zero [s]
+    """
+
+    def __init__(self, max_force: float, command_timeout: float) -> None:
+        self.max_force = float(max_force)
+        self.command_timeout = float(command_timeout)
+        self._lock = threading.Lock()
+        self._sent: OrderedDict[int, float] = OrderedDict()
+        self.latency: deque[float] = deque(maxlen=2000)
+        self.counts = dict(refused=0, clamped=0, timeouts=0, stale=0)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero forces, no command yet, as at t = 0 (counts are kept)."""
+        with self._lock:
+            self.command = [0.0] * 6
+            self.command_key = -1         # stamp key [ns] of the applied command
+            self.command_time = 0.0       # sim time it arrived at [s]
+            self.timed_out = True         # no command yet: zero forces, no warning
+            self._sent.clear()
+
+    def state_sent(self, key: int, wall: float) -> None:
+        """The plant sent the state with stamp ``key`` [ns] at wall time ``wall`` [s]."""
+        with self._lock:
+            self._sent[key] = wall
+            self._sent.move_to_end(key)
+            while len(self._sent) > HISTORY:
+                self._sent.popitem(last=False)
+
+    def receive(self, key: int, u: Sequence[float], sim_time: float,
+                wall: float | None = None) -> GateResult:
+        """A command ``u`` (six forces [N]) answering the state stamped ``key``."""
+        check = check_command(u, self.max_force)
+        with self._lock:
+            if check.forces is None:
+                self.counts["refused"] += 1
+                return GateResult(False, False, False, check.reason, False)
+            if key < self.command_key:
+                self.counts["stale"] += 1
+                return GateResult(False, False, True, "", False)
+            if check.clamped:
+                self.counts["clamped"] += 1
+            resumed = self.timed_out and self.counts["timeouts"] > 0
+            self.command = check.forces
+            self.command_key = key
+            self.command_time = sim_time
+            self.timed_out = False
+            sent = self._sent.get(key)
+            if sent is not None and wall is not None:
+                self.latency.append(wall - sent)
+            return GateResult(True, check.clamped, False, check.reason, resumed)
+
+    def forces(self, sim_time: float) -> tuple[list[float], bool]:
+        """The forces to hold from ``sim_time`` on, and whether they just timed out."""
+        with self._lock:
+            just_timed_out = False
+            if not self.timed_out and sim_time - self.command_time > self.command_timeout:
+                self.timed_out = True
+                self.counts["timeouts"] += 1
+                just_timed_out = True
+            return ([0.0] * 6 if self.timed_out else list(self.command)), just_timed_out
+
+    def latencies(self) -> list[float]:
+        with self._lock:
+            return list(self.latency)
