@@ -2,19 +2,79 @@
 # The paper's experiment end to end: sets up and builds when needed, then runs PD, SMC
 # and PD+FSMC on the sine reference, each without disturbance and with 40 % band-limited
 # white noise, in lockstep mode (repeatable whatever the machine load), records every
-# run as an MCAP bag, then runs the arm live (realtime) and switches the controller while
+# run as an MCAP bag, then runs the arm once more and switches the controller while
 # it moves, and writes the comparison into results/<time>/.
 #   ./scripts/run.sh [--sim-duration SECONDS]   (default 6 s of robot time per run)
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
+usage() {
+  cat <<'USAGE'
+usage: run.sh [--sim-duration SECONDS]
+  --sim-duration SECONDS  robot time per run (default 6)
+  -h, --help              this text
+Runs the paper's experiment (PD, SMC, PD+FSMC, without and with 40 % noise, lockstep,
+recorded) and a runtime-switch run, then writes results/<time>/report.md.
+USAGE
+}
 sim=6
-if [ "${1:-}" = "--sim-duration" ]; then sim="${2:?--sim-duration needs a value}"; fi
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --sim-duration)
+      [ $# -ge 2 ] || { echo "run.sh: --sim-duration needs a number of seconds (see --help)" >&2; exit 2; }
+      sim="$2"; shift 2;;
+    -h|--help) usage; exit 0;;
+    *) echo "run.sh: unknown argument '$1' (see --help)" >&2; exit 2;;
+  esac
+done
+if ! [[ "$sim" =~ ^[0-9]+([.][0-9]+)?$ ]] || ! awk -v s="$sim" 'BEGIN { exit !(s >= 3 && s <= 3600) }'; then
+  echo "run.sh: --sim-duration must be a number of seconds from 3 (the comparison starts after the reference's first 2 s period) to 3600, got '$sim'" >&2; exit 2
+fi
 "$root/scripts/setup.sh"
 "$root/scripts/build.sh"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 1 + $$ % 100 ))}"
+# shellcheck disable=SC1091
+. "$root/scripts/env.sh"
+
+# Every launch runs in the background and is waited for, so that a signal to this script
+# is handled at once: the launch is stopped (it stops its nodes) before run.sh exits.
+# --exit-with-parent makes a launch stop even if this script is killed outright.
+launch_pid=""
+stop_launch() {
+  [ -n "$launch_pid" ] || return 0
+  kill -TERM "$launch_pid" 2>/dev/null || true
+  for _ in $(seq 150); do kill -0 "$launch_pid" 2>/dev/null || break; sleep 0.1; done
+  kill -KILL "$launch_pid" 2>/dev/null || true
+  wait "$launch_pid" 2>/dev/null || true
+  launch_pid=""
+}
+on_signal() { echo "run.sh: $1: stopping" >&2; stop_launch; exit "$2"; }
+trap 'on_signal SIGINT 130' INT
+trap 'on_signal SIGTERM 143' TERM
+trap 'on_signal SIGHUP 129' HUP
+trap 'stop_launch' EXIT
+
+failed_run() {  # failed_run LOG WHAT
+  echo "run.sh: $2 failed:" >&2
+  grep -E '^launch.sh: ' "$1" | grep -v ': summary' | head -n 5 >&2 || true
+  sed -n '/^  result:/p' "$1" >&2 || true
+  echo "run.sh: the whole launch output is in $1" >&2
+  exit 1
+}
+launch() {  # launch LOG ARGS...: start launch.sh in the background
+  local log="$1"; shift
+  "$root/scripts/launch.sh" --exit-with-parent "$@" > "$log" 2>&1 &
+  launch_pid=$!
+}
+wait_launch() {  # wait_launch LOG WHAT
+  local rc=0
+  wait "$launch_pid" || rc=$?
+  launch_pid=""
+  [ "$rc" = 0 ] || failed_run "$1" "$2"
+}
+
 out="$root/results/$(date +%Y%m%d-%H%M%S)"
-mkdir -p "$out/bags"
+mkdir -p "$out/bags" "$out/logs"
 runs=()
 n=0
 for dist in 0.0 0.4; do
@@ -22,28 +82,33 @@ for dist in 0.0 0.4; do
     n=$((n + 1))
     bag="$out/bags/${law}_dist${dist}"
     echo "run.sh: [$n/6] $law, disturbance $dist, $sim s of robot time (lockstep)"
-    "$root/scripts/launch.sh" --mode lockstep --controller "$law" --disturbance "$dist" \
-      --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}" > "$out/logs-${n}.txt" 2>&1 \
-      || { echo "run.sh: run $law/$dist failed; see $out/logs-${n}.txt" >&2; exit 1; }
+    launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" \
+      --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}"
+    wait_launch "$out/logs-${n}.txt" "run $law/$dist"
     printf 'controller: %s\ndisturbance: %s\nmode: lockstep\nsim_duration: %s\n' "$law" "$dist" "$sim" > "$bag/run.yaml"
     runs+=("$bag")
   done
 done
-# shellcheck disable=SC1091
-. "$root/scripts/env.sh"
-# Runtime switching while the arm moves: PD, switched to PD+FSMC after 3 s (wall time)
-# through the standard SetParameters service, recorded. Lockstep like the runs above:
-# in realtime on two cores the state-to-force delay reaches 2-3 periods at p99, and
-# PD+FSMC with these gains does not tolerate 3 (see the README).
-echo "run.sh: [switch] lockstep, pd, switched to pd_fsmc after 3 s (runtime switch), $sim s"
+# Runtime switching while the arm moves: PD, switched to PD+FSMC 3 s (wall time) after
+# the graph is ready, through the standard SetParameters service, recorded. Lockstep like
+# the runs above: in realtime on two cores the state-to-force delay reaches 2-3 periods
+# at p99, and PD+FSMC with these gains does not tolerate 3 (see the README).
+echo "run.sh: [switch] lockstep, pd, switched to pd_fsmc 3 s after start (runtime switch), $sim s"
 demo="$out/bags/switch_demo"
-"$root/scripts/launch.sh" --mode lockstep --controller pd --sim-duration "$sim" --record "$demo" \
-  --logs "$out/logs/switch_demo" > "$out/logs-switch.txt" 2>&1 &
-launch_pid=$!
-for _ in $(seq 600); do grep -q "running from" "$out/logs-switch.txt" 2>/dev/null && break; sleep 0.1; done
+switch_log="$out/logs-switch.txt"
+launch "$switch_log" --mode lockstep --controller pd --sim-duration "$sim" --record "$demo" \
+  --logs "$out/logs/switch_demo"
+ready=false
+for _ in $(seq 1200); do   # the launch itself gives up after its --ready-timeout (60 s)
+  if grep -q "^launch.sh: ready" "$switch_log" 2>/dev/null; then ready=true; break; fi
+  kill -0 "$launch_pid" 2>/dev/null || break
+  sleep 0.1
+done
+[ "$ready" = true ] || { wait_launch "$switch_log" "the switch run"; failed_run "$switch_log" "the switch run (never ready)"; }
 sleep 3
-"$root/scripts/switch_controller.sh" pd_fsmc >> "$out/logs-switch.txt" 2>&1 || echo "run.sh: the switch was refused; see $out/logs-switch.txt" >&2
-wait "$launch_pid" || { echo "run.sh: the switch run failed; see $out/logs-switch.txt" >&2; exit 1; }
+python -m contibot_sim.ros_cli param-set /controller_manager active_controller pd_fsmc >> "$switch_log" 2>&1 \
+  || echo "run.sh: the switch was refused; see $switch_log" >&2
+wait_launch "$switch_log" "the switch run"
 python - "$out/parameters.yaml" <<'PY'
 import sys, yaml
 from contibot_sim.dynamics import ContinuumParams

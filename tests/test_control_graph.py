@@ -2,6 +2,7 @@
 import signal
 
 import numpy as np
+import pytest
 from rcl_interfaces.srv import GetParameters
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -53,13 +54,18 @@ def assert_from(relayed, box):
         assert forces_from_msg(m) == forces_from_msg(source[stamp_key(m.header.stamp)])
 
 
-def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe):
+@pytest.mark.parametrize("max_force", [200.0, 4.0])
+def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe, max_force):
+    """max_force 4 N: most commands are clamped, and offline still equals lockstep."""
     states = probe.collect(JointState, "joint_states", qos=1000)
-    start_graph(procs, probe, active="pd_fsmc", laws=("pd_fsmc",), fallback="pd_fsmc")
+    status = probe.collect(PlantStatus, "status")
+    start_graph(procs, probe, active="pd_fsmc", laws=("pd_fsmc",), fallback="pd_fsmc",
+                plant={"max_force": max_force})
     wait_for(lambda: len(states) > 751, 60, "1.5 s of lockstep states")
     got = {round(time_from_msg(m.header.stamp), 6): joint_state_arrays(m) for _, m in states}
     # The same law and reference offline: lockstep over DDS must give the same states.
-    trace = simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=1.5)
+    trace = simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=1.5,
+                     max_force=max_force)
     # (The probe may match the plant a few states after the controllers do.)
     compared = 0
     for t, q, qd in zip(trace.t, trace.q, trace.qd):
@@ -68,6 +74,13 @@ def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe):
             np.testing.assert_allclose(got[round(t, 6)][1], qd, rtol=0, atol=1e-9)
             compared += 1
     assert compared > 0.9 * len(trace.t), compared
+    clamped = np.any(np.abs(trace.u) > max_force, axis=1).sum()
+    wait_for(lambda: status and status[-1][1].sim_time > 1.0, 10, "plant status")
+    assert status[-1][1].lockstep_timeouts == 0
+    if max_force < 200.0:
+        assert clamped > 100 and status[-1][1].clamped_commands > 100, clamped
+        return
+    assert clamped == 0
     late = trace.t >= 0.75
     rms = np.sqrt(np.mean((trace.ref[late] - trace.q[late]) ** 2, axis=0))
     amplitude = np.ptp(trace.ref, axis=0)
@@ -95,9 +108,12 @@ def test_runtime_switch_through_set_parameters(procs, probe):
     # Every relayed message two periods after the switch is smc's, before it pd's.
     assert_from(after, smc)
     assert_from(before[-50:], pd)
-    # At most one relayed message per state: one controller in charge at a time.
-    keys = [stamp_key(m.header.stamp) for _, m in relayed]
-    assert len(keys) == len(set(keys))
+    # One command per state: one controller in charge at a time. (A state the plant sent
+    # again gets the same command again: the same forces, never a second controller's.)
+    per_key = {}
+    for _, m in relayed:
+        per_key.setdefault(stamp_key(m.header.stamp), set()).add(tuple(forces_from_msg(m)))
+    assert all(len(v) == 1 for v in per_key.values())
     print(f"hard switch pd -> smc at t={time_from_msg(switch.header.stamp):.3f} s, "
           f"force jump {switch.force_jump:.3f} N")
     assert switch.blend_time == 0.0 and np.isfinite(switch.force_gap) and np.isfinite(switch.force_jump)
@@ -142,6 +158,59 @@ def test_killing_the_active_controller_falls_back(procs, probe):
           f"largest step {switch.force_jump:.3f} N")
     wait_for(lambda: len(status) > 1, 10, "plant status")
     assert status[-1][1].running
+    # The parameter tells the truth after the fallback (what `ros2 param get` reads).
+    request = GetParameters.Request(names=["active_controller"])
+    value = call(probe, GetParameters, "controller_manager/get_parameters", request).values[0]
+    assert value.string_value == "pd"
+    assert status[-1][1].lockstep_timeouts == 0
+
+
+def test_fallback_within_its_bound_in_realtime(procs, probe):
+    """From the last command of the dead controller to the first relayed command of the
+    fallback: at most fallback_timeout + 2 periods, measured on the plant's clock (the
+    stamps of the relayed commands; realtime, so stamps are wall time)."""
+    relayed = probe.collect(ActuatorForces, "actuator_forces", qos=1000)
+    smc = probe.collect(ActuatorForces, "smc_controller/actuator_forces", qos=1000)
+    switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
+    period, timeout = 0.005, 0.25
+    controllers = start_graph(procs, probe, active="smc", laws=("pd", "smc"), fallback="pd",
+                              plant={"mode": "realtime", "publish_rate": 1 / period})
+    wait_for(lambda: len(relayed) > 200, 60, "the loop under smc")
+    procs.stop(controllers["smc"], signal.SIGKILL)
+    wait_for(lambda: any(m.reason == "fallback" for _, m in switches), 10, "the fallback switch")
+    t_switch = stamp_key(next(m for _, m in switches if m.reason == "fallback").header.stamp)
+    wait_for(lambda: latest_key(relayed) > t_switch + 20 * 5_000_000, 10, "the loop under pd")
+    # The switch is stamped with the first command of the fallback; the relayed command
+    # before it is the dead controller's last (the manager relays nothing in between).
+    keys = sorted({stamp_key(m.header.stamp) for _, m in relayed})
+    last_smc = max(k for k in keys if k < t_switch)
+    assert last_smc in {stamp_key(m.header.stamp) for _, m in smc}
+    assert t_switch in keys
+    gap = (t_switch - last_smc) * 1e-9
+    print(f"fallback gap {gap * 1e3:.1f} ms (bound {(timeout + 2 * period) * 1e3:.0f} ms)")
+    assert gap <= timeout + 2 * period + 1e-9, gap
+
+
+def test_pausing_the_plant_is_not_a_controller_fault(procs, probe, tmp_path):
+    relayed = probe.collect(ActuatorForces, "actuator_forces", qos=1000)
+    switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
+    start_graph(procs, probe, active="smc", laws=("pd", "smc"), fallback="pd")
+    wait_for(lambda: len(relayed) > 100, 60, "the loop under smc")
+    assert call(probe, Trigger, "plant/pause", Trigger.Request()).success
+    import time
+    time.sleep(1.5)                       # six times the fallback timeout
+    paused_at = latest_key(relayed)
+    # A switch during the pause is accepted: the controllers answered the newest state.
+    assert set_parameters(probe, "controller_manager", active_controller="pd")[0].successful
+    assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
+    wait_for(lambda: latest_key(relayed) > paused_at + 50 * PERIOD_NS, 30, "the loop after resume")
+    reasons = [m.reason for _, m in switches if m.previous]
+    assert "fallback" not in reasons, reasons
+    request = GetParameters.Request(names=["active_controller"])
+    value = call(probe, GetParameters, "controller_manager/get_parameters", request).values[0]
+    assert value.string_value == "pd"
+    manager_log = next(procs.log(p) for label, p in procs.procs if label == "controller_manager")
+    assert "ERROR" not in manager_log and "unanswered" not in manager_log, manager_log
 
 
 def test_realtime_loop_latency_and_bumpless_switch(procs, probe):

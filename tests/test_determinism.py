@@ -15,6 +15,8 @@ def run(bag, logs):
                            "--disturbance", "0.4", "--sim-duration", "1.0", "--record", str(bag),
                            "--logs", str(logs)], capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr
+    # No silent fallback to timeouts: every period was answered.
+    assert ", lockstep timeouts 0," in done.stdout, done.stdout
     return [m.data for _, c, m in iter_records(bag) if c.topic == "/joint_states"]
 
 

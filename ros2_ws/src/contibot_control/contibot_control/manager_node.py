@@ -89,7 +89,11 @@ class ControllerManager(Node):
             self.create_subscription(ActuatorForces, f"{name}_controller/actuator_forces",
                                      lambda msg, n=name: self._on_forces(n, msg), LOOP_READ_QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
-        self.create_timer(0.005, self._watchdog)
+        # The fallback fires fallback_timeout after the first unanswered state, to the
+        # millisecond (a one-shot timer armed when that state arrives), not on a coarse tick;
+        # the slow timer only repeats the complaint while no fallback is possible.
+        self._fallback_timer = None
+        self.create_timer(0.1, self._watchdog)
         self._announce(0.0, "", self.active, "startup", math.nan, math.nan)
 
     def _alive(self, name: str) -> bool:
@@ -113,6 +117,24 @@ class ControllerManager(Node):
         answered = latest is not None and stamp_key(latest.header.stamp) == key
         if not answered and self._unanswered_since is None:
             self._unanswered_since = time.monotonic()
+            if self._fallback_timer is None:   # else it re-arms itself for what is left
+                self._arm(self.params["fallback_timeout"])
+
+    def _arm(self, delay: float) -> None:
+        if self._fallback_timer is not None:
+            self.destroy_timer(self._fallback_timer)
+        self._fallback_timer = self.create_timer(max(delay, 1e-4), self._on_fallback_timer)
+
+    def _on_fallback_timer(self) -> None:
+        if self._fallback_timer is not None:
+            self.destroy_timer(self._fallback_timer)
+            self._fallback_timer = None
+        since = self._unanswered_since
+        if since is not None:
+            left = self.params["fallback_timeout"] - (time.monotonic() - since)
+            if left > 1e-4:
+                self._arm(left)        # answered and unanswered again since it was armed
+                return
         self._watchdog()
 
     def _on_change(self, changes: dict) -> str:

@@ -381,6 +381,10 @@ class PlantNode(Node):
         self._running.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
+        try:
+            self._publish_status()      # the final figures, for the launcher's summary
+        except Exception:  # noqa: BLE001 - the context may already be gone at SIGINT
+            pass
 
 
 def main(args=None) -> None:

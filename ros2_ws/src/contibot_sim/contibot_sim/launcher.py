@@ -1,0 +1,564 @@
+"""Starts and supervises the contibot graph (what ``ros2 launch`` does, without launch_ros).
+
+``./scripts/launch.sh`` runs this module. It checks every argument before anything
+starts, starts the nodes as processes of their own (each its own process group, asked to
+die with the launcher), waits until every node answers (bounded), resumes the plants once
+the recorder listens, prints ``launch.sh: ready`` and then watches the run: a node that
+exits, a plant fault, or a plant whose time stops advancing is reported when it happens
+with the piece that is stuck and what it waited for. At the end (``--sim-duration``
+reached, ``--duration`` over, Ctrl-C, SIGTERM, SIGHUP, or a failure) it stops every
+process it started (SIGINT to each process group, SIGKILL after a grace period), prints
+a summary (sim time, late cycles, refused/clamped commands, timeouts, faults, switches,
+recorder counts and loss, where the logs are) and exits non-zero if anything failed.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+LAWS = ("pd", "smc", "pd_fsmc", "ctc")
+GRACE = 5.0              # seconds between SIGINT and SIGKILL at stop
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(sig: int = signal.SIGTERM) -> None:
+    """Linux: deliver ``sig`` to this process when its parent dies."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _package_prefix(pkg: str) -> Path | None:
+    """The install prefix of a package, from the ament index (AMENT_PREFIX_PATH)."""
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix and (Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / pkg).exists():
+            return Path(prefix)
+    return None
+
+
+# -- arguments ------------------------------------------------------------------------
+def _number(kind, lo: float, hi: float, what: str, open_lo: bool = False):
+    def convert(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        if value < lo or value > hi or (open_lo and value == lo):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        return value
+    return convert
+
+
+def _namespace(text: str) -> str:
+    ns = text.strip("/")
+    if not text:
+        return ""
+    if not ns or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*", ns):
+        raise argparse.ArgumentTypeError(
+            f"must be a ROS namespace (letters, digits, _ and /, starting with a letter), got {text!r}")
+    return ns
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):   # one line, exit 2
+        self.exit(2, f"launch.sh: {message} (see --help)\n")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="launch.sh", description="Start the whole contibot graph: plant, reference, "
+                "the four controllers, controller_manager [, recorder], supervise it, stop it.")
+    p.add_argument("--controller", choices=LAWS, default="pd", help="initial controller (default pd)")
+    p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime",
+                   help="plant mode (default realtime)")
+    p.add_argument("--duration", type=_number(float, 0, 1e7, "a number of seconds > 0", True),
+                   help="stop after this many wall-clock seconds (default: until Ctrl-C)")
+    p.add_argument("--sim-duration", type=_number(float, 0, 1e7, "a number of seconds > 0", True),
+                   help="stop when the plant's simulated time reaches this (e.g. in lockstep)")
+    p.add_argument("--disturbance", type=_number(float, 0, 10, "a number from 0 to 10"), default=0.0,
+                   help="band-limited noise level relative to the input, e.g. 0.4 (default 0)")
+    p.add_argument("--seed", type=_number(int, 0, 2**31 - 1, "a whole number from 0 to 2147483647"),
+                   default=1, help="disturbance seed (default 1)")
+    p.add_argument("--rate", type=_number(float, 1, 1000, "a rate from 1 to 1000 Hz"), default=500.0,
+                   help="plant publish (and control) rate [Hz] (default 500)")
+    p.add_argument("--namespace", type=_namespace, default="", help="namespace of the robot")
+    p.add_argument("--robots", type=_number(int, 1, 32, "a whole number from 1 to 32"), default=0,
+                   help="K robots robot1..robotK (under --namespace if given), one recorder for all")
+    p.add_argument("--params-file", type=Path, help="ROS parameters YAML passed to every node")
+    p.add_argument("--record", type=Path, metavar="DIR", help="also run the recorder, into DIR")
+    p.add_argument("--logs", type=Path, metavar="DIR", help="node logs (default: a new temporary folder)")
+    p.add_argument("--ready-timeout", type=_number(float, 0, 3600, "seconds > 0", True), default=60.0,
+                   help="how long the graph may take to come up (default 60 s)")
+    p.add_argument("--stall-timeout", type=_number(float, 0, 3600, "seconds > 0", True), default=15.0,
+                   help="stop the run when a running plant's time has not advanced for this long "
+                   "(default 15 s)")
+    p.add_argument("--exit-with-parent", action="store_true",
+                   help="stop everything when the calling process dies (used by run.sh)")
+    return p
+
+
+def check_args(args: argparse.Namespace) -> None:
+    p = parser()
+    if args.params_file is not None and not (args.params_file.is_file() and os.access(args.params_file, os.R_OK)):
+        p.error(f"--params-file {str(args.params_file)!r} is not a readable file")
+    if args.record is not None and args.record.exists() and (not args.record.is_dir() or any(args.record.iterdir())):
+        p.error(f"--record {str(args.record)!r} exists and is not an empty folder")
+
+
+# -- processes ------------------------------------------------------------------------
+@dataclass
+class Child:
+    name: str           # ns/exe
+    proc: subprocess.Popen
+    log: Path
+    kind: str           # plant, recorder, node
+    ns: str
+    ended: bool = False
+
+
+def tail(path: Path, lines: int = 15) -> str:
+    try:
+        text = path.read_text(errors="replace").splitlines()
+    except OSError:
+        return "(no log)"
+    return "\n".join("    " + line for line in text[-lines:])
+
+
+class Graph:
+    def __init__(self, args: argparse.Namespace, prefixes: dict[str, Path], logs: Path) -> None:
+        self.args, self.prefixes, self.logs = args, prefixes, logs
+        self.children: list[Child] = []
+
+    def start(self, pkg: str, exe: str, ns: str, kind: str, params: dict[str, str]) -> Child:
+        cmd = [str(self.prefixes[pkg] / "lib" / pkg / exe), "--ros-args"]
+        if ns:
+            cmd += ["-r", f"__ns:=/{ns}"]
+        if self.args.params_file is not None:
+            cmd += ["--params-file", str(self.args.params_file)]
+        for key, value in params.items():
+            cmd += ["-p", f"{key}:={value}"]
+        name = f"{ns}/{exe}" if ns else exe
+        log = self.logs / f"{ns.replace('/', '-') + '-' if ns else ''}{exe}.log"
+        out = open(log, "w")
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                start_new_session=True, preexec_fn=_die_with_parent)
+        out.close()
+        child = Child(name, proc, log, kind, ns)
+        self.children.append(child)
+        return child
+
+    def stop(self) -> None:
+        """SIGINT to every node's process group, the recorder last (so that it records
+        everything to the end and closes its bag), SIGKILL after GRACE each."""
+        nodes = [c for c in reversed(self.children) if c.kind != "recorder"]
+        recorders = [c for c in self.children if c.kind == "recorder"]
+        for group in (nodes, recorders):
+            for c in group:
+                if c.proc.poll() is None:
+                    _signal_group(c.proc.pid, signal.SIGINT)
+            deadline = time.monotonic() + GRACE
+            for c in group:
+                try:
+                    c.proc.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    print(f"launch.sh: {c.name} did not stop within {GRACE:.0f} s of SIGINT: "
+                          "SIGKILL", file=sys.stderr, flush=True)
+                _signal_group(c.proc.pid, signal.SIGKILL)   # and anything it left behind
+                try:
+                    c.proc.wait(2.0)
+                except subprocess.TimeoutExpired:
+                    pass
+
+
+def _signal_group(pid: int, sig: int) -> None:
+    try:
+        os.killpg(pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+# -- supervision over DDS -------------------------------------------------------------
+@dataclass
+class PlantWatch:
+    ns: str
+    status: object = None
+    last_status_wall: float = field(default_factory=time.monotonic)
+    progress_wall: float = field(default_factory=time.monotonic)
+    progress_sim: float = -1.0
+    fault_reported: str = ""
+
+
+class Supervisor:
+    """A node in the launcher: readiness, plant status, switches; cheap (2 Hz topics)."""
+
+    def __init__(self, namespaces: list[str]) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from contibot_msgs.msg import ControllerSwitch, PlantStatus
+
+        self.rclpy = rclpy
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("contibot_launch")
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.plants = {ns: PlantWatch(ns) for ns in namespaces}
+        self.switches: list[str] = []
+        latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        for ns in namespaces:
+            prefix = f"/{ns}" if ns else ""
+            self.node.create_subscription(PlantStatus, f"{prefix}/status",
+                                          lambda m, n=ns: self._on_status(n, m), 10)
+            self.node.create_subscription(ControllerSwitch, f"{prefix}/controller_switch",
+                                          lambda m, n=ns: self._on_switch(n, m), latched)
+
+    def _on_status(self, ns: str, msg) -> None:
+        w = self.plants[ns]
+        now = time.monotonic()
+        w.status, w.last_status_wall = msg, now
+        if msg.sim_time != w.progress_sim or msg.paused or msg.fault:
+            w.progress_sim, w.progress_wall = msg.sim_time, now
+
+    def _on_switch(self, ns: str, msg) -> None:
+        if msg.previous:
+            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            where = f"{ns}: " if ns else ""
+            self.switches.append(f"{where}t={t:.3f} s {msg.previous} -> {msg.active} ({msg.reason}), "
+                                 f"outputs {msg.force_gap:.3f} N apart, largest step {msg.force_jump:.3f} N")
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+
+    def answers(self, node_path: str, timeout: float) -> bool:
+        """Whether the node's parameter service answers (the node is up and spinning)."""
+        from rcl_interfaces.srv import ListParameters
+        client = self.node.create_client(ListParameters, f"{node_path}/list_parameters")
+        try:
+            end = time.monotonic() + timeout
+            while not client.service_is_ready():
+                if time.monotonic() > end:
+                    return False
+                self.spin(0.05)
+            future = client.call_async(ListParameters.Request(depth=1))
+            while not future.done():
+                if time.monotonic() > end:
+                    return False
+                self.spin(0.05)
+            return True
+        finally:
+            self.node.destroy_client(client)
+
+    def trigger(self, service: str, timeout: float) -> str:
+        from std_srvs.srv import Trigger
+        client = self.node.create_client(Trigger, service)
+        try:
+            end = time.monotonic() + timeout
+            while not client.service_is_ready():
+                if time.monotonic() > end:
+                    return f"service {service} did not appear within {timeout:.0f} s"
+                self.spin(0.05)
+            future = client.call_async(Trigger.Request())
+            while not future.done():
+                if time.monotonic() > end:
+                    return f"service {service} did not answer within {timeout:.0f} s"
+                self.spin(0.05)
+            return "" if future.result().success else f"{service}: {future.result().message}"
+        finally:
+            self.node.destroy_client(client)
+
+    def subscribed_by(self, topic: str, node_name: str) -> bool:
+        return any(i.node_name == node_name for i in self.node.get_subscriptions_info_by_topic(topic))
+
+    def first_messages(self, topics: dict[str, type], seconds: float) -> dict[str, float | None]:
+        """Subscribe for ``seconds`` and report the newest stamp [s] seen on each topic."""
+        seen: dict[str, float | None] = {t: None for t in topics}
+        subs = []
+        for topic, kind in topics.items():
+            def on(msg, t=topic):
+                seen[t] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            subs.append(self.node.create_subscription(kind, topic, on, 10))
+        self.spin(seconds)
+        for s in subs:
+            self.node.destroy_subscription(s)
+        return seen
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown()
+
+
+# -- the run --------------------------------------------------------------------------
+class Launch:
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.failures: list[str] = []
+        self.stop_reason = ""
+        self._signal: int | None = None
+        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control")}
+        if args.robots >= 1:
+            self.namespaces = [f"{args.namespace}/robot{r}" if args.namespace else f"robot{r}"
+                               for r in range(1, args.robots + 1)]
+        else:
+            self.namespaces = [args.namespace]
+        self.logs = args.logs or Path(tempfile.mkdtemp(prefix="contibot-logs."))
+
+    def fail(self, line: str) -> None:
+        print(f"launch.sh: {line}", file=sys.stderr, flush=True)
+        self.failures.append(line)
+
+    def _on_signal(self, signum, frame) -> None:
+        self._signal = signum
+
+    def run(self) -> int:
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, self._on_signal)
+        if self.args.exit_with_parent:
+            _die_with_parent(signal.SIGTERM)
+            if os.getppid() == 1:
+                return 1
+        missing = [pkg for pkg, prefix in self.prefixes.items() if prefix is None]
+        if missing:
+            print(f"launch.sh: package(s) {', '.join(missing)} not found: build with "
+                  "./scripts/build.sh and source scripts/env.sh", file=sys.stderr)
+            return 1
+        self.logs.mkdir(parents=True, exist_ok=True)
+        self.graph = Graph(self.args, self.prefixes, self.logs)
+        self.sup = Supervisor(self.namespaces)
+        try:
+            self._start()
+            if not self.failures and self._signal is None:
+                self._supervise()
+        finally:
+            self.graph.stop()
+            self.sup.spin(0.0)
+            self._summary()
+            self.sup.close()
+        if self._signal is not None:
+            return 128 + self._signal
+        return 1 if self.failures else 0
+
+    # -- start ------------------------------------------------------------------------
+    def _start(self) -> None:
+        a = self.args
+        paused = a.record is not None
+        if paused:
+            rec_params = {"output": str(a.record)}
+            if a.namespace:
+                rec_params["namespace"] = f"/{a.namespace}"
+            self.graph.start("contibot_sim", "recorder", "", "recorder", rec_params)
+        clock = "false" if len(self.namespaces) > 1 else "true"
+        end = f"{a.sim_duration:.6f}" if a.sim_duration else "0.0"
+        for ns in self.namespaces:
+            self.graph.start("contibot_sim", "plant", ns, "plant", {
+                "start_paused": "true" if paused else "false", "publish_clock": clock,
+                "mode": a.mode, "publish_rate": f"{a.rate:.6f}", "end_time": end,
+                "disturbance_level": f"{a.disturbance:.6f}", "disturbance_seed": str(a.seed)})
+            self.graph.start("contibot_control", "reference", ns, "node", {})
+            for law in LAWS:
+                self.graph.start("contibot_control", f"{law}_controller", ns, "node", {})
+            self.graph.start("contibot_control", "controller_manager", ns, "node", {
+                "active_controller": a.controller, "fallback_controller": a.controller})
+        with open(self.logs / "nodes.tsv", "w") as f:
+            for c in self.graph.children:
+                f.write(f"{c.name}\t{c.proc.pid}\t{c.log}\n")
+        print(f"launch.sh: starting {len(self.graph.children)} nodes for {len(self.namespaces)} "
+              f"robot(s) (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {self.logs})",
+              flush=True)
+        deadline = time.monotonic() + a.ready_timeout
+        # 1. every node answers its parameter service
+        waiting = {c.name: c for c in self.graph.children}
+        while waiting:
+            if self._stopping():
+                return
+            for name in list(waiting):
+                if self.sup.answers("/" + name, 0.3):
+                    del waiting[name]
+            if waiting and time.monotonic() > deadline:
+                return self.fail(f"not ready after {a.ready_timeout:.0f} s: "
+                                 f"{', '.join(sorted(waiting))} did not answer its parameter service")
+        # 2. the recorder listens to every topic of the graph, then time starts
+        if paused:
+            topics = ["/clock"] if clock == "true" else []
+            for ns in self.namespaces:
+                p = f"/{ns}" if ns else ""
+                topics += [f"{p}/{t}" for t in ("joint_states", "reference", "actuator_forces",
+                                                   "status", "controller_switch", "active_controller")]
+                topics += [f"{p}/{law}_controller/{t}" for law in LAWS for t in ("actuator_forces", "state")]
+            while True:
+                if self._stopping():
+                    return
+                missing = [t for t in topics if not self.sup.subscribed_by(t, "recorder")]
+                if not missing:
+                    break
+                if time.monotonic() > deadline:
+                    return self.fail(f"not ready after {a.ready_timeout:.0f} s: the recorder has not "
+                                     f"subscribed to {', '.join(missing[:6])}"
+                                     + (" ..." if len(missing) > 6 else ""))
+                self.sup.spin(0.1)
+            for ns in self.namespaces:
+                reason = self.sup.trigger(f"/{ns}/plant/resume" if ns else "/plant/resume", 10.0)
+                if reason:
+                    return self.fail(f"could not start time: {reason}")
+        # 3. every controller has answered a state (a switch is accepted from here on)
+        from contibot_msgs.msg import ControllerState
+        for ns in self.namespaces:
+            p = f"/{ns}" if ns else ""
+            pending = {f"{p}/{law}_controller/state": ControllerState for law in LAWS}
+            while pending:
+                if self._stopping() or self._plants_done():
+                    return
+                seen = self.sup.first_messages(pending, 0.2)
+                pending = {t: k for t, k in pending.items() if seen[t] is None}
+                if pending and time.monotonic() > deadline:
+                    return self.fail(f"not ready after {a.ready_timeout:.0f} s: no answer to the "
+                                     f"plant's states from {', '.join(sorted(pending))}")
+        print(f"launch.sh: ready: {len(self.graph.children)} nodes answer, time runs "
+              f"(mode {a.mode}, {a.rate:g} Hz, controller {a.controller})", flush=True)
+
+    def _stopping(self) -> bool:
+        return self._signal is not None or self._check_children()
+
+    def _plants_done(self) -> bool:
+        plants = [c for c in self.graph.children if c.kind == "plant"]
+        return bool(self.args.sim_duration) and all(c.proc.poll() == 0 for c in plants)
+
+    def _check_children(self) -> bool:
+        """Report a node that ended; True when the run must stop."""
+        stop = False
+        for c in self.graph.children:
+            if c.ended or c.proc.poll() is None:
+                continue
+            c.ended = True
+            code = c.proc.returncode
+            if c.kind == "plant" and code == 0 and self.args.sim_duration:
+                continue     # reached its end_time
+            self.fail(f"node {c.name} exited with code {code} while the graph ran; "
+                      f"the end of its log ({c.log}):\n{tail(c.log)}")
+            stop = True
+        return stop
+
+    # -- supervise --------------------------------------------------------------------
+    def _supervise(self) -> None:
+        a = self.args
+        start = time.monotonic()
+        for w in self.sup.plants.values():
+            w.progress_wall = w.last_status_wall = time.monotonic()
+        while True:
+            self.sup.spin(0.2)
+            if self._signal is not None:
+                self.stop_reason = f"stopped by {signal.Signals(self._signal).name}"
+                return
+            if self._check_children():
+                return
+            if self._plants_done():
+                self.stop_reason = f"every plant reached its end time {a.sim_duration:g} s"
+                return
+            if a.duration is not None and time.monotonic() - start >= a.duration:
+                self.stop_reason = f"--duration {a.duration:g} s over"
+                return
+            if self._check_plants():
+                return
+
+    def _check_plants(self) -> bool:
+        now = time.monotonic()
+        stall = self.args.stall_timeout
+        for ns, w in self.sup.plants.items():
+            name = f"{ns}/plant" if ns else "plant"
+            plant = next(c for c in self.graph.children if c.kind == "plant" and c.ns == ns)
+            if plant.ended:
+                continue
+            s = w.status
+            if s is not None and s.fault and s.fault != w.fault_reported:
+                w.fault_reported = s.fault
+                self.fail(f"{name} fault at t={s.sim_time:.3f} s: {s.fault}")
+                if self.args.sim_duration:
+                    return True       # its time cannot reach the end any more
+            if now - w.last_status_wall > stall:
+                self.fail(f"{name} has published no status for {now - w.last_status_wall:.0f} s "
+                          f"(hung?); the end of its log ({plant.log}):\n{tail(plant.log)}")
+                return True
+            if s is not None and not s.paused and not s.fault and now - w.progress_wall > stall:
+                self.fail(self._diagnose_stall(ns, s, now - w.progress_wall))
+                return True
+        return False
+
+    def _diagnose_stall(self, ns: str, s, waited: float) -> str:
+        from contibot_msgs.msg import ActuatorForces, Reference
+        from sensor_msgs.msg import JointState
+        p = f"/{ns}" if ns else ""
+        topics = {f"{p}/joint_states": JointState, f"{p}/reference": Reference,
+                  f"{p}/actuator_forces": ActuatorForces}
+        topics.update({f"{p}/{law}_controller/actuator_forces": ActuatorForces for law in LAWS})
+        seen = self.sup.first_messages(topics, 1.5)
+        def said(topic: str) -> str:
+            t = seen[topic]
+            return "none" if t is None else f"t={t:.3f} s"
+        answering = ", ".join(f"{law} {said(f'{p}/{law}_controller/actuator_forces')}" for law in LAWS)
+        name = f"{ns}/plant" if ns else "plant"
+        what = ("forces answering its state" if s.mode == "lockstep" else "its loop to advance")
+        return (f"stalled: {name} at t={s.sim_time:.3f} s has waited {waited:.0f} s for {what} "
+                f"(re-sent {s.lockstep_resends} times); in the last 1.5 s: joint_states "
+                f"{said(f'{p}/joint_states')}, reference {said(f'{p}/reference')}, controllers "
+                f"{answering}; controller_manager relayed {said(f'{p}/actuator_forces')}. "
+                f"Logs in {self.logs}")
+
+    # -- summary ----------------------------------------------------------------------
+    def _summary(self) -> None:
+        lines = [f"launch.sh: summary ({self.stop_reason or 'stopped after a failure'})"]
+        for ns, w in self.sup.plants.items():
+            s = w.status
+            name = f"{ns}/plant" if ns else "plant"
+            if s is None:
+                lines.append(f"  {name}: no status received")
+                continue
+            lines.append(
+                f"  {name}: sim time {s.sim_time:.3f} s, {s.steps} periods, rate "
+                f"{s.publish_rate_achieved:.1f}/{s.publish_rate_target:.1f} Hz, late cycles "
+                f"{s.late_cycles}, refused {s.refused_commands}, clamped {s.clamped_commands}, "
+                f"command timeouts {s.command_timeouts}, lockstep timeouts {s.lockstep_timeouts}, "
+                f"re-sent {s.lockstep_resends}, latency p50/p99 {s.latency_p50 * 1e3:.2f}/"
+                f"{s.latency_p99 * 1e3:.2f} ms, fault {s.fault or 'none'}")
+        for sw in self.sup.switches:
+            lines.append(f"  switch {sw}")
+        for c in self.graph.children:
+            if c.kind == "recorder":
+                closed = [ln for ln in c.log.read_text(errors="replace").splitlines() if "bag closed" in ln]
+                lines.append("  recorder: " + (closed[-1].split("bag closed: ", 1)[-1] if closed
+                                               else f"did not close its bag (see {c.log})"))
+                if not closed:
+                    self.failures.append("recorder did not close its bag")
+                elif "lost none" not in closed[-1]:
+                    self.failures.append("the recorder lost messages")
+        lines.append(f"  logs: {self.logs}")
+        lines.append(f"  result: {'FAILED: ' + '; '.join(f.splitlines()[0] for f in self.failures) if self.failures else 'ok'}")
+        print("\n".join(lines), flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    check_args(args)
+    return Launch(args).run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
