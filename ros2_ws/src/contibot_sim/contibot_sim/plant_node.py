@@ -233,7 +233,11 @@ class PlantNode(Node):
     def _step(self) -> None:
         end = self.params["end_time"]
         if end > 0.0 and self.plant.t >= end - 1e-9:
-            self.get_logger().info(f"end_time {end} s reached: stopping")
+            self.get_logger().info(
+                f"end_time {end} s reached: stopping; late cycles {self.counts['late']}, "
+                f"lockstep timeouts {self.counts['lockstep_timeouts']}, lockstep resends "
+                f"{self.counts['resent']}, refused {self.gate.counts['refused']}, clamped "
+                f"{self.gate.counts['clamped']}, command timeouts {self.gate.counts['timeouts']}")
             self.finished.set()      # main() sees it, leaves the spin loop and shuts down
             self._stop.set()
             return

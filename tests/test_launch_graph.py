@@ -1,0 +1,223 @@
+"""The graph cannot hang and leaves nothing behind: lockstep start in any order under
+load, launch.sh supervision, SIGTERM to launch.sh and run.sh."""
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+from graph import ROOT, executable, wait_for
+
+HOG = "import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass\n"
+NODES = [("contibot_sim", "plant"), ("contibot_control", "reference"),
+         ("contibot_control", "pd_controller"), ("contibot_control", "smc_controller"),
+         ("contibot_control", "pd_fsmc_controller"), ("contibot_control", "ctc_controller"),
+         ("contibot_control", "controller_manager")]
+
+
+class Hogs:
+    """Every core kept busy by bounded busy loops (they end by themselves)."""
+
+    def __init__(self, seconds: float) -> None:
+        self.procs = [subprocess.Popen([sys.executable, "-c", HOG.format(seconds=seconds)])
+                      for _ in range(os.cpu_count() or 2)]
+
+    def stop(self) -> None:
+        for p in self.procs:
+            p.kill()
+            p.wait()
+
+
+def marked_env(marker: str) -> dict:
+    return {**os.environ, "CONTIBOT_TEST_MARK": marker}
+
+
+def processes_with(marker: str) -> list[int]:
+    """Pids of live processes whose environment carries the marker (however started)."""
+    found = []
+    needle = f"CONTIBOT_TEST_MARK={marker}".encode()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            if needle in (entry / "environ").read_bytes().split(b"\0"):
+                state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+                if state != "Z":
+                    found.append(int(entry.name))
+        except OSError:
+            continue
+    return found
+
+
+def kill_marked(marker: str) -> None:
+    for pid in processes_with(marker):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def test_lockstep_starts_in_any_order_with_every_core_busy(tmp_path):
+    """20 lockstep graphs, nodes started in a shuffled order with random delays 0-2 s,
+    with every core busy: each reaches its end time, without a lockstep timeout."""
+    rng = random.Random(20261214)
+    hogs = Hogs(seconds=600)
+    end_time = 0.3
+    try:
+        for run in range(20):
+            order = NODES[:]
+            rng.shuffle(order)
+            delays = sorted(rng.uniform(0.0, 2.0) for _ in order)
+            procs = []
+            t0 = time.monotonic()
+            try:
+                for (pkg, exe), delay in zip(order, delays):
+                    time.sleep(max(0.0, t0 + delay - time.monotonic()))
+                    params = ["-p", "mode:=lockstep", "-p", f"end_time:={end_time}"] if exe == "plant" else []
+                    log = open(tmp_path / f"run{run}-{exe}.log", "w")
+                    procs.append((exe, subprocess.Popen([executable(pkg, exe), "--ros-args", *params],
+                                                        stdout=log, stderr=subprocess.STDOUT,
+                                                        start_new_session=True)))
+                plant = next(p for exe, p in procs if exe == "plant")
+                try:
+                    code = plant.wait(90)
+                except subprocess.TimeoutExpired:
+                    raise AssertionError(f"run {run} (order {[e for _, e in order]}): the plant did "
+                                         f"not reach t={end_time} s within 90 s; its log:\n"
+                                         + (tmp_path / f"run{run}-plant.log").read_text()[-2000:])
+                assert code == 0, (tmp_path / f"run{run}-plant.log").read_text()[-2000:]
+                log = (tmp_path / f"run{run}-plant.log").read_text()
+                end = re.search(r"end_time \S+ s reached: stopping; .*lockstep timeouts (\d+), "
+                                r"lockstep resends (\d+)", log)
+                assert end, log[-2000:]
+                assert end.group(1) == "0", (run, end.group(0))
+                print(f"run {run}: {time.monotonic() - t0:.1f} s, order {[e for _, e in order]}, "
+                      f"re-sent {end.group(2)}")
+            finally:
+                for _, p in procs:
+                    if p.poll() is None:
+                        os.killpg(p.pid, signal.SIGINT)
+                for _, p in procs:
+                    try:
+                        p.wait(5)
+                    except subprocess.TimeoutExpired:
+                        os.killpg(p.pid, signal.SIGKILL)
+                        p.wait()
+    finally:
+        hogs.stop()
+
+
+def launch(tmp_path: Path, marker: str, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--logs", str(tmp_path / "logs"), *args],
+                            stdout=open(tmp_path / "launch.out", "w"), stderr=subprocess.STDOUT,
+                            env=marked_env(marker), start_new_session=True)
+
+
+def output(tmp_path: Path) -> str:
+    return (tmp_path / "launch.out").read_text()
+
+
+def test_sigterm_to_launch_sh_leaves_no_process(tmp_path):
+    marker = uuid.uuid4().hex
+    proc = launch(tmp_path, marker, "--mode", "realtime", "--rate", "200", "--record", str(tmp_path / "bag"))
+    try:
+        wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
+                 "launch.sh: ready")
+        assert proc.poll() is None, output(tmp_path)
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)         # to launch.sh alone, as `timeout` does
+        wait_for(lambda: not processes_with(marker), 10, "every process of the graph to end")
+        assert proc.wait(1) == 128 + signal.SIGTERM
+        out = output(tmp_path)
+        assert "summary (stopped by SIGTERM)" in out and "recorder: " in out, out
+        assert "lost none" in out, out
+    finally:
+        kill_marked(marker)
+
+
+def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
+    marker = uuid.uuid4().hex
+    results = ROOT / "results"
+    before = set(results.iterdir()) if results.exists() else set()
+    proc = subprocess.Popen([str(ROOT / "scripts" / "run.sh"), "--sim-duration", "3"],
+                            stdout=open(tmp_path / "run.out", "w"), stderr=subprocess.STDOUT,
+                            env=marked_env(marker), start_new_session=True)
+    try:
+        # Mid-run: the first launch's plant is up.
+        def plant_up():
+            for pid in processes_with(marker):
+                try:
+                    if b"/plant" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                        return True
+                except OSError:
+                    pass
+            return proc.poll() is not None
+        wait_for(plant_up, 120, "run.sh's first plant")
+        assert proc.poll() is None, (tmp_path / "run.out").read_text()
+        time.sleep(2.0)
+        proc.send_signal(signal.SIGTERM)         # to run.sh alone
+        wait_for(lambda: not processes_with(marker), 10, "every process run.sh started to end")
+        assert proc.wait(1) == 128 + signal.SIGTERM
+    finally:
+        kill_marked(marker)
+        for folder in set(results.iterdir()) - before:     # the interrupted run's results
+            subprocess.run(["rm", "-rf", str(folder)], check=False)
+
+
+def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
+    marker = uuid.uuid4().hex
+    proc = launch(tmp_path, marker, "--mode", "realtime", "--rate", "200")
+    try:
+        wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
+                 "launch.sh: ready")
+        assert proc.poll() is None, output(tmp_path)
+        # A switch right after ready is accepted (every controller answers by then).
+        done = subprocess.run([sys.executable, "-m", "contibot_sim.ros_cli", "param-set",
+                               "/controller_manager", "active_controller", "smc"],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stdout + done.stderr
+        nodes = dict(line.split("\t")[:2] for line in (tmp_path / "logs" / "nodes.tsv").read_text().splitlines())
+        os.kill(int(nodes["reference"]), signal.SIGKILL)
+        assert proc.wait(30) == 1
+        out = output(tmp_path)
+        assert "node reference exited with code -9" in out, out
+        assert "result: FAILED" in out and "switch t=" in out, out
+        wait_for(lambda: not processes_with(marker), 10, "every process of the graph to end")
+    finally:
+        kill_marked(marker)
+
+
+def test_launch_sh_reports_a_plant_that_fails_at_start(tmp_path):
+    marker = uuid.uuid4().hex
+    params = tmp_path / "bad.yaml"
+    params.write_text("plant:\n  ros__parameters:\n    max_force: -5.0\n")
+    proc = launch(tmp_path, marker, "--params-file", str(params), "--duration", "30")
+    try:
+        assert proc.wait(60) == 1
+        out = output(tmp_path)
+        assert "node plant exited with code 2" in out and "max_force" in out, out
+        wait_for(lambda: not processes_with(marker), 10, "every process of the graph to end")
+    finally:
+        kill_marked(marker)
+
+
+def test_launch_sh_and_run_sh_check_their_arguments_first(tmp_path):
+    cases = [(["launch.sh", "--rate", "0"], "--rate"), (["launch.sh", "--record"], "--record"),
+             (["launch.sh", "--robots", "0"], "--robots"), (["launch.sh", "--mode", "fast"], "--mode"),
+             (["launch.sh", "--duration", "abc"], "--duration"), (["launch.sh", "--bogus"], "--bogus"),
+             (["run.sh", "--sim-duration", "abc"], "--sim-duration"), (["run.sh", "--help2"], "--help2")]
+    results = ROOT / "results"
+    before = set(results.iterdir()) if results.exists() else set()
+    for argv, word in cases:
+        done = subprocess.run([str(ROOT / "scripts" / argv[0]), *argv[1:]], capture_output=True,
+                              text=True, timeout=120, cwd=tmp_path)
+        assert done.returncode == 2, (argv, done.stdout, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and word in lines[0], (argv, done.stderr)
+    assert (set(results.iterdir()) if results.exists() else set()) == before   # nothing started
+    done = subprocess.run([str(ROOT / "scripts" / "run.sh"), "--help"], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 0 and "usage: run.sh" in done.stdout
