@@ -4,6 +4,17 @@ Subscribes ``joint_states`` and ``reference``; for each joint state whose refere
 (same stamp) has arrived, computes the law and publishes ``~/actuator_forces``
 (stamped with that joint state) and ``~/state`` (contibot_msgs/ControllerState).
 Uses only the joint states, the reference and its own parameters.
+
+Bad input is refused on arrival, with a throttled warning, and counted in
+``ControllerState.refused_inputs``: joint states with wrong names or lengths or a
+non-finite position or velocity, references with a non-finite value (their arrays are
+fixed at six by the message type), and joint states older than the newest one seen.
+Time going back is a restart of the plant's time (a reset), not a fault, when the state
+is stamped 0 or when the older stamps keep coming (STALE_RUN in a row, none older than
+the one before: a reset whose state at 0 was not seen): the law is reset and follows
+the new time. A state with the stamp of the newest answered one is a re-send and gets
+the same answer again. Nothing non-finite is published: a law output that is not finite
+is refused (and the law reset, its internal state being no longer trustworthy).
 """
 from __future__ import annotations
 
@@ -28,6 +39,7 @@ from contibot_sim.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 KEEP = 50   # unmatched messages kept while waiting for their partner
+STALE_RUN = 3   # older stamps in a row, none older than the one before: time restarted
 
 
 class ControllerNode(Node):
@@ -36,9 +48,13 @@ class ControllerNode(Node):
         self.law_name = law_name
         self.params = ParameterSet(self, laws.SPECS[law_name], self._on_change)
         self.law = laws.build(law_name, self.params.values)
-        self._states: OrderedDict[int, JointState] = OrderedDict()
-        self._refs: OrderedDict[int, Reference] = OrderedDict()
+        # stamp key -> (state message, q, qd) / (reference message, [q_d, q_d', q_d''])
+        self._states: OrderedDict[int, tuple] = OrderedDict()
+        self._refs: OrderedDict[int, tuple] = OrderedDict()
         self._last_t: float | None = None
+        self._newest: int | None = None       # newest state accepted (stamp key)
+        self._stale: list[int] = []           # older stamps refused in a row
+        self.refused = 0                      # inputs refused (ControllerState.refused_inputs)
         # The answer to the newest state, sent again unchanged when that state comes
         # again (the plant re-sends a state nobody answered): answering twice is harmless.
         self._last_answer: tuple[int, ActuatorForces, ControllerState] | None = None
@@ -83,47 +99,89 @@ class ControllerNode(Node):
         while len(box) > KEEP:
             box.popitem(last=False)
 
+    def _refuse(self, what: str, reason: str) -> None:
+        self.refused += 1
+        self.get_logger().warn(f"refused {what}: {reason} ({self.refused} inputs refused so far)",
+                               throttle_duration_sec=1.0)
+
+    def _restart(self, key: int) -> None:
+        """The plant's time started again (a reset): forget the old time line."""
+        self.get_logger().info(f"time went back to t={key * 1e-9:.3f} s (plant reset): law reset")
+        self.law.reset()
+        self._last_t = None
+        self._last_answer = None
+        self._stale.clear()
+        for old in [k for k in self._states if k > key]:
+            del self._states[old]
+
     def _on_state(self, msg: JointState) -> None:
+        try:
+            q, qd = joint_state_arrays(msg)
+        except ValueError as exc:
+            self._refuse("joint_states", str(exc))
+            return
         key = stamp_key(msg.header.stamp)
         if self._last_answer is not None and key == self._last_answer[0]:
             self.pub_forces.publish(self._last_answer[1])
             self.pub_state.publish(self._last_answer[2])
             return
+        if self._newest is not None and key < self._newest:
+            if self._stale and key < self._stale[-1]:
+                self._stale.clear()
+            self._stale.append(key)
+            if key == 0 or len(self._stale) >= STALE_RUN:
+                self._restart(key)
+            else:
+                self._refuse("joint_states", f"stamp {key * 1e-9:.9f} s is older than the newest "
+                             f"state, {self._newest * 1e-9:.9f} s")
+                return
+        self._stale.clear()
+        self._newest = key
         ref = self._refs.pop(key, None)
         if ref is None:
-            self._remember(self._states, key, msg)
+            self._remember(self._states, key, (msg, q, qd))
         else:
-            self._compute(msg, ref)
+            self._compute((msg, q, qd), ref)
 
     def _on_reference(self, msg: Reference) -> None:
+        r = [np.array(x) for x in reference_arrays(msg)]   # float64[6]: the type fixes lengths
+        if not all(np.all(np.isfinite(x)) for x in r):
+            self._refuse("reference", "a position, velocity or acceleration is not finite")
+            return
         key = stamp_key(msg.header.stamp)
         state = self._states.pop(key, None)
         if state is None:
-            self._remember(self._refs, key, msg)
+            self._remember(self._refs, key, (msg, r))
         else:
-            self._compute(state, msg)
+            self._compute(state, (msg, r))
 
-    def _compute(self, state: JointState, ref_msg: Reference) -> None:
-        try:
-            q, qd = joint_state_arrays(state)
-            r = [np.array(x) for x in reference_arrays(ref_msg)]
-            if not all(np.all(np.isfinite(x)) and x.shape == (6,) for x in r):
-                raise ValueError("reference needs six finite positions, velocities, accelerations")
-        except ValueError as exc:
-            self.get_logger().warn(f"ignored input: {exc}", throttle_duration_sec=1.0)
-            return
+    def _compute(self, state_item: tuple, ref_item: tuple) -> None:
+        state, q, qd = state_item
+        r = ref_item[1]
+        key = stamp_key(state.header.stamp)
+        # States still waiting for a reference are older than this one: too late now.
+        for box in (self._states, self._refs):
+            for old in [k for k in box if k < key]:
+                del box[old]
         t = time_from_msg(state.header.stamp)
-        if self._last_t is not None and t < self._last_t:
-            self.law.reset()   # the plant was reset: time went back
-            self._last_t = None
         dt = 0.0 if self._last_t is None else t - self._last_t
         self._last_t = t
         start = time.perf_counter()
-        out = self.law.update(t, dt, np.array(q), np.array(qd), ReferenceSample(*r))
+        try:
+            # (overflow in the law shows as a non-finite output, checked below)
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                out = self.law.update(t, dt, np.array(q), np.array(qd), ReferenceSample(*r))
+            parts = (out.u, out.error, out.error_rate, out.surface, out.tau, out.tau_pd,
+                     out.tau_model, out.tau_fuzzy, out.tau_sliding)
+            failure = "" if all(np.all(np.isfinite(x)) for x in parts) else "is not finite"
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:   # math.sin(inf)
+            failure = f"failed ({exc})"
         elapsed = time.perf_counter() - start
-        if not np.all(np.isfinite(out.u)):
-            self.get_logger().error("law produced non-finite forces; not published",
-                                    throttle_duration_sec=1.0)
+        if failure:
+            self.law.reset()
+            self._last_t = None
+            self._refuse("joint_states", f"the law's output for t={t:.6f} s {failure}: the state "
+                         "is out of any sensible range; not published, law reset")
             return
         forces = forces_msg(out.u, state.header.stamp)
         self.pub_forces.publish(forces)
@@ -134,6 +192,7 @@ class ControllerNode(Node):
         msg.tau, msg.tau_pd, msg.tau_model = out.tau, out.tau_pd, out.tau_model
         msg.tau_fuzzy, msg.tau_sliding = out.tau_fuzzy, out.tau_sliding
         msg.compute_time = elapsed
+        msg.refused_inputs = self.refused
         self.pub_state.publish(msg)
         self._last_answer = (stamp_key(state.header.stamp), forces, msg)
 

@@ -12,3 +12,4 @@ float64[6] tau_model               # model-based part (equivalent / computed tor
 float64[6] tau_fuzzy               # fuzzy compensator part
 float64[6] tau_sliding             # switching / super-twisting part
 float64 compute_time               # time spent in the law [s]
+uint64 refused_inputs              # inputs refused so far: malformed, non-finite or out-of-order joint states, non-finite references, states whose law output was not finite

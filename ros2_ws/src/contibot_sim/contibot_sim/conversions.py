@@ -68,8 +68,17 @@ def joint_state_arrays(msg: JointState) -> tuple[list[float], list[float]]:
     return q, qd
 
 
+def _six(what: str, values: Sequence[float]) -> None:
+    # The messages' fixed arrays (float64[6], float64[3]) are not checked on assignment
+    # unless ROS_PYTHON_CHECK_FIELDS=1: a short list would go out padded with whatever
+    # lies past it in memory.
+    if len(values) != 6:
+        raise ValueError(f"{what} needs 6 values, got {len(values)}")
+
+
 def forces_msg(u: Sequence[float], stamp: Time) -> ActuatorForces:
     """u = [F11, F21, F12, F22, F13, F23] -> ActuatorForces stamped with the state's stamp."""
+    _six("forces", u)
     msg = ActuatorForces()
     msg.header.stamp = stamp
     msg.f1 = [float(u[0]), float(u[2]), float(u[4])]
@@ -85,6 +94,8 @@ def forces_from_msg(msg: ActuatorForces) -> list[float]:
 
 def reference_msg(t: float, qd: Sequence[float], qd_dot: Sequence[float],
                   qd_ddot: Sequence[float]) -> Reference:
+    for what, values in (("position", qd), ("velocity", qd_dot), ("acceleration", qd_ddot)):
+        _six(f"reference {what}", values)
     msg = Reference()
     msg.header.stamp = time_to_msg(t)
     msg.position = [float(x) for x in qd]

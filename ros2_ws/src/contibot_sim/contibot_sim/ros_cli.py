@@ -2,11 +2,18 @@
 `ros2 service call` do, without the ros2 CLI).
 
     python -m contibot_sim.ros_cli param-set /controller_manager active_controller smc
+    python -m contibot_sim.ros_cli param-set /pd_controller kp "[3000,3000,3000,30,10,3]"
+    python -m contibot_sim.ros_cli param-get /controller_manager active_controller
     python -m contibot_sim.ros_cli trigger /plant/resume
     python -m contibot_sim.ros_cli --timeout 30 wait-subscribed /joint_states=6 /reference=5
 
+param-set asks the node for the parameter's declared type (DescribeParameters) and reads
+the text as that type, as a user types it: ``50`` for a double is 50.0, ``[1, 2]`` is a
+double, integer, bool or string array, ``true``/``false`` a bool. param-get prints the
+value alone, in the form param-set reads (``ros2 param get --hide-type``).
+
 Prints the result; exits 1 with the node's reason when refused or not reachable, 2 on
-bad arguments.
+bad arguments (text that is not of the parameter's type).
 """
 from __future__ import annotations
 
@@ -17,13 +24,74 @@ import time
 import rclpy
 
 
-def parse(text: str):
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False}.get(text.lower(), text)
+TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
+              6: "a bool array", 7: "an integer array", 8: "a double array", 9: "a string array"}
+_BOOLS = {"true": True, "false": False}
+
+
+def _unquote(text: str) -> str:
+    text = text.strip()
+    if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"":
+        return text[1:-1]
+    return text
+
+
+def _scalar(text: str, kind: int):
+    """One value of type kind (ParameterType number) from text; ValueError if it is not."""
+    text = text.strip()
+    if kind == 1:
+        return _BOOLS[text.lower()]          # KeyError -> caught by coerce
+    if kind == 2:
+        return int(text)
+    if kind == 3:
+        return float(text)                   # "50" -> 50.0; "nan"/"inf" go to the node
+    if kind == 4:
+        return _unquote(text)
+    if kind == 5:
+        value = int(text)
+        if not 0 <= value <= 255:
+            raise ValueError(text)
+        return bytes([value])
+    raise ValueError(kind)
+
+
+def coerce(name: str, kind: int, text: str):
+    """The text a user typed, as the value of a parameter of type kind (ParameterType).
+
+    Raises ValueError("kp is a double array; 'abc' is not") when it cannot be that type.
+    """
+    if kind not in TYPE_WORDS:
+        raise ValueError(f"{name} has no settable type (type {kind})")
+    bad = ValueError(f"{name} is {TYPE_WORDS[kind]}; {text!r} is not")
+    try:
+        if kind < 5:
+            return _scalar(text, kind)
+        inner = text.strip()
+        if not (inner.startswith("[") and inner.endswith("]")):
+            raise ValueError(inner)
+        inner = inner[1:-1].strip()
+        element = {5: 5, 6: 1, 7: 2, 8: 3, 9: 4}[kind]    # byte, bool, integer, double, string
+        return [_scalar(x, element) for x in (inner.split(",") if inner else [])]
+    except (ValueError, KeyError, OverflowError):
+        raise bad from None
+
+
+def format_value(value) -> str:
+    """A ParameterValue as param-set would read it back."""
+    from rclpy.parameter import parameter_value_to_python
+    if value.type == 0:
+        raise RuntimeError("the parameter is not set")
+    v = parameter_value_to_python(value)
+
+    def one(x) -> str:
+        if isinstance(x, bool):
+            return "true" if x else "false"
+        if isinstance(x, bytes):
+            return str(x[0])
+        return repr(x) if isinstance(x, float) else str(x)
+    if isinstance(v, (list, tuple)) or hasattr(v, "tolist"):
+        return "[" + ", ".join(one(x) for x in list(v)) + "]"
+    return one(v)
 
 
 def _call(node, srv_type, name: str, request, timeout: float):
@@ -37,14 +105,36 @@ def _call(node, srv_type, name: str, request, timeout: float):
     return future.result()
 
 
+def _describe(node, args):
+    from rcl_interfaces.srv import DescribeParameters
+    request = DescribeParameters.Request(names=[args.name])
+    found = _call(node, DescribeParameters, f"{args.node}/describe_parameters", request,
+                  args.timeout).descriptors
+    if not found or found[0].type == 0:
+        raise RuntimeError(f"{args.node} has no parameter {args.name}")
+    return found[0]
+
+
 def param_set(node, args) -> str:
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
-    request = SetParameters.Request(parameters=[Parameter(args.name, value=parse(args.value)).to_parameter_msg()])
+    descriptor = _describe(node, args)
+    value = coerce(args.name, descriptor.type, args.value)
+    msg = Parameter(args.name, Parameter.Type(descriptor.type), value).to_parameter_msg()
+    request = SetParameters.Request(parameters=[msg])
     result = _call(node, SetParameters, f"{args.node}/set_parameters", request, args.timeout).results[0]
     if not result.successful:
         raise RuntimeError(f"refused: {result.reason}")
-    return f"Set parameter successful: {args.node} {args.name} = {args.value}"
+    return f"Set parameter successful: {args.node} {args.name} = {format_value(msg.value)}"
+
+
+def param_get(node, args) -> str:
+    from rcl_interfaces.srv import GetParameters
+    request = GetParameters.Request(names=[args.name])
+    values = _call(node, GetParameters, f"{args.node}/get_parameters", request, args.timeout).values
+    if not values or values[0].type == 0:
+        raise RuntimeError(f"{args.node} has no parameter {args.name}")
+    return format_value(values[0])
 
 
 def trigger(node, args) -> str:
@@ -82,6 +172,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("name")
     p.add_argument("value")
     p.set_defaults(run=param_set)
+    g = sub.add_parser("param-get", help="print one parameter's value (GetParameters)")
+    g.add_argument("node")
+    g.add_argument("name")
+    g.set_defaults(run=param_get)
     t = sub.add_parser("trigger", help="call a std_srvs/Trigger service")
     t.add_argument("service")
     t.set_defaults(run=trigger)
