@@ -265,9 +265,6 @@ def test_bad_joint_states_and_references_are_refused_counted_and_survived(procs,
         assert 1 <= warnings < total[law], (warnings, total[law], log[-2000:])
 
 
-@pytest.mark.xfail(strict=True, reason="manager_node._on_forces relays whatever the active "
-                   "controller sends, NaN/Inf included (the plant then refuses it); to be fixed "
-                   "in manager_node.py, then this marker goes")
 def test_manager_never_relays_non_finite_forces(procs, probe):
     """The probe is the pd controller the manager relays, and sends NaN/Inf forces."""
     pub_state = probe.node.create_publisher(JointState, "joint_states", QOS)
@@ -330,10 +327,6 @@ def test_after_a_real_plant_reset_the_controller_follows_the_new_time(procs, pro
     assert "law reset" in procs.log(pd) and pd.poll() is None
 
 
-@pytest.mark.xfail(strict=True, reason="plant: a late answer to the state before a reset is "
-                   "accepted after gate.reset(), its stamp becomes the gate's command_key, and every "
-                   "answer of the new time line is then 'stale' until t passes it (5 s lockstep "
-                   "timeout per period); to be fixed in plant_node/command_gate")
 def test_a_late_answer_from_before_a_reset_does_not_stall_the_lockstep_plant(procs, probe):
     states = probe.collect(JointState, "joint_states", 1000)
     pub = probe.node.create_publisher(ActuatorForces, "actuator_forces", QOS)

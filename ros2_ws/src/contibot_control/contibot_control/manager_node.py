@@ -75,6 +75,7 @@ class ControllerManager(Node):
         self._state_key = -1                    # newest joint state seen (stamp key)
         self._unanswered_since: float | None = None   # wall time the newest unanswered state came
         self._relayed_msg: ActuatorForces | None = None
+        self.refused = 0                        # non-finite commands dropped
         self.params = ParameterSet(self, SPECS, self._on_change)
         self.active = self.params["active_controller"]
         self._last_relayed: list[float] | None = None
@@ -178,6 +179,12 @@ class ControllerManager(Node):
                 f"largest step of the relayed forces {b.jump:.3f} N")
 
     def _on_forces(self, name: str, msg: ActuatorForces) -> None:
+        if not all(math.isfinite(x) for x in forces_from_msg(msg)):
+            # Never relayed; a controller sending only these counts as silent.
+            self.refused += 1
+            self.get_logger().warn(f"refused non-finite forces from {name}_controller "
+                                   f"({self.refused} so far)", throttle_duration_sec=1.0)
+            return
         self._last_seen[name] = time.monotonic()
         self._latest[name] = msg
         if name != self.active:

@@ -7,7 +7,8 @@ construction, clamp and timeout included. The gate
 - refuses non-finite or malformed commands (counted, the previous command stays),
 - clamps forces beyond ``+/- max_force`` [N] (counted),
 - ignores a command older than the one applied (a late duplicate of an answer the plant
-  already has: the plant re-sends unanswered states in lockstep),
+  already has: the plant re-sends unanswered states in lockstep), and after a reset a
+  late answer to a state sent before it,
 - zeroes the forces when no valid command came for ``command_timeout`` seconds of sim
   time, and
 - measures the state-to-command latency by stamp (wall time from sending a state to
@@ -52,6 +53,7 @@ class CommandGate:
         self._sent: OrderedDict[int, float] = OrderedDict()
         self.latency: deque[float] = deque(maxlen=2000)
         self.counts = dict(refused=0, clamped=0, timeouts=0, stale=0)
+        self._sent.clear()
         self.reset()
 
     def reset(self) -> None:
@@ -61,6 +63,10 @@ class CommandGate:
             self.command_key = -1         # stamp key [ns] of the applied command
             self.command_time = 0.0       # sim time it arrived at [s]
             self.timed_out = True         # no command yet: zero forces, no warning
+            # Stamps of states sent before the reset: a late answer to one of them is
+            # stale (it would otherwise block every answer of the new time line).
+            self._before_reset = set(self._sent)
+            self._newest_sent = -1
             self._sent.clear()
 
     def state_sent(self, key: int, wall: float) -> None:
@@ -68,6 +74,7 @@ class CommandGate:
         with self._lock:
             self._sent[key] = wall
             self._sent.move_to_end(key)
+            self._newest_sent = max(self._newest_sent, key)
             while len(self._sent) > HISTORY:
                 self._sent.popitem(last=False)
 
@@ -79,7 +86,7 @@ class CommandGate:
             if check.forces is None:
                 self.counts["refused"] += 1
                 return GateResult(False, False, False, check.reason, False)
-            if key < self.command_key:
+            if key < self.command_key or (key > self._newest_sent and key in self._before_reset):
                 self.counts["stale"] += 1
                 return GateResult(False, False, True, "", False)
             if check.clamped:

@@ -122,6 +122,7 @@ class PlantNode(Node):
         self.create_service(Trigger, "~/resume", self._on_resume)
         self.create_timer(1.0 / v["status_rate"], self._publish_status)
         self._stop = threading.Event()
+        self._reset_pending = threading.Event()
         self.finished = threading.Event()
         self._thread = threading.Thread(target=self._run, name="plant-loop", daemon=True)
         self.get_logger().info(
@@ -181,6 +182,8 @@ class PlantNode(Node):
         with self._lock:
             self.plant.reset()
             self.gate.reset()
+            self._reset_pending.set()    # the loop sends the t = 0 state before any step
+        self._answered.set()             # wake a lockstep wait at once
         response.success = True
         response.message = "plant reset to the initial state at t = 0"
         self.get_logger().info(response.message)
@@ -242,6 +245,9 @@ class PlantNode(Node):
             self._stop.set()
             return
         with self._lock:
+            if self._reset_pending.is_set():
+                self._reset_pending.clear()   # reset since the last state: send t = 0 first
+                return
             if not self.plant.running:
                 return
             try:
