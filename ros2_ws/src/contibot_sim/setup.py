@@ -26,6 +26,7 @@ setup(
             "plant = contibot_sim.plant_node:main",
             "recorder = contibot_sim.recorder_node:main",
             "player = contibot_sim.player_node:main",
+            "lossy_relay = contibot_sim.lossy_relay_node:main",
         ],
     },
 )

@@ -1,0 +1,127 @@
+"""The fault campaign (scripts/faults.sh --quick): every node killed and restarted in a
+realtime robot, and lockstep and realtime loops through lossy relays, over real node
+processes on this test run's own ROS_DOMAIN_ID (conftest). The campaign makes the checks
+(PASS/FAIL in its table); here: that it ran them all, passed, and left no process.
+"""
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FAULTS = str(ROOT / "scripts" / "faults.sh")
+
+# Checks the quick campaign must have made (a substring of the check column each).
+REQUIRED = [
+    ("lockstep", "joint_states bit-identical to the clean run"),
+    ("lockstep", "no lockstep timeout; the plant re-sent instead"),
+    ("lockstep", "states_relay counted its losses"),
+    ("lockstep", "forces_relay counted its losses"),
+    ("realtime", "the loop held"),
+    ("realtime", "states_relay lost what it was told to"),
+    ("realtime", "forces_relay lost what it was told to"),
+    ("kills", "fallback within fallback_timeout + 2 periods"),
+    ("kills", "active_controller parameter is the fallback (GetParameters)"),
+    ("kills", "holds the last command for command_timeout, then zero force"),
+    ("kills", "the loop resumes: forces reach the plant again"),
+    ("kills", "bag_cli recover OLD NEW"),
+    ("kills", "recovered bag: per publisher an unbroken run"),
+    ("kills", "lost tail within the last unfinished chunk"),
+    ("kills", "a new recorder records into a new bag"),
+    ("kills", "no fallback while no state arrives"),
+    ("kills", "plant published only finite states"),
+    ("kills", "the last recorder's bag is complete"),
+    ("kills", "every process stopped"),
+]
+
+
+def table_rows(stdout: str) -> list[list[str]]:
+    rows = []
+    for line in stdout.splitlines():
+        if line.startswith("| ") and not line.startswith("| phase"):
+            rows.append([c.strip() for c in line.strip().strip("|").split(" | ")])
+    return rows
+
+
+def started_pids(stdout: str) -> list[int]:
+    return [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", stdout)]
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+def test_every_argument_is_checked_with_one_line():
+    for args, words in ((["--rate", "5"], "--rate"), (["--drop", "x"], "--drop"),
+                        (["--only", "foo"], "--only"), (["--bogus"], "--bogus"),
+                        (["--delay", "0"], "--delay"), (["--rounds", "9"], "--rounds"),
+                        (["--seed", "-3"], "--seed"), (["--out", FAULTS], "--out")):
+        done = subprocess.run([FAULTS, *args], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2, (args, done.returncode, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and words in lines[0] and lines[0].startswith("faults.sh: "), lines
+        assert done.stdout == ""
+    done = subprocess.run([FAULTS, "--help"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and "--quick" in done.stdout and "--out" in done.stdout
+
+
+def test_quick_campaign_passes_and_leaves_no_process(tmp_path):
+    out = tmp_path / "out"
+    start = time.monotonic()
+    proc = subprocess.Popen([FAULTS, "--quick", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        stdout, _ = proc.communicate(timeout=150)
+    finally:
+        if proc.poll() is None:       # the campaign hung: stop it (it stops its nodes)
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(20)
+    elapsed = time.monotonic() - start
+    print(stdout[-6000:])
+    rows = table_rows(stdout)
+    failed = [r for r in rows if len(r) == 5 and r[3] == "FAIL"]
+    assert proc.returncode == 0 and not failed, failed or stdout[-3000:]
+    for phase, check in REQUIRED:
+        assert any(r[0] == phase and check in r[2] and r[3] == "PASS" for r in rows), (phase, check)
+    pids = started_pids(stdout)
+    assert len(pids) >= 20, pids          # 6 + 7 + 14 node processes
+    left = [p for p in pids if alive(p)]
+    assert not left, left
+    assert (out / "faults.md").read_text().count("| PASS") == sum(r[3] == "PASS" for r in rows)
+    assert (out / "bags" / "rec0-recovered" / "metadata.yaml").exists()
+    print(f"quick campaign: {len(rows)} rows in {elapsed:.0f} s")
+
+
+def test_sigterm_stops_every_node_it_started(tmp_path):
+    proc = subprocess.Popen([FAULTS, "--quick", "--only", "kills", "--out", str(tmp_path / "out")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "graph up" in line:
+                break
+        assert any("graph up" in x for x in lines), "".join(lines)
+        pids = started_pids("".join(lines))
+        assert len(pids) == 8 and all(alive(p) for p in pids), pids
+        proc.send_signal(signal.SIGTERM)
+        rest, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, rest[-2000:])
+    assert "interrupted by SIGTERM" in rest
+    left = [p for p in pids if alive(p)]
+    assert not left, left

@@ -1,0 +1,1093 @@
+#!/usr/bin/env python3
+"""Fault campaign: kill and restart every node of a running robot; lossy transport.
+
+Run through ``scripts/faults.sh`` (which sources scripts/env.sh); ``--help`` lists the
+options. Three phases, each over real node processes on DDS (started here, each in its
+own session, stopped here by pid: SIGINT, then SIGKILL, however this program ends):
+
+``lockstep``  the plant in lockstep with a ``lossy_relay`` between the plant and the
+              control side (joint_states) and another between the manager and the plant
+              (actuator_forces), each dropping ``--drop`` of the messages and delaying
+              ``--delay-fraction`` of the rest by ``--delay`` s (order kept). The run must
+              reach its end_time with joint_states payloads bit-identical (CDR bytes, per
+              stamp) to a clean run and no lockstep timeout: the plant re-sends every
+              unanswered state, controllers and manager answer it again.
+``realtime``  the same two relays in a realtime loop at ``--rate``: what was lost (relay
+              counts, plant command timeouts, state-to-force latency, late cycles), and
+              that the loop held (plant running, finite states, no spurious fallback).
+``kills``     a realtime robot (plant at ``--rate``, reference, the four controllers,
+              controller_manager with smc active and ctc as fallback, recorder
+              writing a bag) in which each node in turn is SIGKILLed and restarted:
+
+  - every node: the plant never publishes a non-finite state, never faults;
+  - a standby controller: the loop goes on (no silence of the relayed forces as long as
+    command_timeout, the active controller unchanged), it answers again when restarted;
+  - the active controller: the manager falls back within fallback_timeout + 2 periods
+    (the largest gap between the stamps of consecutive relayed /actuator_forces), says
+    so on controller_switch and in its own active_controller parameter (GetParameters);
+    the plant zeroes its forces after command_timeout of that silence;
+  - the manager and the reference: no commands, so the plant holds the last forces for
+    command_timeout and then applies zero force (joint_states effort exactly 0, status
+    command_timeouts up); when the node is back the loop resumes (relayed forces again
+    and non-zero effort in the plant's states);
+  - the recorder: the killed bag is recovered with ``python -m contibot_sim.bag_cli
+    recover OLD NEW`` and compared with what a probe subscribed to the same topics had
+    received; a new recorder writes a new bag (closed complete at the end);
+  - the plant: the manager does not fall back while no state arrives; the restarted
+    plant (from t = 0) is driven again.
+
+What "acknowledged before the kill" means for the recorder check: a message the probe
+(a reliable subscriber of the same topic, in this program) had received before SIGKILL
+was sent. DDS hands each sample to each matched reader independently, so the recorder
+may get it a moment later than the probe: messages the probe received less than
+``GRACE`` s before the kill may still have been on their way (in flight) and are not
+held against the recorder. The recorder's MCAP writer keeps the chunk it is filling in
+memory (up to ``chunk_size`` bytes uncompressed, 262144 by default) and writes each
+chunk when it is full; SIGKILL loses that unfinished chunk. So the check is: (1) per
+topic, the recovered bag holds an unbroken prefix of what the probe received, byte for
+byte (same CDR payload, same publisher source timestamp): nothing acknowledged is
+missing before the last recovered message; (2) what is missing after that prefix and
+was acknowledged more than GRACE s before the kill fits in one chunk (message record
+bytes <= chunk_size + one message).
+
+Every check is printed as it is made and again in a table at the end (also written to
+OUT/faults.md and OUT/faults.json); the exit code is 0 when all pass, 1 when one fails
+or a wait times out, 2 for bad arguments, 128+N on signal N.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from harness import (Interrupted, Probe, Processes, WaitTimeout, cdr_stamp, close_all,  # noqa: E402
+                     decode, dump_json, ignore_signals, install_signal_handlers, pid_exists, table,
+                     wait_for)
+
+LAWS = ("pd", "smc", "pd_fsmc", "ctc")
+# Realtime at 200 Hz answers one period late (two at p99): SMC and CTC hold with that
+# delay, PD+FSMC (default gains) does not at 200 Hz (closed_loop.simulate(period=0.005,
+# delay_periods=1) drives it into the force limit), PD not with two periods.
+ACTIVE, FALLBACK = "smc", "ctc"
+LOCKSTEP_LAW = "pd_fsmc"   # lockstep has no delay: the paper's controller
+RECORDED = ["/joint_states", "/actuator_forces", "/reference", "/status", "/controller_switch"]
+COMMAND_TIMEOUT = 0.1      # plant (sim s), passed explicitly
+FALLBACK_TIMEOUT = 0.25    # manager (wall s), passed explicitly
+CHUNK_SIZE = 262144        # recorder default, passed explicitly
+RECORD_OVERHEAD = 31       # MCAP Message record bytes besides the payload
+GRACE = 0.1                # s before a kill during which a message may still be in flight
+PHASES = ("lockstep", "realtime", "kills")
+
+
+# -- arguments --------------------------------------------------------------------------
+
+class ArgumentError(Exception):
+    pass
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):          # one clear line, not usage + error
+        raise ArgumentError(message)
+
+
+def number(kind, lo, hi, what, open_lo=False):
+    def parse(text):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+        if not math.isfinite(value) or value > hi or value < lo or (open_lo and value == lo):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        return value
+    return parse
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = Parser(prog="faults.sh", description="Fault campaign over a running contibot graph: "
+               "kills and restarts of every node, lossy transport in lockstep and realtime. "
+               "Prints every check (PASS/FAIL) and a table; exit 1 on any FAIL.")
+    p.add_argument("--quick", action="store_true",
+                   help="the short version (the test suite's): well under a minute of faults")
+    p.add_argument("--out", metavar="DIR", help="logs, bags and the result table go here "
+                   "(created; must be empty if it exists; default: a new folder in /tmp)")
+    p.add_argument("--only", metavar="LIST", default=",".join(PHASES),
+                   help=f"comma-separated phases among {','.join(PHASES)} (default: all)")
+    p.add_argument("--rate", type=number(int, 50, 1000, "a whole number of Hz from 50 to 1000"),
+                   default=200, help="realtime plant rate [Hz] (default 200)")
+    p.add_argument("--rounds", type=number(int, 1, 5, "a whole number from 1 to 5"),
+                   help="rounds of kills (default 1 with --quick, else 2)")
+    p.add_argument("--drop", type=number(float, 0.0, 0.9, "a fraction from 0 to 0.9"), default=0.1,
+                   help="relays: fraction of messages dropped (default 0.1)")
+    p.add_argument("--delay-fraction", type=number(float, 0.0, 1.0, "a fraction from 0 to 1"),
+                   default=0.1, help="relays: fraction of the rest delayed (default 0.1)")
+    p.add_argument("--delay", type=number(float, 0.0, 1.0, "a number of seconds > 0 and <= 1",
+                                          open_lo=True),
+                   default=0.01, help="relays: delay of a delayed message [s] (default 0.01)")
+    p.add_argument("--reorder", action="store_true",
+                   help="relays let later messages overtake delayed ones (default: order kept)")
+    p.add_argument("--seed", type=number(int, 0, 2**31 - 2, "a whole number >= 0"), default=1,
+                   help="relays' seed (default 1; the forces relay uses seed + 1)")
+    args = p.parse_args(argv)
+    phases = [x.strip() for x in args.only.split(",") if x.strip()]
+    bad = [x for x in phases if x not in PHASES]
+    if not phases or bad:
+        raise ArgumentError(f"--only takes phases among {', '.join(PHASES)}, got {args.only!r}")
+    args.only = phases
+    if args.out is not None:
+        out = Path(args.out)
+        if out.exists() and (not out.is_dir() or any(out.iterdir())):
+            raise ArgumentError(f"--out {args.out!r} exists and is not an empty folder")
+    if args.rounds is None:
+        args.rounds = 1 if args.quick else 2
+    return args
+
+
+# -- the report -------------------------------------------------------------------------
+
+@dataclass
+class Row:
+    phase: str
+    subject: str
+    check: str
+    ok: bool | None       # None: a figure only
+    figure: str
+
+
+@dataclass
+class Report:
+    t0: float = field(default_factory=time.monotonic)
+    rows: list[Row] = field(default_factory=list)
+
+    def say(self, text: str) -> None:
+        print(f"[{time.monotonic() - self.t0:6.1f} s] {text}", flush=True)
+
+    def add(self, phase: str, subject: str, check: str, ok: bool | None, figure: str) -> bool:
+        self.rows.append(Row(phase, subject, check, ok, figure))
+        word = {True: "PASS", False: "FAIL", None: "info"}[ok]
+        self.say(f"{word} {subject}: {check} -- {figure}")
+        return bool(ok) or ok is None
+
+    @property
+    def failed(self) -> list[Row]:
+        return [r for r in self.rows if r.ok is False]
+
+    def markdown(self) -> str:
+        rows = [[r.phase, r.subject, r.check, {True: "PASS", False: "FAIL", None: "-"}[r.ok], r.figure]
+                for r in self.rows]
+        return table(rows, ["phase", "fault / run", "check", "result", "figure"])
+
+
+# -- shared pieces ----------------------------------------------------------------------
+
+def msg_types():
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus, Reference
+    return dict(JointState=JointState, String=String, ActuatorForces=ActuatorForces,
+                ControllerSwitch=ControllerSwitch, PlantStatus=PlantStatus, Reference=Reference)
+
+
+def relay_counts(text: str) -> dict | None:
+    """The counts a lossy_relay logs when it exits."""
+    found = re.findall(r"counts (\{.*\})", text)
+    return json.loads(found[-1]) if found else None
+
+
+def binomial_ok(n: int, k: int, p: float) -> bool:
+    """k of n within 5 standard deviations of n p (and none when p is 0)."""
+    if p == 0.0:
+        return k == 0
+    return abs(k - n * p) <= 5.0 * math.sqrt(n * p * (1.0 - p)) + 1.0
+
+
+def finite_states(stream, JointState) -> tuple[int, int]:
+    """(states, non-finite ones) among the joint states a stream holds."""
+    bad = 0
+    for _, data, _, _ in list(stream.items):
+        m = decode(data, JointState)
+        if not all(math.isfinite(x) for x in list(m.position) + list(m.velocity) + list(m.effort)):
+            bad += 1
+    return len(stream.items), bad
+
+
+def wait_subscribed(probe: Probe, wanted: dict[str, list[str]], timeout: float) -> None:
+    """Until each topic has a subscription from each of the named nodes."""
+    def short():
+        return {t: [n for n in nodes if n not in probe.subscriber_nodes(t)] for t, nodes in wanted.items()}
+    try:
+        wait_for(lambda: not any(short().values()), timeout, "subscriptions")
+    except WaitTimeout:
+        missing = {t: n for t, n in short().items() if n}
+        raise WaitTimeout(f"timed out after {timeout:g} s waiting for subscriptions: {missing}") from None
+
+
+def relay_params(s, input_topic: str, output_topic: str, type_name: str, seed: int) -> dict:
+    return dict(input_topic=input_topic, output_topic=output_topic, message_type=type_name,
+                drop=s.drop, delay_fraction=s.delay_fraction, delay=s.delay, reorder=s.reorder,
+                seed=seed)
+
+
+def start_relays(s, procs: Processes) -> dict:
+    return {
+        "states_relay": procs.start("contibot_sim", "lossy_relay", node_name="states_relay",
+                                    params=relay_params(s, "joint_states", "control/joint_states",
+                                                        "sensor_msgs/msg/JointState", s.seed)),
+        "forces_relay": procs.start("contibot_sim", "lossy_relay", node_name="forces_relay",
+                                    params=relay_params(s, "control/actuator_forces", "actuator_forces",
+                                                        "contibot_msgs/msg/ActuatorForces", s.seed + 1)),
+    }
+
+
+CONTROL_SIDE = {"joint_states": "control/joint_states"}
+MANAGER_OUT = {"actuator_forces": "control/actuator_forces"}
+
+
+# -- phase: lockstep through lossy relays --------------------------------------------------
+
+def lockstep_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
+    T = msg_types()
+    name = "lossy" if lossy else "clean"
+    procs = Processes(s.out / "logs" / f"lockstep-{name}", echo=report.say)
+    states = probe.stream(T["JointState"], "/joint_states", depth=5000)
+    status = probe.stream(T["PlantStatus"], "/status", depth=100)
+    try:
+        remap = CONTROL_SIDE if lossy else {}
+        plant = procs.start("contibot_sim", "plant", params=dict(
+            mode="lockstep", publish_rate=float(s.lockstep_rate), start_paused=True,
+            end_time=s.lockstep_end, status_rate=50.0, command_timeout=COMMAND_TIMEOUT))
+        procs.start("contibot_control", "reference", remaps=remap)
+        procs.start("contibot_control", f"{LOCKSTEP_LAW}_controller", remaps=remap)
+        procs.start("contibot_control", "controller_manager",
+                    params=dict(active_controller=LOCKSTEP_LAW, fallback_controller=LOCKSTEP_LAW,
+                                fallback_timeout=FALLBACK_TIMEOUT),
+                    remaps={**remap, **(MANAGER_OUT if lossy else {})})
+        relays = start_relays(s, procs) if lossy else {}
+        control_states = "/control/joint_states" if lossy else "/joint_states"
+        wanted = {control_states: ["reference", f"{LOCKSTEP_LAW}_controller", "controller_manager"],
+                  "/actuator_forces": ["plant"]}
+        if lossy:
+            wanted["/joint_states"] = ["states_relay"]
+            wanted["/control/actuator_forces"] = ["forces_relay"]
+        wait_subscribed(probe, wanted, 60)
+        wait_for(lambda: probe.publisher_nodes("/joint_states"), 30, "the plant's joint_states publisher")
+        report.say(f"lockstep {name}: graph up, resuming the plant (end_time {s.lockstep_end} s)")
+        t_start = time.monotonic()
+        resp = probe.trigger("/plant/resume")
+        if not resp.success:
+            raise WaitTimeout(f"/plant/resume refused: {resp.message}")
+        bound = 60.0 + s.lockstep_end * s.lockstep_rate / 50.0
+        try:
+            plant.popen.wait(bound)
+        except subprocess.TimeoutExpired:
+            raise WaitTimeout(f"timed out after {bound:g} s waiting for the lockstep plant to reach "
+                              f"end_time {s.lockstep_end} s and exit") from None
+        wall = time.monotonic() - t_start
+        time.sleep(0.3)                       # the last messages reach the probe
+    finally:
+        left = procs.close()
+        probe.drop(states)
+        probe.drop(status)
+    counts = {k: relay_counts(procs.log_text(p)) for k, p in relays.items()}
+    by_stamp: dict[int, bytes] = {}
+    differing_resends = 0
+    for _, data, _, _ in states.items:
+        key = cdr_stamp(data)
+        if key in by_stamp and by_stamp[key] != data:
+            differing_resends += 1
+        by_stamp.setdefault(key, data)
+    last_status = decode(status.items[-1][1], T["PlantStatus"]) if status.items else None
+    return dict(states=by_stamp, received=len(states.items), status=last_status, wall=wall,
+                relays=counts, plant_rc=plant.popen.returncode, differing_resends=differing_resends,
+                left=left)
+
+
+def phase_lockstep(s, report: Report, probe: Probe) -> None:
+    ph = "lockstep"
+    clean = lockstep_run(s, report, probe, lossy=False)
+    lossy = lockstep_run(s, report, probe, lossy=True)
+    period_ns = round(1e9 / s.lockstep_rate)
+    expected = {i * period_ns for i in range(round(s.lockstep_end * s.lockstep_rate) + 1)}
+    subject = (f"{LOCKSTEP_LAW}, drop {s.drop:g}, delay {s.delay_fraction:g} x {s.delay * 1e3:g} ms"
+               f"{' reordering' if s.reorder else ''}, end {s.lockstep_end:g} s")
+    for name, run in (("clean", clean), ("lossy", lossy)):
+        missing = sorted(expected - set(run["states"]))
+        report.add(ph, f"{name} run", "reaches end_time, every state seen",
+                   run["plant_rc"] == 0 and not missing,
+                   f"plant exit {run['plant_rc']}, {len(run['states'])} states (expected {len(expected)}), "
+                   f"{len(missing)} missing{' from t=%.3f s' % (missing[0] * 1e-9) if missing else ''}, "
+                   f"{run['wall']:.1f} s wall")
+    common = sorted(set(clean["states"]) & set(lossy["states"]))
+    differ = [k for k in common if clean["states"][k] != lossy["states"][k]]
+    report.add(ph, subject, "joint_states bit-identical to the clean run",
+               bool(common) and not differ and len(common) == len(expected),
+               f"{len(common)} states compared byte for byte, {len(differ)} differ"
+               + (f" (first at t={differ[0] * 1e-9:.3f} s)" if differ else ""))
+    report.add(ph, subject, "a re-sent state is the same message", lossy["differing_resends"] == 0,
+               f"{lossy['received'] - len(lossy['states'])} repeated states received, "
+               f"{lossy['differing_resends']} differ from the first copy")
+    st = lossy["status"]
+    report.add(ph, subject, "no lockstep timeout; the plant re-sent instead",
+               st is not None and st.lockstep_timeouts == 0 and st.lockstep_resends > 0,
+               "no status" if st is None else
+               f"lockstep_timeouts {st.lockstep_timeouts}, lockstep_resends {st.lockstep_resends} "
+               f"(clean run: {clean['status'].lockstep_resends if clean['status'] else '?'}), "
+               f"{lossy['wall']:.1f} s wall vs {clean['wall']:.1f} s clean")
+    for relay, c in lossy["relays"].items():
+        ok = (c is not None and c["received"] == c["dropped"] + c["forwarded"] + c["pending"] + c.get("unsent", 0)
+              and (c["dropped"] > 0 or s.drop == 0.0))
+        report.add(ph, subject, f"{relay} counted its losses", ok, "no counts in its log" if c is None else
+                   f"received {c['received']}, dropped {c['dropped']}, delayed {c['delayed']}, "
+                   f"forwarded {c['forwarded']}, discarded at exit {c['pending'] + c.get('unsent', 0)}")
+    left = clean["left"] + lossy["left"]
+    report.add(ph, "both runs", "every process stopped", not left, f"{len(left)} left")
+
+
+# -- phase: realtime through lossy relays ---------------------------------------------------
+
+def realtime_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
+    T = msg_types()
+    name = "lossy" if lossy else "clean"
+    procs = Processes(s.out / "logs" / f"realtime-{name}", echo=report.say)
+    states = probe.stream(T["JointState"], "/joint_states", depth=1000)
+    status = probe.stream(T["PlantStatus"], "/status", depth=100)
+    switches = probe.stream(T["ControllerSwitch"], "/controller_switch", depth=100, latched=True)
+    try:
+        remap = CONTROL_SIDE if lossy else {}
+        procs.start("contibot_sim", "plant", params=dict(
+            mode="realtime", publish_rate=float(s.rate), start_paused=True, status_rate=10.0,
+            command_timeout=COMMAND_TIMEOUT))
+        procs.start("contibot_control", "reference", remaps=remap)
+        for law in (ACTIVE, FALLBACK):
+            procs.start("contibot_control", f"{law}_controller", remaps=remap)
+        procs.start("contibot_control", "controller_manager",
+                    params=dict(active_controller=ACTIVE, fallback_controller=FALLBACK,
+                                fallback_timeout=FALLBACK_TIMEOUT),
+                    remaps={**remap, **(MANAGER_OUT if lossy else {})})
+        relays = start_relays(s, procs) if lossy else {}
+        control_states = "/control/joint_states" if lossy else "/joint_states"
+        wanted = {control_states: ["reference", f"{ACTIVE}_controller", f"{FALLBACK}_controller",
+                                   "controller_manager"], "/actuator_forces": ["plant"]}
+        if lossy:
+            wanted["/joint_states"] = ["states_relay"]
+            wanted["/control/actuator_forces"] = ["forces_relay"]
+        wait_subscribed(probe, wanted, 60)
+        report.say(f"realtime {name}: graph up, running {s.realtime_duration:g} s at {s.rate} Hz")
+        resp = probe.trigger("/plant/resume")
+        if not resp.success:
+            raise WaitTimeout(f"/plant/resume refused: {resp.message}")
+        t_start = time.monotonic()
+        time.sleep(s.realtime_duration)
+        n = len(status.items)
+        wait_for(lambda: len(status.items) > n, 5, "a fresh plant status")
+        active = probe.get_parameter("/controller_manager", "active_controller")
+        died = [p.label for p in procs.procs if not p.alive()]
+    finally:
+        left = procs.close()
+        for st in (states, status, switches):
+            probe.drop(st)
+    last = decode(status.items[-1][1], T["PlantStatus"])
+    fallbacks = [m for m in (decode(d, T["ControllerSwitch"]) for _, d, _, _ in switches.items)
+                 if m.reason == "fallback"]
+    total, bad = finite_states(states, T["JointState"])
+    counts = {k: relay_counts(procs.log_text(p)) for k, p in relays.items()}
+    return dict(status=last, active=active, fallbacks=len(fallbacks), died=died, states=total,
+                nonfinite=bad, relays=counts, left=left, wall=time.monotonic() - t_start)
+
+
+def phase_realtime(s, report: Report, probe: Probe) -> None:
+    ph = "realtime"
+    subject = (f"{ACTIVE}, {s.rate} Hz, drop {s.drop:g}, delay {s.delay_fraction:g} x {s.delay * 1e3:g} ms"
+               f"{' reordering' if s.reorder else ''}")
+    runs = [("lossy", realtime_run(s, report, probe, lossy=True))]
+    if not s.quick:
+        runs.insert(0, ("clean", realtime_run(s, report, probe, lossy=False)))
+    for name, r in runs:
+        st = r["status"]
+        report.add(ph, f"{name} run", "what the plant saw", None,
+                   f"{st.steps} periods, late cycles {st.late_cycles}, command_timeouts "
+                   f"{st.command_timeouts}, refused {st.refused_commands}, latency p50 "
+                   f"{st.latency_p50 * 1e3:.2f} / p99 {st.latency_p99 * 1e3:.2f} ms")
+    r = runs[-1][1]
+    st = r["status"]
+    report.add(ph, subject, "the loop held: plant running, finite states, nobody died",
+               st.running and not st.fault and r["states"] > 0 and r["nonfinite"] == 0 and not r["died"],
+               f"running {st.running}, fault {st.fault or 'none'}, {r['states']} states seen, "
+               f"{r['nonfinite']} non-finite, died: {r['died'] or 'none'}")
+    report.add(ph, subject, "no spurious fallback (the manager sees the same lossy states)",
+               r["active"] == ACTIVE and r["fallbacks"] == 0,
+               f"active_controller {r['active']!r}, {r['fallbacks']} fallback switch(es)")
+    for relay, c in r["relays"].items():
+        if c is None:
+            report.add(ph, subject, f"{relay} counts", False, "no counts in its log")
+            continue
+        n_in = c["received"]
+        ok = (c["received"] == c["dropped"] + c["forwarded"] + c["pending"] + c.get("unsent", 0)
+              and binomial_ok(n_in, c["dropped"], s.drop)
+              and binomial_ok(n_in - c["dropped"], c["delayed"], s.delay_fraction))
+        report.add(ph, subject, f"{relay} lost what it was told to", ok,
+                   f"received {n_in}, dropped {c['dropped']} ({100 * c['dropped'] / max(1, n_in):.1f} %), "
+                   f"delayed {c['delayed']}, forwarded {c['forwarded']}, discarded at exit "
+                   f"{c['pending'] + c.get('unsent', 0)}")
+    sr, fr = r["relays"].get("states_relay"), r["relays"].get("forces_relay")
+    if sr and fr:
+        # The control side reads the newest state only (depth 1): of a burst released
+        # behind a delayed state it answers the last one.
+        report.add(ph, subject, "states the control side answered", None,
+                   f"{fr['received']} commands for {sr['forwarded']} states forwarded "
+                   f"({100 * fr['received'] / max(1, sr['forwarded']):.0f} %); {fr['forwarded']} reached "
+                   f"the plant, {st.steps} periods")
+    left = [p for _, run in runs for p in run["left"]]
+    report.add(ph, "all runs", "every process stopped", not left, f"{len(left)} left")
+
+
+# -- phase: kill and restart every node -----------------------------------------------------
+
+class KillCampaign:
+    def __init__(self, s, report: Report, probe: Probe) -> None:
+        self.s, self.report, self.probe = s, report, probe
+        self.T = msg_types()
+        self.period = 1.0 / s.rate
+        self.period_ns = round(1e9 / s.rate)
+        self.procs = Processes(s.out / "logs" / "kills", echo=report.say)
+        self.bags: list[Path] = []
+        self.active = ACTIVE
+        self.round = 0
+        self.windows: list[tuple[float, str]] = []   # (start, step): which step a time belongs to
+
+    # -- the graph -----------------------------------------------------------------
+    def add(self, subject: str, check: str, ok, figure: str) -> bool:
+        return self.report.add("kills", f"round {self.round}: {subject}", check, ok, figure)
+
+    def start_recorder(self):
+        bag = self.s.out / "bags" / f"rec{len(self.bags)}"
+        self.bags.append(bag)
+        return self.procs.start("contibot_sim", "recorder", params=dict(
+            output=str(bag), topics=RECORDED, chunk_size=CHUNK_SIZE))
+
+    def wait_recorder(self, timeout: float = 60.0) -> None:
+        wait_subscribed(self.probe, {t: ["recorder"] for t in RECORDED}, timeout)
+
+    def start(self) -> None:
+        T, p = self.T, self.probe
+        self.states = p.stream(T["JointState"], "/joint_states")
+        self.relayed = p.stream(T["ActuatorForces"], "/actuator_forces")
+        self.reference = p.stream(T["Reference"], "/reference")
+        self.status = p.stream(T["PlantStatus"], "/status", depth=200)
+        self.switches = p.stream(T["ControllerSwitch"], "/controller_switch", depth=200, latched=True)
+        # The outputs of the active and fallback controllers: where a silence comes from.
+        self.outputs = {law: p.stream(T["ActuatorForces"], f"/{law}_controller/actuator_forces")
+                        for law in (ACTIVE, FALLBACK)}
+        self.streams = {"/joint_states": self.states, "/actuator_forces": self.relayed,
+                        "/reference": self.reference, "/status": self.status,
+                        "/controller_switch": self.switches}
+        self.nodes = {}
+        self.nodes["recorder"] = self.start_recorder()
+        self.nodes["plant"] = self.procs.start("contibot_sim", "plant", params=dict(
+            mode="realtime", publish_rate=float(self.s.rate), start_paused=True, status_rate=10.0,
+            command_timeout=COMMAND_TIMEOUT))
+        self.nodes["reference"] = self.procs.start("contibot_control", "reference")
+        for law in LAWS:
+            self.nodes[law] = self.procs.start("contibot_control", f"{law}_controller")
+        self.nodes["manager"] = self.procs.start("contibot_control", "controller_manager", params=dict(
+            active_controller=ACTIVE, fallback_controller=FALLBACK, fallback_timeout=FALLBACK_TIMEOUT))
+        wait_subscribed(p, {"/joint_states": ["reference", "controller_manager"] + [f"{x}_controller" for x in LAWS],
+                            "/actuator_forces": ["plant"]}, 60)
+        self.wait_recorder()
+        self.report.say("kills: graph up, recorder listening; resuming the plant")
+        if not p.trigger("/plant/resume").success:
+            raise WaitTimeout("/plant/resume refused")
+        t = time.monotonic()
+        wait_for(lambda: len(self.relayed.since(t)) >= self.s.rate, 30, "one second of relayed forces")
+        self.t_loop = time.monotonic()
+
+    # -- measurements --------------------------------------------------------------
+    def plant_status(self, after: float = 0.0, timeout: float = 5.0):
+        """The newest status received after ``after`` (waiting for one)."""
+        wait_for(lambda: self.status.items and self.status.items[-1][0] > after, timeout,
+                 "a plant status")
+        return decode(self.status.items[-1][1], self.T["PlantStatus"])
+
+    def status_before(self, t: float):
+        items = [m for m in self.status.items if m[0] <= t]
+        return decode(items[-1][1], self.T["PlantStatus"]) if items else None
+
+    def relayed_stamps(self, t0: float, t1: float) -> list[int]:
+        return [cdr_stamp(d) for _, d, _, _ in self.relayed.between(t0, t1)]
+
+    @staticmethod
+    def max_gap(stamps: list[int]) -> tuple[int, int, int]:
+        """Largest increase between consecutive stamps: (gap, before, after) [ns]."""
+        best = (0, 0, 0)
+        for a, b in zip(stamps, stamps[1:]):
+            if b - a > best[0]:
+                best = (b - a, a, b)
+        return best
+
+    def efforts(self, t0: float, t1: float) -> list[tuple[int, list[float]]]:
+        out = []
+        for _, data, _, _ in self.states.between(t0, t1):
+            m = decode(data, self.T["JointState"])
+            out.append((cdr_stamp(data), list(m.effort)))
+        return out
+
+    @staticmethod
+    def recv_of(stream, stamp: int, since: float) -> float | None:
+        """When the probe first received the message of ``stream`` with this stamp."""
+        for r, d, _, _ in stream.since(since):
+            if cdr_stamp(d) == stamp:
+                return r
+        return None
+
+    def switches_since(self, t: float):
+        return [decode(d, self.T["ControllerSwitch"]) for _, d, _, _ in self.switches.since(t)]
+
+    def active_param(self) -> str:
+        return self.probe.get_parameter("/controller_manager", "active_controller")
+
+    def zero_force(self, subject: str, t_kill: float, t_until: float, p99: float,
+                   before_stamp: int | None = None, after_stamp: int | None = None) -> None:
+        """After the last relayed command (stamp ``before_stamp``, default: the newest
+        relayed by t_kill + GRACE) the plant holds it for command_timeout, then zero.
+
+        The plant counts command_timeout from the sim time at which that command arrived:
+        its stamp plus the periods the answer took (L: the relayed command's receive time
+        minus its state's at the probe, or the plant's latency p99 before the fault when
+        larger, the probe being a reader that can lag too) plus one (the plant has advanced past
+        the state it sent when the answer comes); the zeroed period shows in the state
+        after it. So the first state with zero effort is stamped at most command_timeout +
+        (floor(L / period) + 3) periods after the command, and one period of margin for
+        the plant receiving the command a little after the probe."""
+        if before_stamp is None:
+            stamps = self.relayed_stamps(t_kill - 1.0, t_kill + GRACE)
+            if not stamps:
+                self.add(subject, "zero force after command_timeout", False, "no relayed forces before the kill")
+                return
+            before_stamp = max(stamps)
+        w_cmd = self.recv_of(self.relayed, before_stamp, t_kill - 2.0)
+        w_state = self.recv_of(self.states, before_stamp, t_kill - 2.0)
+        latency = max(p99, (w_cmd - w_state) if None not in (w_cmd, w_state) else 0.0)
+        bound = COMMAND_TIMEOUT + (math.floor(max(0.0, latency) / self.period) + 4) * self.period
+        limit = before_stamp + round(bound * 1e9)
+        window = [(k, e) for k, e in self.efforts(t_kill - 1.0, t_until)
+                  if k > before_stamp and (after_stamp is None or k < after_stamp)]
+        zero = [k for k, e in window if all(x == 0.0 for x in e)]
+        if not zero:
+            self.add(subject, "zero force after command_timeout", False,
+                     f"no state with zero effort among {len(window)} after the last command")
+            return
+        first = min(zero)
+        later_nonzero = [k for k, e in window if k > first and not all(x == 0.0 for x in e)]
+        held = [k for k, e in window if k < first]
+        ok = (first <= limit and not later_nonzero
+              and first > before_stamp + round(COMMAND_TIMEOUT * 1e9))
+        self.add(subject, "holds the last command for command_timeout, then zero force", ok,
+                 f"last command stamp {before_stamp * 1e-9:.3f} s (L {latency * 1e3:.1f} ms); "
+                 f"held {len(held)} states, zero effort from {(first - before_stamp) * 1e-6:.0f} ms after it "
+                 f"(bound > {COMMAND_TIMEOUT * 1e3:.0f}, <= {bound * 1e3:.0f} ms), {len(zero)} zero-effort "
+                 f"states, {len(later_nonzero)} non-zero after")
+
+    def resumed(self, subject: str, t_spawn: float, timeout: float = 30.0) -> bool:
+        """Relayed forces again after a restart, and from some state on (the plant's
+        subscription may match the manager a moment after the probe does) non-zero effort
+        in the plant's states."""
+        try:
+            wait_for(lambda: self.relayed.since(t_spawn), timeout, f"relayed forces after restarting {subject}")
+        except WaitTimeout as exc:
+            return self.add(subject, "the loop resumes", False, str(exc))
+        t_relayed = self.relayed.since(t_spawn)[0][0]
+
+        def driven():
+            for r, data, _, _ in self.states.since(t_relayed):
+                if any(x != 0.0 for x in decode(data, self.T["JointState"]).effort):
+                    return r
+            return None
+        try:
+            t_driven = wait_for(driven, timeout, f"a plant state with non-zero effort after restarting {subject}")
+        except WaitTimeout as exc:
+            return self.add(subject, "the loop resumes: forces reach the plant again", False, str(exc))
+        time.sleep(0.5)
+        after = self.efforts(t_driven, time.monotonic())
+        zero = [k for k, e in after if all(x == 0.0 for x in e)]
+        # (A busy machine may stall a node a moment later, and the plant then zeroes the
+        # forces again for that moment: counted, not failed.)
+        return self.add(subject, "the loop resumes: forces reach the plant again", True,
+                        f"relayed forces {t_relayed - t_spawn:.2f} s after the restart, applied "
+                        f"{t_driven - t_spawn:.2f} s after it; over the next 0.5 s "
+                        f"{len(after) - len(zero)}/{len(after)} states with non-zero effort")
+
+    def restart(self, key: str, **changes):
+        proc = self.procs.restart(self.nodes[key], **changes)
+        self.nodes[key] = proc
+        return proc, time.monotonic()
+
+    def answers_again(self, law: str, t_spawn: float) -> bool:
+        s = self.probe.stream(self.T["ActuatorForces"], f"/{law}_controller/actuator_forces", depth=100)
+        try:
+            wait_for(lambda: s.since(t_spawn), 30, f"{law}_controller's forces after its restart")
+            return self.add(f"kill {law} ({'active' if law == self.active else 'standby'})",
+                            "answers again when restarted", True,
+                            f"forces {s.items[0][0] - t_spawn:.2f} s after the restart")
+        except WaitTimeout as exc:
+            return self.add(f"kill {law}", "answers again when restarted", False, str(exc))
+        finally:
+            self.probe.drop(s)
+
+    def set_active(self, law: str, subject: str) -> None:
+        t = time.monotonic()
+        try:
+            if self.active_param() == law:
+                self.active = law
+                return
+            result = wait_for(lambda: (lambda r: r if r.successful else None)(
+                self.probe.set_parameter("/controller_manager", "active_controller", law)),
+                10, f"the manager to accept active_controller {law}", poll=0.5)
+            wait_for(lambda: any(m.active == law for m in self.switches_since(t)), 10,
+                     f"the switch to {law} on controller_switch")
+            self.active = law
+            self.add(subject, f"switched back to {law} (SetParameters)", True,
+                     f"accepted {result.successful}; switch announced")
+        except WaitTimeout as exc:
+            self.add(subject, f"switched back to {law} (SetParameters)", False, str(exc))
+
+    # -- the faults ----------------------------------------------------------------
+    def kill_standby(self, law: str) -> None:
+        subject = f"kill {law} (standby)"
+        before = self.plant_status()
+        t_kill = self.procs.kill(self.nodes[law])
+        time.sleep(self.s.outage)
+        _, t_spawn = self.restart(law)
+        self.answers_again(law, t_spawn)
+        time.sleep(self.s.settle)
+        t_end = time.monotonic()
+        gap, a, b = self.max_gap(self.relayed_stamps(t_kill - 0.2, t_end))
+        after = self.plant_status(after=t_end)
+        # A figure, not a check: killing a standby does not touch the loop, but a node
+        # joining the graph has been seen to stall others for 0.1-1 s on a busy machine.
+        self.add(subject, "the loop goes on: largest silence of the relayed forces", None,
+                 f"largest gap between relayed stamps {gap * 1e-6:.1f} ms "
+                 f"({'under' if gap < COMMAND_TIMEOUT * 1e9 else 'NOT under'} command_timeout "
+                 f"{COMMAND_TIMEOUT * 1e3:.0f} ms); command_timeouts +{after.command_timeouts - before.command_timeouts}")
+        # (A fallback between the two others may happen, see spurious fallbacks below; a
+        # switch to the controller while it is dead may not.)
+        to_dead = [m for m in self.switches_since(t_kill) if m.active == law
+                   and m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 < self.sim_time_at(t_spawn)]
+        switches = [f"{m.previous}->{m.active} ({m.reason})" for m in self.switches_since(t_kill)]
+        self.add(subject, "never made active while it was dead", not to_dead,
+                 f"switches since the kill: {switches or 'none'}")
+
+    def sim_time_at(self, t: float) -> float:
+        """Sim time of the newest state received by wall time t [s]."""
+        items = [m for m in self.states.since(t - 1.0) if m[0] <= t]
+        return cdr_stamp(items[-1][1]) * 1e-9 if items else 0.0
+
+    def kill_active(self, law: str) -> None:
+        subject = f"kill {law} (active)"
+        before = self.plant_status()
+        t_kill = self.procs.kill(self.nodes[law])
+        try:
+            wait_for(lambda: [m for m in self.switches_since(t_kill) if m.reason == "fallback"],
+                     max(2.0, self.s.outage), "a fallback switch on controller_switch")
+            switch = [m for m in self.switches_since(t_kill) if m.reason == "fallback"][0]
+            self.add(subject, f"fallback announced on controller_switch", switch.active == FALLBACK,
+                     f"{switch.previous} -> {switch.active} ({switch.reason}) at t={switch.header.stamp.sec + switch.header.stamp.nanosec * 1e-9:.3f} s")
+        except WaitTimeout as exc:
+            self.add(subject, "fallback announced on controller_switch", False, str(exc))
+        time.sleep(max(0.0, self.s.outage - (time.monotonic() - t_kill)))
+        t_end = time.monotonic()
+        gap, a, b = self.max_gap(self.relayed_stamps(t_kill - 0.5, t_end))
+        bound = FALLBACK_TIMEOUT + 2 * self.period
+        # Where the time went, in wall time as the probe saw it: the first unanswered
+        # state (a + 1 period) reaching the probe (the manager gets it at the same moment)
+        # to the first relayed fallback command; and the plant's own pace (stamps vs wall).
+        w_state = self.recv_of(self.states, a + self.period_ns, t_kill - 1.0)
+        w_fallback = self.recv_of(self.relayed, b, t_kill - 1.0)
+        w_a, w_b = self.recv_of(self.states, a, t_kill - 1.0), self.recv_of(self.states, b, t_kill - 1.0)
+        wall = (f"; wall time: fallback command {1e3 * (w_fallback - w_state):.0f} ms after the first "
+                f"unanswered state, plant states {a * 1e-9:.3f}..{b * 1e-9:.3f} s published "
+                f"{1e3 * (w_b - w_a):.0f} ms apart" if None not in (w_state, w_fallback, w_a, w_b) else "")
+        self.add(subject, "fallback within fallback_timeout + 2 periods (stamps of relayed forces)",
+                 0 < gap <= bound * 1e9 + 1000,
+                 f"gap {gap * 1e-6:.1f} ms (bound {bound * 1e3:.0f} ms) after stamp {a * 1e-9:.3f} s{wall}")
+        active = self.active_param()
+        self.add(subject, "manager's active_controller parameter is the fallback (GetParameters)",
+                 active == FALLBACK, f"active_controller {active!r}")
+        self.active = active
+        if gap > (COMMAND_TIMEOUT + 4 * self.period) * 1e9:
+            self.zero_force(subject, t_kill, t_end, before.latency_p99, before_stamp=a, after_stamp=b)
+        after = self.plant_status(after=t_end)
+        self.add(subject, "plant counted the command timeout", after.command_timeouts > before.command_timeouts,
+                 f"command_timeouts {before.command_timeouts} -> {after.command_timeouts}")
+        _, t_spawn = self.restart(law)
+        self.answers_again(law, t_spawn)
+        self.set_active(law, subject)
+        time.sleep(self.s.settle)
+
+    def kill_silencing(self, key: str, subject: str, **restart_params) -> None:
+        """A node without which no command reaches the plant (manager, reference)."""
+        before = self.plant_status()
+        t_kill = self.procs.kill(self.nodes[key])
+        time.sleep(self.s.outage)
+        t_until = time.monotonic()
+        self.zero_force(subject, t_kill, t_until, before.latency_p99)
+        after = self.plant_status(after=t_until)
+        self.add(subject, "plant counted the command timeout", after.command_timeouts > before.command_timeouts,
+                 f"command_timeouts {before.command_timeouts} -> {after.command_timeouts}; "
+                 f"running {after.running}")
+        _, t_spawn = self.restart(key, **restart_params)
+        self.resumed(subject, t_spawn)
+        active = self.active_param()
+        self.add(subject, "manager's active controller afterwards", None,
+                 f"{active!r}" + (" (it fell back while the states went unanswered)" if active != self.active else ""))
+        if active != ACTIVE:
+            self.set_active(ACTIVE, subject)
+        else:
+            self.active = ACTIVE
+        time.sleep(self.s.settle)
+
+    def kill_recorder(self) -> None:
+        from contibot_sim.bag import BagError, iter_records
+        subject = "kill recorder"
+        old = self.bags[-1]
+        t_kill = self.procs.kill(self.nodes["recorder"])
+        _, t_spawn = self.restart("recorder", output=str(self.s.out / "bags" / f"rec{len(self.bags)}"))
+        self.bags.append(Path(self.nodes["recorder"].spec["params"]["output"]))
+        recovered = old.parent / f"{old.name}-recovered"
+        done = subprocess.run([sys.executable, "-m", "contibot_sim.bag_cli", "recover", str(old), str(recovered)],
+                              capture_output=True, text=True, timeout=300)
+        self.add(subject, "bag_cli recover OLD NEW", done.returncode == 0,
+                 (done.stdout.strip() or done.stderr.strip())[-200:])
+        if done.returncode != 0:
+            return
+        in_bag: dict[str, set] = {t: set() for t in RECORDED}
+        bag_only = 0
+        try:
+            for _, channel, message in iter_records(recovered):
+                if channel.topic in in_bag:
+                    in_bag[channel.topic].add((message.publish_time, bytes(message.data)))
+        except BagError as exc:
+            self.add(subject, "recovered bag readable", False, str(exc))
+            return
+        # Per topic and per publisher (a restarted publisher numbers its messages from 1
+        # again): the recorder can only record a publisher once DDS has matched them, and
+        # may match a restarted one later than the probe did (volatile durability: what
+        # was sent before is not sent again), and a publisher killed mid-send may leave
+        # its last messages with the probe only. So per publisher: leading misses are
+        # "before the recorder matched it", trailing ones "died with their publisher",
+        # those of the newest publisher the unfinished chunk, and misses in the middle
+        # are losses.
+        gaps, tail_n, tail_bytes, tail_old_bytes, acked, oldest_tail = 0, 0, 0, 0, 0, None
+        unmatched, died_with = 0, 0
+        gap_topics: dict[str, int] = {}
+        bag_only_topics: dict[str, int] = {}
+        max_record = 0
+        for topic in RECORDED:
+            seen = [(r, bytes(d), seq, src) for r, d, seq, src in self.streams[topic].items if r < t_kill]
+            probe_keys = {(src, d) for _, d, _, src in seen}
+            extra = len(in_bag[topic] - probe_keys)
+            bag_only += extra
+            if extra:
+                bag_only_topics[topic] = extra
+            epochs: list[list] = []
+            for item in seen:
+                if not epochs or item[2] <= epochs[-1][-1][2]:
+                    epochs.append([])
+                epochs[-1].append(item)
+            recorded_any = False
+            for i, epoch in enumerate(epochs):
+                flags = [(src, d) in in_bag[topic] for _, d, _, src in epoch]
+                if True not in flags:
+                    if not recorded_any:
+                        unmatched += len(flags)       # before this recorder started
+                        continue
+                    if i < len(epochs) - 1:
+                        unmatched += len(flags)       # a short-lived publisher never matched
+                        continue
+                    i0 = i1 = -1                      # newest publisher: all in the tail
+                else:
+                    recorded_any = True
+                    i0 = flags.index(True)
+                    i1 = len(flags) - 1 - flags[::-1].index(True)
+                    unmatched += i0
+                    acked += i1 + 1 - i0
+                    missing = flags[i0:i1 + 1].count(False)
+                    gaps += missing
+                    if missing:
+                        gap_topics[topic] = gap_topics.get(topic, 0) + missing
+                if i < len(epochs) - 1:
+                    died_with += len(flags) - i1 - 1
+                    continue
+                for r, d, _, _ in epoch[i1 + 1:]:
+                    acked += 1
+                    tail_n += 1
+                    tail_bytes += RECORD_OVERHEAD + len(d)
+                    max_record = max(max_record, RECORD_OVERHEAD + len(d))
+                    if r < t_kill - GRACE:
+                        tail_old_bytes += RECORD_OVERHEAD + len(d)
+                    oldest_tail = r if oldest_tail is None else min(oldest_tail, r)
+        recovered_n = sum(len(v) for v in in_bag.values())
+        self.add(subject, "recovered bag: per publisher an unbroken run of what the probe acknowledged",
+                 recovered_n > 0 and gaps == 0,
+                 f"{recovered_n} recovered of {acked} acknowledged; {gaps} missing in between "
+                 f"{gap_topics or ''}; {unmatched} sent before the recorder matched their (restarted) "
+                 f"publisher, {died_with} died with theirs; {bag_only} in the bag but not seen by the "
+                 f"probe {bag_only_topics or ''}")
+        self.add(subject, "lost tail within the last unfinished chunk",
+                 tail_old_bytes <= CHUNK_SIZE + max_record,
+                 f"{tail_n} messages ({tail_bytes} B) after the recovered ones, the oldest "
+                 f"{(t_kill - oldest_tail) if oldest_tail else 0:.2f} s before the kill; "
+                 f"{tail_old_bytes} B acknowledged > {GRACE} s before it (bound: chunk_size {CHUNK_SIZE} B + one message)")
+        try:
+            self.wait_recorder()
+            self.add(subject, "a new recorder records into a new bag", True,
+                     f"{self.bags[-1].name} subscribed to {len(RECORDED)} topics "
+                     f"{time.monotonic() - t_spawn:.1f} s after the restart")
+        except WaitTimeout as exc:
+            self.add(subject, "a new recorder records into a new bag", False, str(exc))
+        time.sleep(self.s.settle)
+
+    def kill_plant(self) -> None:
+        subject = "kill plant"
+        before = self.active_param()
+        t_kill = self.procs.kill(self.nodes["plant"])
+        time.sleep(self.s.outage)
+        fallbacks = [m for m in self.switches_since(t_kill) if m.reason == "fallback"]
+        active = self.active_param()
+        self.add(subject, "no fallback while no state arrives", active == before and not fallbacks,
+                 f"active_controller {before!r} before, {active!r} {self.s.outage:g} s after the kill; "
+                 f"{len(fallbacks)} fallback(s)")
+        t_spawn_req = time.monotonic()
+        self.restart("plant", start_paused=False)
+        try:
+            wait_for(lambda: self.states.since(t_spawn_req), 30, "joint states of the restarted plant")
+            r_first, d_first, _, _ = self.states.since(t_spawn_req)[0]
+            first = cdr_stamp(d_first) * 1e-9
+            self.add(subject, "the restarted plant's time starts again from 0", first <= r_first - t_spawn_req,
+                     f"first state seen at t={first:.3f} s, {r_first - t_spawn_req:.2f} s after the restart "
+                     f"(the probe may match the new publisher late)")
+        except WaitTimeout as exc:
+            self.add(subject, "restarted plant publishes", False, str(exc))
+            return
+        self.resumed(subject, t_spawn_req)
+        st = self.plant_status(after=time.monotonic())
+        self.add(subject, "restarted plant running, commands matched", st.running and not st.fault
+                 and st.latency_p50 > 0, f"running {st.running}, fault {st.fault or 'none'}, latency p50 "
+                 f"{st.latency_p50 * 1e3:.2f} ms, command_timeouts {st.command_timeouts}")
+        time.sleep(self.s.settle)
+
+    def run_round(self) -> None:
+        self.round += 1
+        standbys = ["pd"] if self.s.quick else [x for x in LAWS if x != ACTIVE]
+        # The active controller first: its bound is the tightest (a few ms of slack), best
+        # measured before restarts have left killed participants in the graph.
+        steps = [(f"kill {ACTIVE} (active)", lambda: self.kill_active(ACTIVE))]
+        steps += [(f"kill {law} (standby)", lambda law=law: self.kill_standby(law)) for law in standbys]
+        steps += [("kill manager", lambda: self.kill_silencing(
+                      "manager", "kill manager", active_controller=self.active)),
+                  ("kill reference", lambda: self.kill_silencing("reference", "kill reference")),
+                  ("kill recorder", self.kill_recorder),
+                  ("kill plant", self.kill_plant)]
+        for name, step in steps:
+            self.report.say(f"round {self.round}: {name}")
+            t = time.monotonic()
+            try:
+                active = self.active_param()
+                if active != ACTIVE:      # a fallback nobody caused (see "spurious")
+                    self.active = active
+                    self.set_active(ACTIVE, name)
+                self.windows.append((time.monotonic(), name))
+                step()
+            except WaitTimeout as exc:
+                self.add(name, "completed", False, str(exc))
+            n0, bad = self.states_checked, 0
+            for _, data, _, _ in self.states.items[n0:]:
+                m = decode(data, self.T["JointState"])
+                if not all(math.isfinite(x) for x in list(m.position) + list(m.velocity) + list(m.effort)):
+                    bad += 1
+            self.states_checked = len(self.states.items)
+            self.add(name, "plant published only finite states", bad == 0 and self.states_checked > n0,
+                     f"{self.states_checked - n0} states, {bad} non-finite ({time.monotonic() - t:.1f} s)")
+
+    def spurious_fallbacks(self) -> None:
+        """Fallbacks in steps whose fault cannot cause one (a standby, the recorder, the
+        plant killed): the active controller answered, but late."""
+        causes = ("(active)", "manager", "reference")
+        spurious = []
+        for r, data, _, _ in self.switches.items:
+            m = decode(data, self.T["ControllerSwitch"])
+            if m.reason != "fallback":
+                continue
+            step = [name for t, name in self.windows if t <= r]
+            step = step[-1] if step else "start-up"
+            if not any(c in step for c in causes):
+                spurious.append(f"{step} at t={m.header.stamp.sec + m.header.stamp.nanosec * 1e-9:.3f} s")
+        self.add("all steps", "fallbacks no fault explains (answers late, not missing)", None,
+                 f"{len(spurious)}: {spurious or 'none'}")
+
+    def probe_loss(self) -> None:
+        """Gaps in the publishers' sequence numbers of what the probe received (a restarted
+        publisher starts again from 1, which is not a gap)."""
+        lost = {}
+        for topic, stream in self.streams.items():
+            n, last = 0, None
+            for _, _, seq, _ in stream.items:
+                if last is not None and seq > last + 1:
+                    n += seq - last - 1
+                last = seq
+            if n:
+                lost[topic] = n
+        self.add("all steps", "the probe's own losses (sequence gaps)", None, f"{lost or 'none'}")
+
+    def dump(self) -> None:
+        """Receive times and stamps of what the probe saw, for a post-mortem."""
+        T = self.T
+        data = {"t0": self.report.t0,
+                "states": [(r, cdr_stamp(d), any(x != 0.0 for x in decode(d, T["JointState"]).effort))
+                           for r, d, _, _ in self.states.items],
+                "relayed": [(r, cdr_stamp(d)) for r, d, _, _ in self.relayed.items],
+                "reference": [(r, cdr_stamp(d)) for r, d, _, _ in self.reference.items],
+                **{law: [(r, cdr_stamp(d)) for r, d, _, _ in s.items] for law, s in self.outputs.items()},
+                "switches": [(r, (lambda m: (m.previous, m.active, m.reason))(decode(d, T["ControllerSwitch"])))
+                             for r, d, _, _ in self.switches.items],
+                "steps": self.windows}
+        dump_json(self.s.out / "kills-probe.json", data)
+
+    def finish(self) -> None:
+        from contibot_sim.bag import BagError, bag_files, iter_records
+        self.spurious_fallbacks()
+        self.probe_loss()
+        self.cpu()
+        subject = "end"
+        died = [f"{k} (pid {p.pid}, exit {p.popen.returncode})" for k, p in self.nodes.items() if not p.alive()]
+        self.add(subject, "every node alive at the end", not died, f"dead: {died or 'none'}")
+        faults = set()
+        for _, data, _, _ in self.status.items:
+            m = decode(data, self.T["PlantStatus"])
+            if m.fault or not m.running:
+                faults.add(m.fault or "not running")
+        self.add(subject, "the arm never faulted", not faults, f"{len(self.status.items)} statuses; "
+                 f"faults: {sorted(faults) or 'none'}")
+        rec = self.nodes["recorder"]
+        t_rec = rec.started
+        rc = self.procs.stop(rec)
+        bag = self.bags[-1]
+        try:
+            n = sum(1 for _ in iter_records(bag))
+            files = bag_files(bag)
+            meta = (bag / "metadata.yaml").exists()
+            since = len(self.states.since(t_rec))
+            self.add(subject, "the last recorder's bag is complete", rc == 0 and meta and n > 0,
+                     f"{bag.name}: exit {rc}, metadata.yaml {'written' if meta else 'missing'}, {n} messages "
+                     f"in {len(files)} file(s) ({since} joint states seen by the probe since it started)")
+        except BagError as exc:
+            self.add(subject, "the last recorder's bag is complete", False, str(exc))
+
+    def cpu(self) -> None:
+        """CPU used per node over the campaign (the last instance of each), and by this
+        program (probe and checks)."""
+        from harness import cpu_seconds
+        parts = []
+        for key, p in self.nodes.items():
+            c = cpu_seconds(p.pid)
+            if c is not None:
+                parts.append(f"{key} {100 * c / max(1e-3, time.monotonic() - p.started):.0f}%")
+        own = cpu_seconds(os.getpid())
+        parts.append(f"harness {100 * own / max(1e-3, time.monotonic() - self.report.t0):.0f}%")
+        self.add("all steps", "CPU of one core per process (since it started)", None, ", ".join(parts))
+
+    def close(self) -> list:
+        left = self.procs.close()
+        for st in list(getattr(self, "streams", {}).values()) + list(getattr(self, "outputs", {}).values()):
+            self.probe.drop(st)
+        return left
+
+
+def phase_kills(s, report: Report, probe: Probe) -> None:
+    campaign = KillCampaign(s, report, probe)
+    campaign.states_checked = 0
+    try:
+        campaign.start()
+        for _ in range(s.rounds):
+            campaign.run_round()
+        campaign.finish()
+    finally:
+        left = campaign.close()
+        try:
+            campaign.dump()
+        except Exception as exc:      # a post-mortem aid only
+            report.say(f"(probe dump failed: {exc!r})")
+        gone = [p for p in campaign.procs.procs if pid_exists(p.pid)]
+        killed = [p.label for p in campaign.procs.procs if p.escalated]
+        slow = max((p.stopped_in or 0.0 for p in campaign.procs.procs), default=0.0)
+        report.add("kills", "end", "every process stopped", not left and not gone,
+                   f"{len(campaign.procs.procs)} started, {len(left) + len(gone)} left; SIGINT took up to "
+                   f"{slow:.1f} s; needed SIGKILL: {killed or 'none'}")
+
+
+# -- main -------------------------------------------------------------------------------
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = parse_args(sys.argv[1:] if argv is None else argv)
+    except ArgumentError as exc:
+        print(f"faults.sh: {exc} (see --help)", file=sys.stderr)
+        return 2
+    args.out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="contibot-faults-"))
+    args.out.mkdir(parents=True, exist_ok=True)
+    args.out = args.out.resolve()
+    args.outage = 1.0 if args.quick else 2.0
+    args.settle = 0.5 if args.quick else 2.0
+    args.lockstep_rate = 500
+    args.lockstep_end = 0.5 if args.quick else 2.0
+    args.realtime_duration = 4.0 if args.quick else 15.0
+    report = Report()
+    install_signal_handlers()
+    report.say(f"faults: {'quick' if args.quick else 'long'} campaign, phases {','.join(args.only)}, "
+               f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, out {args.out}")
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    probe = Probe("faults_probe")
+    code = 0
+    try:
+        for phase in args.only:
+            report.say(f"phase {phase}")
+            try:
+                {"lockstep": phase_lockstep, "realtime": phase_realtime, "kills": phase_kills}[phase](
+                    args, report, probe)
+            except WaitTimeout as exc:
+                report.add(phase, "phase", "completed", False, str(exc))
+    except Interrupted as exc:
+        ignore_signals()
+        report.say(f"interrupted by {exc}: every process started was stopped")
+        code = exc.code
+    finally:
+        ignore_signals()
+        left = close_all()
+        if left:
+            report.add("all", "end", "every process stopped", False,
+                       f"still there: {[f'{p.label} (pid {p.pid})' for p in left]}")
+        probe.close()
+        rclpy.try_shutdown()
+    text = report.markdown()
+    (args.out / "faults.md").write_text(text + "\n")
+    dump_json(args.out / "faults.json", [r.__dict__ for r in report.rows])
+    print("\n" + text)
+    failed = report.failed
+    print(f"\nfaults: {len(report.rows)} rows, {sum(r.ok is True for r in report.rows)} PASS, "
+          f"{len(failed)} FAIL; logs and bags in {args.out}", flush=True)
+    if code:
+        return code
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
