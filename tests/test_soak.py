@@ -1,0 +1,133 @@
+"""The soak (scripts/soak.sh): one minute of the realtime graph with the recorder, over
+real node processes on this test run's own ROS_DOMAIN_ID (conftest); the printed figures
+must be sane and no process may be left, also when the soak is stopped by SIGTERM.
+"""
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SOAK = str(ROOT / "scripts" / "soak.sh")
+NODES = ["recorder", "plant", "reference", "pd", "smc", "pd_fsmc", "ctc", "manager"]
+
+
+def started_pids(stdout: str) -> list[int]:
+    return [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", stdout)]
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+def tables(stdout: str) -> tuple[dict[str, list[str]], dict[str, str]]:
+    """The summary's node table (node -> its other columns) and figure table."""
+    nodes, figures = {}, {}
+    for line in stdout.splitlines():
+        if line.startswith("| "):
+            cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
+            if cells[0] in ("node", "figure"):
+                continue
+            if len(cells) == 9:
+                nodes[cells[0]] = cells[1:]
+            elif len(cells) == 2:
+                figures[cells[0]] = cells[1]
+    return nodes, figures
+
+
+def test_every_argument_is_checked_with_one_line():
+    for args, words in (([], "--minutes"), (["--minutes", "0"], "--minutes"),
+                        (["--minutes", "abc"], "--minutes"), (["--minutes", "-2"], "--minutes"),
+                        (["--minutes", "1", "--rate", "7"], "--rate"),
+                        (["--minutes", "1", "--rate", "2.5"], "--rate"),
+                        (["--minutes", "1", "--controller", "lqr"], "--controller"),
+                        (["--minutes", "1", "--bogus"], "--bogus"),
+                        (["--minutes", "1", "--out", SOAK], "--out")):
+        done = subprocess.run([SOAK, *args], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2, (args, done.returncode, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and words in lines[0] and lines[0].startswith("soak.sh: "), lines
+    done = subprocess.run([SOAK, "--help"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and "--minutes" in done.stdout and "--rate" in done.stdout
+
+
+def test_one_minute_soak_figures_are_sane_and_nothing_is_left(tmp_path):
+    out = tmp_path / "soak"
+    proc = subprocess.Popen([SOAK, "--minutes", "1", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        stdout, _ = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(30)
+    print(stdout[-5000:])
+    assert proc.returncode == 0, stdout[-3000:]
+    assert "soak: clean" in stdout
+    # start and end figures, with RSS and fds of every node
+    for label in ("start (t = ", "end (t = "):
+        line = next(x for x in stdout.splitlines() if label in x)
+        assert "late cycles" in line and "command timeouts" in line and "recorder:" in line
+    fd_lines = [x for x in stdout.splitlines() if "RSS MiB / open fds:" in x]
+    assert len(fd_lines) >= 2 and all(all(f" {n} " in x for n in NODES) for x in fd_lines)
+    rows, figures = tables(stdout)
+    for node in NODES:
+        pid, rss0, rss1, growth, fd0, fd1, cpu, code = rows[node]
+        assert 10.0 < float(rss0) < 1000.0 and 10.0 < float(rss1) < 1000.0, rows[node]
+        assert 3 <= int(fd0) < 1000 and 3 <= int(fd1) < 1000, rows[node]
+        # growth is extrapolated from under a minute: only its sign convention and
+        # consistency with the two figures are checked
+        hours = (60.0 - 10.0) / 3600.0     # from the start figures (after 10 s) to the end
+        assert abs(float(growth) - (float(rss1) - float(rss0)) / hours) < 0.3 * abs(float(growth)) + 20.0
+        assert 0.0 <= float(cpu) <= 200.0
+        assert not alive(int(pid))
+    wall = float(figures["wall time"].split()[0])
+    periods = int(figures["plant periods"].split()[0])
+    assert 55.0 <= wall <= 80.0 and 0.95 * 200 * wall <= periods <= 1.02 * 200 * wall, (wall, periods)
+    late = int(figures["late cycles"].split()[0])
+    assert late < 0.05 * periods
+    assert figures["arm faults"] == "none"
+    assert "lost during the run 0" in figures["recorder"]
+    messages = int(re.search(r"(\d+) messages", figures["recorder"]).group(1))
+    assert messages > 10 * periods          # 13 topics at the loop rate, most of them
+    assert figures["nodes died during the run"] == "none"
+    assert figures["processes left after the stop"] == "none"
+    assert (out / "bag" / "metadata.yaml").exists() and (out / "summary.md").exists()
+    pids = started_pids(stdout)
+    assert len(pids) == 8 and not [p for p in pids if alive(p)]
+
+
+def test_sigterm_mid_soak_stops_everything_and_closes_the_bag(tmp_path):
+    out = tmp_path / "soak"
+    proc = subprocess.Popen([SOAK, "--minutes", "5", "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "start (t = " in line:
+                break
+        assert any("start (t = " in x for x in lines), "".join(lines)
+        pids = started_pids("".join(lines))
+        assert len(pids) == 8 and all(alive(p) for p in pids), pids
+        proc.send_signal(signal.SIGTERM)
+        rest, _ = proc.communicate(timeout=40)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, rest[-2000:])
+    assert "interrupted by SIGTERM" in rest
+    assert not [p for p in pids if alive(p)]
+    # the recorder was stopped with SIGINT: its bag is complete
+    assert (out / "bag" / "metadata.yaml").exists()
