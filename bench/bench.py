@@ -245,6 +245,19 @@ def bench_player(out: dict) -> None:
         if found:
             out["player_own_lateness_p50_ms"] = float(found.group(1))
             out["player_own_lateness_p99_ms"] = float(found.group(2))
+        # rate 4: the span of the arrivals against the bag's span / 4 (a figure of this
+        # machine, not asserted in the graph tests)
+        fast = graph.probe.collect(JointState, "/bench_rate4", qos=1000)
+        player = graph.procs.start("contibot_sim", "player", {
+            "bag": str(bag), "rate": 4.0, "start_paused": True, "wait_for_subscribers": 1,
+            "remap": "/joint_states:=/bench_rate4"})
+        wait_for(lambda: graph.probe.node.count_publishers("/bench_rate4") > 0, 30, "the rate-4 player")
+        call(graph.probe, Trigger, "player/resume", Trigger.Request())
+        wait_for(lambda: player.poll() is not None, 30, "the rate-4 player to finish")
+        wait_for(lambda: len(fast) >= n, 5, "the rate-4 messages")
+        sent = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in fast]
+        out["player_rate4_span_s"] = fast[-1][0] - fast[0][0]
+        out["player_rate4_span_error_pct"] = 100 * (out["player_rate4_span_s"] / ((sent[-1] - sent[0]) / 4) - 1)
     finally:
         graph.close()
 

@@ -1,28 +1,36 @@
-"""Bag tools: ``recover SRC DST`` rewrites a bag left by a killed recorder into a complete one.
+"""Bag tools: ``recover SRC DST`` rewrites what is intact in a bag into a new, complete one.
 
-    python -m contibot_sim.bag_cli recover BROKEN.mcap NEW_BAG_DIR
+    python -m contibot_sim.bag_cli recover BROKEN_BAG NEW_BAG_DIR
+
+SRC is a bag folder or one .mcap file: left by a killed recorder (no footer, no
+metadata.yaml), or damaged (bad chunks, a damaged summary or metadata.yaml, a missing or
+empty file of a split bag). Every message of every intact chunk is kept; what was skipped
+is said on the result line. Exit 0 with one line on stdout, or 1 with one line on stderr
+when nothing can be recovered.
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-from .bag import BagError, recover
+from .bag import BagError, one_line, recover
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="contibot bag tools")
     sub = parser.add_subparsers(dest="command", required=True)
-    rec = sub.add_parser("recover", help="recover a truncated bag into a new, indexed bag")
+    rec = sub.add_parser("recover", help="recover a truncated or damaged bag into a new, indexed bag")
     rec.add_argument("src")
     rec.add_argument("dst")
     args = parser.parse_args(argv)
+    notes: list[str] = []
     try:
-        count = recover(args.src, args.dst)
+        count = recover(args.src, args.dst, notes)
     except (BagError, OSError) as exc:
-        print(f"bag_cli: {exc}", file=sys.stderr)
+        print(f"bag_cli: {one_line(exc)}", file=sys.stderr)
         return 1
-    print(f"bag_cli: recovered {count} messages into {args.dst}")
+    skipped = f" (skipped: {'; '.join(notes)})" if notes else ""
+    print(one_line(f"bag_cli: recovered {count} messages into {args.dst}{skipped}"))
     return 0
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .bag import BagError, bag_file, read_messages
+from .bag import BagError, bag_file, one_line, read_messages
 from .dynamics import JOINT_NAMES
 from .metrics import joint_metrics
 
@@ -24,22 +24,61 @@ PAPER = {("pd", False): 7.8, ("pd_fsmc", False): 0.0, ("pd", True): 22.0, ("pd_f
 FORCE_ORDER = ("F11", "F21", "F12", "F22", "F13", "F23")
 
 
+def read_yaml(path: Path, what: str):
+    """A YAML file given to the comparison (run.yaml, --params); BagError when unreadable."""
+    try:
+        return yaml.safe_load(Path(path).read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise BagError(f"{path}: {what} is not a text file") from None
+    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as exc:
+        raise BagError(f"{path}: {what} is not valid YAML ({one_line(exc)})") from None
+
+
+def run_info(path: Path) -> tuple[str | None, float]:
+    """(controller, disturbance) from the bag's run.yaml (written by scripts/run.sh), if any."""
+    meta_file = Path(path) / "run.yaml" if Path(path).is_dir() else Path(path).parent / "run.yaml"
+    if not meta_file.exists():
+        return None, 0.0
+    meta = read_yaml(meta_file, "run.yaml") or {}
+    if not isinstance(meta, dict):
+        raise BagError(f"{meta_file}: expected a mapping (controller:, disturbance:), got {type(meta).__name__}")
+    controller = meta.get("controller")
+    if controller is not None and not isinstance(controller, str):
+        raise BagError(f"{meta_file}: controller must be a name, got {controller!r}")
+    try:
+        disturbance = float(meta.get("disturbance", 0.0))
+    except (TypeError, ValueError):
+        raise BagError(f"{meta_file}: disturbance must be a number, got {meta.get('disturbance')!r}") from None
+    if not np.isfinite(disturbance) or disturbance < 0:
+        raise BagError(f"{meta_file}: disturbance must be finite and >= 0, got {disturbance}")
+    return controller or None, disturbance
+
+
 def load_run(path: Path) -> dict:
     bag_file(path)   # a clear error for a missing or empty bag
+    controller, disturbance = run_info(path)
     names = None
     states, refs, forces, switches = [], {}, {}, []
     for topic, _, msg in read_messages(path):
-        if topic.endswith("joint_states") and not topic.endswith("_controller/joint_states"):
-            states.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
-                           list(msg.position)))
-            names = list(msg.name)
-        elif topic.endswith("/reference"):
-            refs[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = list(msg.position)
-        elif topic.endswith("/actuator_forces") and "_controller/" not in topic:
-            forces[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = \
-                [msg.f1[0], msg.f2[0], msg.f1[1], msg.f2[1], msg.f1[2], msg.f2[2]]
-        elif topic.endswith("/controller_switch"):
-            switches.append(msg.active)
+        try:
+            if topic.endswith("joint_states") and not topic.endswith("_controller/joint_states"):
+                if len(msg.position) != len(JOINT_NAMES):
+                    raise ValueError(f"{len(msg.position)} positions")
+                states.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                               [float(x) for x in msg.position]))
+                names = list(msg.name)
+            elif topic.endswith("/reference"):
+                if len(msg.position) != len(JOINT_NAMES):
+                    raise ValueError(f"{len(msg.position)} positions")
+                refs[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = [float(x) for x in msg.position]
+            elif topic.endswith("/actuator_forces") and "_controller/" not in topic:
+                forces[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = \
+                    [float(x) for x in (msg.f1[0], msg.f2[0], msg.f1[1], msg.f2[1], msg.f1[2], msg.f2[2])]
+            elif topic.endswith("/controller_switch"):
+                switches.append(str(msg.active))
+        except (AttributeError, TypeError, ValueError, IndexError) as exc:
+            # a topic of the expected name with another type, or of the wrong size
+            raise BagError(f"{path}: {topic}: not the message the comparison reads ({one_line(exc)})") from None
     missing = [n for n, x in (("joint_states", states), ("reference", refs),
                               ("actuator_forces", forces)) if not x]
     if missing:
@@ -54,10 +93,8 @@ def load_run(path: Path) -> dict:
     if len(rows) < 10:
         raise BagError(f"{path}: fewer than 10 joint states with their reference and forces")
     rows.sort(key=lambda r: r[0])
-    meta_file = Path(path) / "run.yaml" if Path(path).is_dir() else Path(path).parent / "run.yaml"
-    meta = yaml.safe_load(meta_file.read_text()) if meta_file.exists() else {}
-    return {"path": str(path), "controller": meta.get("controller") or (switches[-1] if switches else "unknown"),
-            "disturbance": float(meta.get("disturbance", 0.0)),
+    return {"path": str(path), "controller": controller or (switches[-1] if switches else "unknown"),
+            "disturbance": disturbance,
             "t": np.array([r[0] for r in rows]), "q": np.array([r[1] for r in rows]),
             "ref": np.array([r[2] for r in rows]), "u": np.array([r[3] for r in rows])}
 
@@ -132,15 +169,24 @@ def switch_figure(path: Path, out: Path) -> tuple[str, list[str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     states, refs, switches = [], {}, []
+    bag_file(path)
     for topic, _, msg in read_messages(path):
-        if topic.endswith("joint_states"):
-            states.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, list(msg.position)))
-        elif topic.endswith("/reference"):
-            refs[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = list(msg.position)
-        elif topic.endswith("/controller_switch") and msg.previous:
-            switches.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, msg))
-    if not states or not switches:
-        raise BagError(f"{path}: no joint_states or no controller switch in this bag")
+        try:
+            if topic.endswith("joint_states"):
+                if len(msg.position) != len(JOINT_NAMES):
+                    raise ValueError(f"{len(msg.position)} positions")
+                states.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                               [float(x) for x in msg.position]))
+            elif topic.endswith("/reference"):
+                if len(msg.position) != len(JOINT_NAMES):
+                    raise ValueError(f"{len(msg.position)} positions")
+                refs[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = [float(x) for x in msg.position]
+            elif topic.endswith("/controller_switch") and msg.previous:
+                switches.append((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, msg))
+        except (AttributeError, TypeError, ValueError, IndexError) as exc:
+            raise BagError(f"{path}: {topic}: not the message the comparison reads ({one_line(exc)})") from None
+    if not states or not refs or not switches:
+        raise BagError(f"{path}: no joint_states, reference or controller switch in this bag")
     t = np.array([s[0] for s in states])
     q = np.array([s[1] for s in states])
     fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
@@ -267,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         (out / "metrics.json").write_text(json.dumps(rows, indent=1))
         figs = figures(runs, out)
-        params = yaml.safe_load(Path(args.params).read_text()) if args.params else {}
+        params = read_yaml(Path(args.params), "--params") if args.params else {}
         notes = findings(rows, runs, amplitude, center, args.period)
         if args.switch_demo:
             fig, switch_notes = switch_figure(Path(args.switch_demo), out)
@@ -275,8 +321,8 @@ def main(argv: list[str] | None = None) -> int:
             notes += ["", "Runtime switching (switched through the SetParameters service while the arm "
                       "moved; figure `switch_demo.png`):", *switch_notes]
         (out / "report.md").write_text(report(rows, figs, params, notes))
-    except (BagError, OSError, yaml.YAMLError) as exc:
-        print(f"compare: {exc}", file=sys.stderr)
+    except (BagError, OSError) as exc:
+        print(f"compare: {one_line(exc)}", file=sys.stderr)
         return 1
     print(f"compare: {len(runs)} runs -> {out}/report.md, metrics.json, {len(figs)} figures")
     return 0

@@ -38,7 +38,8 @@ def spin(make: Callable[[], Node], label: str, args=None,
          start: Callable[[Node], None] | None = None,
          stop: Callable[[Node], None] | None = None,
          errors: tuple[type[Exception], ...] = (ValueError,), executor: str = "events",
-         finished: Callable[[Node], bool] | None = None) -> None:
+         finished: Callable[[Node], bool] | None = None,
+         failure: Callable[[Node], str | None] | None = None) -> None:
     """Create the node, spin until SIGINT/SIGTERM, and shut down cleanly.
 
     ``start``/``stop`` run after creation and before destruction (threads, files).
@@ -47,9 +48,13 @@ def spin(make: Callable[[], Node], label: str, args=None,
     nodes with raw subscriptions, which the Jazzy EventsExecutor cannot dispatch).
     ``finished(node)`` True ends the spin loop and shuts down cleanly, as at SIGINT (a
     node whose work is done; it never sends itself a signal).
+    ``failure(node)``, asked once the loop has ended (finished or signalled): a one-line
+    reason when the node's work failed; the process then ends with that line on stderr
+    (``label: reason``) and code 1, after the same clean shutdown.
     """
     rclpy.init(args=args)
     node = None
+    failed = None
     try:
         runner = make_executor(executor)
         node = make()
@@ -60,6 +65,8 @@ def spin(make: Callable[[], Node], label: str, args=None,
         # fires timers nor returns on SIGINT here.
         while rclpy.ok() and not (finished is not None and finished(node)):
             runner.spin_once(timeout_sec=0.2)
+        if failure is not None:
+            failed = failure(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except errors as exc:
@@ -71,3 +78,6 @@ def spin(make: Callable[[], Node], label: str, args=None,
                 stop(node)
             node.destroy_node()
         rclpy.try_shutdown()
+    if failed:
+        print(f"{label}: {failed}", file=sys.stderr, flush=True)
+        raise SystemExit(1)
