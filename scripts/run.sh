@@ -29,30 +29,41 @@ done
 if ! [[ "$sim" =~ ^[0-9]+([.][0-9]+)?$ ]] || ! awk -v s="$sim" 'BEGIN { exit !(s >= 3 && s <= 3600) }'; then
   echo "run.sh: --sim-duration must be a number of seconds from 3 (the comparison starts after the reference's first 2 s period) to 3600, got '$sim'" >&2; exit 2
 fi
-"$root/scripts/setup.sh"
-"$root/scripts/build.sh"
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 1 + $$ % 100 ))}"
-# shellcheck disable=SC1091
-. "$root/scripts/env.sh"
-
-# Every launch runs in the background and is waited for, so that a signal to this script
-# is handled at once: the launch is stopped (it stops its nodes) before run.sh exits.
-# --exit-with-parent makes a launch stop even if this script is killed outright.
-launch_pid=""
-stop_launch() {
-  [ -n "$launch_pid" ] || return 0
-  kill -TERM "$launch_pid" 2>/dev/null || true
-  for _ in $(seq 150); do kill -0 "$launch_pid" 2>/dev/null || break; sleep 0.1; done
-  kill -KILL "$launch_pid" 2>/dev/null || true
-  wait "$launch_pid" 2>/dev/null || true
-  launch_pid=""
+# Every step runs in the background, in a process group of its own, and is waited for,
+# so that a signal to this script is handled at once: the step's group gets SIGTERM (a
+# launch then stops its nodes) before run.sh exits. --exit-with-parent makes a launch
+# stop even if this script is killed outright.
+child="" launch_pid=""
+stop_group() {  # stop_group PID: SIGTERM to its group, SIGKILL after 15 s
+  local pid="$1"
+  [ -n "$pid" ] || return 0
+  kill -TERM -- "-$pid" 2>/dev/null || true
+  for _ in $(seq 150); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+  if kill -0 "$pid" 2>/dev/null; then kill -KILL -- "-$pid" 2>/dev/null || true; fi
+  wait "$pid" 2>/dev/null || true
 }
-on_signal() { echo "run.sh: $1: stopping" >&2; stop_launch; exit "$2"; }
+stop_all() { stop_group "$child"; child=""; stop_group "$launch_pid"; launch_pid=""; }
+on_signal() { echo "run.sh: $1: stopping" >&2; stop_all; exit "$2"; }
 trap 'on_signal SIGINT 130' INT
 trap 'on_signal SIGTERM 143' TERM
 trap 'on_signal SIGHUP 129' HUP
-trap 'stop_launch' EXIT
+trap 'stop_all' EXIT
+step() {  # step CMD...: run in its own process group, wait; returns its exit code
+  setsid "$@" &
+  child=$!
+  local rc=0
+  wait "$child" || rc=$?
+  child=""
+  return "$rc"
+}
+
+step "$root/scripts/setup.sh"
+step "$root/scripts/build.sh"
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# Domains 1..99 (the test suite takes 100..199).
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 1 + $$ % 99 ))}"
+# shellcheck disable=SC1091
+. "$root/scripts/env.sh"
 
 failed_run() {  # failed_run LOG WHAT
   echo "run.sh: $2 failed:" >&2
@@ -63,7 +74,7 @@ failed_run() {  # failed_run LOG WHAT
 }
 launch() {  # launch LOG ARGS...: start launch.sh in the background
   local log="$1"; shift
-  "$root/scripts/launch.sh" --exit-with-parent "$@" > "$log" 2>&1 &
+  setsid "$root/scripts/launch.sh" --exit-with-parent "$@" > "$log" 2>&1 &
   launch_pid=$!
 }
 wait_launch() {  # wait_launch LOG WHAT
@@ -75,6 +86,7 @@ wait_launch() {  # wait_launch LOG WHAT
 
 out="$root/results/$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$out/bags" "$out/logs"
+echo "run.sh: results go to $out (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
 runs=()
 n=0
 for dist in 0.0 0.4; do
@@ -105,11 +117,13 @@ for _ in $(seq 1200); do   # the launch itself gives up after its --ready-timeou
   sleep 0.1
 done
 [ "$ready" = true ] || { wait_launch "$switch_log" "the switch run"; failed_run "$switch_log" "the switch run (never ready)"; }
-sleep 3
-python -m contibot_sim.ros_cli param-set /controller_manager active_controller pd_fsmc >> "$switch_log" 2>&1 \
-  || echo "run.sh: the switch was refused; see $switch_log" >&2
+step sleep 3
+if ! step python -m contibot_sim.ros_cli --timeout 30 param-set /controller_manager active_controller pd_fsmc >> "$switch_log" 2>&1; then
+  stop_all
+  failed_run "$switch_log" "the switch (refused or not answered)"
+fi
 wait_launch "$switch_log" "the switch run"
-python - "$out/parameters.yaml" <<'PY'
+parameters_py="$(cat <<'PY'
 import sys, yaml
 from contibot_sim.dynamics import ContinuumParams
 from contibot_control import laws
@@ -120,6 +134,8 @@ params = {"plant": ContinuumParams().as_dict(), "mode": "lockstep", "publish_rat
           "controllers": {n: laws.defaults(n) for n in ("pd", "smc", "pd_fsmc")}}
 open(sys.argv[1], "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
-"$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" "${runs[@]}"
+)"
+step python -c "$parameters_py" "$out/parameters.yaml"
+step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" "${runs[@]}"
 echo "run.sh: results in $out (report.md, metrics.json, figures, bags/)"
 sed -n "/## Paper vs contibot/,/## Every metric/p" "$out/report.md" | head -n 40

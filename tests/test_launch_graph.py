@@ -67,6 +67,7 @@ def test_lockstep_starts_in_any_order_with_every_core_busy(tmp_path):
     rng = random.Random(20261214)
     hogs = Hogs(seconds=600)
     end_time = 0.3
+    finals: set[str] = set()
     try:
         for run in range(20):
             order = NODES[:]
@@ -92,9 +93,12 @@ def test_lockstep_starts_in_any_order_with_every_core_busy(tmp_path):
                 assert code == 0, (tmp_path / f"run{run}-plant.log").read_text()[-2000:]
                 log = (tmp_path / f"run{run}-plant.log").read_text()
                 end = re.search(r"end_time \S+ s reached: stopping; .*lockstep timeouts (\d+), "
-                                r"lockstep resends (\d+)", log)
+                                r"lockstep resends (\d+).*final (q=.*)$", log, re.M)
                 assert end, log[-2000:]
                 assert end.group(1) == "0", (run, end.group(0))
+                finals.add(end.group(3))
+                # Every run ends in the same state, bit for bit (repr of the floats).
+                assert len(finals) == 1, finals
                 print(f"run {run}: {time.monotonic() - t0:.1f} s, order {[e for _, e in order]}, "
                       f"re-sent {end.group(2)}")
             finally:
@@ -141,8 +145,6 @@ def test_sigterm_to_launch_sh_leaves_no_process(tmp_path):
 
 def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
     marker = uuid.uuid4().hex
-    results = ROOT / "results"
-    before = set(results.iterdir()) if results.exists() else set()
     proc = subprocess.Popen([str(ROOT / "scripts" / "run.sh"), "--sim-duration", "3"],
                             stdout=open(tmp_path / "run.out", "w"), stderr=subprocess.STDOUT,
                             env=marked_env(marker), start_new_session=True)
@@ -164,8 +166,9 @@ def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
         assert proc.wait(1) == 128 + signal.SIGTERM
     finally:
         kill_marked(marker)
-        for folder in set(results.iterdir()) - before:     # the interrupted run's results
-            subprocess.run(["rm", "-rf", str(folder)], check=False)
+        named = re.search(r"run.sh: results go to (\S+)", (tmp_path / "run.out").read_text())
+        if named and Path(named.group(1)).parent == ROOT / "results":   # the interrupted run's
+            subprocess.run(["rm", "-rf", named.group(1)], check=False)
 
 
 def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
@@ -180,6 +183,7 @@ def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
                                "/controller_manager", "active_controller", "smc"],
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, done.stdout + done.stderr
+        time.sleep(1.0)          # the 0.05 s blend of the switch ends and is announced
         nodes = dict(line.split("\t")[:2] for line in (tmp_path / "logs" / "nodes.tsv").read_text().splitlines())
         os.kill(int(nodes["reference"]), signal.SIGKILL)
         assert proc.wait(30) == 1

@@ -47,7 +47,7 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     law.reset()
     n = int(round(duration / period))
     rows = []
-    gate = CommandGate(max_force, command_timeout)
+    gate = CommandGate(max_force, command_timeout, first_answer_wins=True)
     pending: list[tuple[int, np.ndarray]] = []
     for k in range(n):
         q, qd = np.array(plant.q), np.array(plant.qd)

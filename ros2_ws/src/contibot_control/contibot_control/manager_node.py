@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -73,7 +74,10 @@ class ControllerManager(Node):
         super().__init__("controller_manager")
         self._last_seen: dict[str, float] = {}
         self._state_key = -1                    # newest joint state seen (stamp key)
-        self._unanswered_since: float | None = None   # wall time the newest unanswered state came
+        # States the active controller has not answered yet: stamp key -> arrival (wall).
+        self._pending: OrderedDict[int, float] = OrderedDict()
+        self._answered_key = -1                 # newest state the active one answered
+        self._older_in_a_row = 0                # states older than the newest, in a row
         self._relayed_msg: ActuatorForces | None = None
         self.refused = 0                        # non-finite commands dropped
         self.params = ParameterSet(self, SPECS, self._on_change)
@@ -111,15 +115,41 @@ class ControllerManager(Node):
 
     def _on_state(self, msg: JointState) -> None:
         key = stamp_key(msg.header.stamp)
-        if key < self._state_key and key != 0:
-            return        # an old state arriving late (key 0: the plant was reset)
+        now = time.monotonic()
+        if key < self._state_key:
+            # Time went back: the plant was reset (its t = 0 state, or three older states in
+            # a row when a depth-1 reader missed that one); else an old state arriving late.
+            self._older_in_a_row += 1
+            if key != 0 and self._older_in_a_row < 3:
+                return
+            self._on_time_reset()
+        self._older_in_a_row = 0
         self._state_key = key
-        latest = self._latest.get(self.active)
-        answered = latest is not None and stamp_key(latest.header.stamp) == key
-        if not answered and self._unanswered_since is None:
-            self._unanswered_since = time.monotonic()
+        if key > self._answered_key and key not in self._pending:
+            self._pending[key] = now
+            while len(self._pending) > 1000:
+                self._pending.popitem(last=False)
             if self._fallback_timer is None:   # else it re-arms itself for what is left
-                self._arm(self.params["fallback_timeout"])
+                self._arm(self.params["fallback_timeout"] - (now - self._unanswered_since()))
+
+    def _unanswered_since(self) -> float | None:
+        """Arrival time of the oldest state the active controller has not answered."""
+        return next(iter(self._pending.values()), None)
+
+    def _answered(self, key: int) -> None:
+        """The active controller answered the state ``key`` (and so every older one)."""
+        self._answered_key = max(self._answered_key, key)
+        while self._pending and next(iter(self._pending)) <= key:
+            self._pending.popitem(last=False)
+
+    def _on_time_reset(self) -> None:
+        self.get_logger().info("joint_states went back in time: the plant was reset")
+        if self._blend is not None:
+            self._finish_blend()
+        self._relayed_key, self._relayed_msg = -1, None
+        self._answered_key, self._state_key = -1, -1
+        self._pending.clear()
+        self._latest.clear()
 
     def _arm(self, delay: float) -> None:
         if self._fallback_timer is not None:
@@ -130,7 +160,7 @@ class ControllerManager(Node):
         if self._fallback_timer is not None:
             self.destroy_timer(self._fallback_timer)
             self._fallback_timer = None
-        since = self._unanswered_since
+        since = self._unanswered_since()
         if since is not None:
             left = self.params["fallback_timeout"] - (time.monotonic() - since)
             if left > 1e-4:
@@ -149,15 +179,24 @@ class ControllerManager(Node):
         return ""
 
     def _switch(self, name: str, reason: str) -> None:
-        previous, self.active = self.active, name
-        if self._blend is not None:       # switching again mid-blend: finish that one
+        mid_blend = self._blend is not None
+        if mid_blend:                     # switching again mid-blend: finish that one
             self._finish_blend()
-        self._blend = _Blend(previous, reason, self._last_relayed if reason == "fallback" else None)
+        previous, self.active = self.active, name
+        # From what the plant gets now: the old controller's output, or, after a fallback
+        # or in the middle of another blend, the forces last relayed (held).
+        held = self._last_relayed if reason == "fallback" or mid_blend else None
+        self._blend = _Blend(previous, reason, held)
+        # What the new one has answered already no longer waits.
+        self._pending.clear()
+        self._answered_key = -1
+        latest = self._latest.get(name)
+        if latest is not None:
+            self._answered(stamp_key(latest.header.stamp))
         self.pub_active.publish(String(data=name))
         self.get_logger().info(f"active controller: {previous} -> {name} ({reason})")
         # The new controller may already have answered the newest state (a standby
         # tracks every state): relay that answer now instead of waiting for the next one.
-        latest = self._latest.get(name)
         if latest is not None and stamp_key(latest.header.stamp) > self._relayed_key:
             self._relay(latest)
 
@@ -190,8 +229,11 @@ class ControllerManager(Node):
         if name != self.active:
             return
         key = stamp_key(msg.header.stamp)
-        if key >= self._state_key:
-            self._unanswered_since = None
+        if key < self._relayed_key:
+            if key != 0:
+                return            # older than what the plant has: never relayed again
+            self._on_time_reset()  # the first answer of a new time line came first
+        self._answered(key)
         if key != self._relayed_key:
             self._relay(msg)
         elif self._relayed_msg is not None:
@@ -217,7 +259,7 @@ class ControllerManager(Node):
             duration = self.params["blend_time"]
             # The first blended command already moves one period's share towards the new.
             step = t - self._relayed_key * 1e-9 if self._relayed_key >= 0 else 0.0
-            alpha = 1.0 if duration <= 0.0 else min(1.0, (t - b.start + step) / duration)
+            alpha = 1.0 if duration <= 0.0 else min(1.0, max(0.0, (t - b.start + step) / duration))
             if alpha < 1.0:
                 u = [(1.0 - alpha) * y + alpha * x for x, y in zip(u, old)]
                 msg = forces_msg(u, msg.header.stamp)
@@ -232,9 +274,9 @@ class ControllerManager(Node):
             self._finish_blend()
 
     def _watchdog(self) -> None:
-        since = self._unanswered_since
+        since = self._unanswered_since()
         timeout = self.params["fallback_timeout"]
-        if since is None or time.monotonic() - since < timeout:
+        if since is None or time.monotonic() - since < timeout - 2e-4:
             return
         fallback = self.params["fallback_controller"]
         if fallback == self.active or not self._alive(fallback):
@@ -245,7 +287,6 @@ class ControllerManager(Node):
             return
         self.get_logger().warn(f"{self.active!r} left states unanswered for {timeout} s: "
                                f"falling back to {fallback!r}")
-        self._unanswered_since = None
         self._switch(fallback, "fallback")
         # The parameter itself, so that `ros2 param get` (GetParameters) tells the truth;
         # the on-set callback sees the new value already active and accepts it.

@@ -44,10 +44,17 @@ class CommandGate:
     ----------
     max_force : actuator force limit [N], > 0
     command_timeout : sim time without a valid command after which forces are zero [s]
+    first_answer_wins : a second command with the stamp of the applied one is accepted
+        (it answers the state) but leaves the forces as they are (lockstep: the plant
+        re-sends a state and gets its answer again; which one wins must not depend on
+        timing). Off, the newest command with that stamp wins (realtime, and a hand
+        publisher that leaves every stamp at 0).
     """
 
-    def __init__(self, max_force: float, command_timeout: float) -> None:
+    def __init__(self, max_force: float, command_timeout: float,
+                 first_answer_wins: bool = False) -> None:
         self.max_force = float(max_force)
+        self.first_answer_wins = first_answer_wins
         self.command_timeout = float(command_timeout)
         self._lock = threading.Lock()
         self._sent: OrderedDict[int, float] = OrderedDict()
@@ -89,6 +96,8 @@ class CommandGate:
             if key < self.command_key or (key > self._newest_sent and key in self._before_reset):
                 self.counts["stale"] += 1
                 return GateResult(False, False, True, "", False)
+            if key == self.command_key and self.first_answer_wins:
+                return GateResult(True, check.clamped, False, check.reason, False)
             if check.clamped:
                 self.counts["clamped"] += 1
             resumed = self.timed_out and self.counts["timeouts"] > 0

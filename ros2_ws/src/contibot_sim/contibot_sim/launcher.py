@@ -31,12 +31,24 @@ GRACE = 5.0              # seconds between SIGINT and SIGKILL at stop
 PR_SET_PDEATHSIG = 1
 
 
+try:   # resolved once here, not in a forked child
+    _PRCTL = ctypes.CDLL(None, use_errno=True).prctl
+except (OSError, AttributeError):
+    _PRCTL = None
+
+
 def _die_with_parent(sig: int = signal.SIGTERM) -> None:
     """Linux: deliver ``sig`` to this process when its parent dies."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
+    if _PRCTL is not None:
+        _PRCTL(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+
+
+def _child_setup(parent: int):
+    def setup() -> None:
+        _die_with_parent(signal.SIGTERM)
+        if os.getppid() != parent:       # the launcher died before prctl took effect
+            os._exit(1)
+    return setup
 
 
 def _package_prefix(pkg: str) -> Path | None:
@@ -128,6 +140,13 @@ class Child:
     ended: bool = False
 
 
+def _reached_end(log: Path) -> bool:
+    try:
+        return "s reached: stopping" in log.read_text(errors="replace")
+    except OSError:
+        return False
+
+
 def tail(path: Path, lines: int = 15) -> str:
     try:
         text = path.read_text(errors="replace").splitlines()
@@ -153,15 +172,17 @@ class Graph:
         log = self.logs / f"{ns.replace('/', '-') + '-' if ns else ''}{exe}.log"
         out = open(log, "w")
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True, preexec_fn=_die_with_parent)
+                                start_new_session=True, preexec_fn=_child_setup(os.getpid()))
         out.close()
         child = Child(name, proc, log, kind, ns)
         self.children.append(child)
         return child
 
-    def stop(self) -> None:
+    def stop(self) -> list[str]:
         """SIGINT to every node's process group, the recorder last (so that it records
-        everything to the end and closes its bag), SIGKILL after GRACE each."""
+        everything to the end and closes its bag), SIGKILL after GRACE each. Returns the
+        nodes that had to be killed."""
+        killed = []
         nodes = [c for c in reversed(self.children) if c.kind != "recorder"]
         recorders = [c for c in self.children if c.kind == "recorder"]
         for group in (nodes, recorders):
@@ -175,11 +196,13 @@ class Graph:
                 except subprocess.TimeoutExpired:
                     print(f"launch.sh: {c.name} did not stop within {GRACE:.0f} s of SIGINT: "
                           "SIGKILL", file=sys.stderr, flush=True)
-                _signal_group(c.proc.pid, signal.SIGKILL)   # and anything it left behind
-                try:
-                    c.proc.wait(2.0)
-                except subprocess.TimeoutExpired:
-                    pass
+                    killed.append(c.name)
+                    _signal_group(c.proc.pid, signal.SIGKILL)   # it and anything it started
+                    try:
+                        c.proc.wait(2.0)
+                    except subprocess.TimeoutExpired:
+                        pass
+        return killed
 
 
 def _signal_group(pid: int, sig: int) -> None:
@@ -197,6 +220,7 @@ class PlantWatch:
     last_status_wall: float = field(default_factory=time.monotonic)
     progress_wall: float = field(default_factory=time.monotonic)
     progress_sim: float = -1.0
+    progress_timeouts: int = 0
     fault_reported: str = ""
 
 
@@ -216,6 +240,8 @@ class Supervisor:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.plants = {ns: PlantWatch(ns) for ns in namespaces}
+        self._clients: dict = {}
+        self._futures: dict = {}
         self.switches: list[str] = []
         latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -230,8 +256,10 @@ class Supervisor:
         w = self.plants[ns]
         now = time.monotonic()
         w.status, w.last_status_wall = msg, now
-        if msg.sim_time != w.progress_sim or msg.paused or msg.fault:
-            w.progress_sim, w.progress_wall = msg.sim_time, now
+        timeouts = msg.lockstep_timeouts if msg.mode == "lockstep" else 0
+        if (msg.sim_time != w.progress_sim and timeouts == w.progress_timeouts) or msg.paused or msg.fault:
+            w.progress_wall = now
+        w.progress_sim, w.progress_timeouts = msg.sim_time, timeouts
 
     def _on_switch(self, ns: str, msg) -> None:
         if msg.previous:
@@ -249,23 +277,29 @@ class Supervisor:
             self.executor.spin_once(timeout_sec=min(left, 0.05))
 
     def answers(self, node_path: str, timeout: float) -> bool:
-        """Whether the node's parameter service answers (the node is up and spinning)."""
+        """Whether the node's parameter service answers (the node is up and spinning).
+        The client and its request stay between calls: matching on a busy machine may take
+        longer than one call waits, and a new client would start it over."""
         from rcl_interfaces.srv import ListParameters
-        client = self.node.create_client(ListParameters, f"{node_path}/list_parameters")
-        try:
-            end = time.monotonic() + timeout
-            while not client.service_is_ready():
-                if time.monotonic() > end:
-                    return False
-                self.spin(0.05)
-            future = client.call_async(ListParameters.Request(depth=1))
-            while not future.done():
-                if time.monotonic() > end:
-                    return False
-                self.spin(0.05)
-            return True
-        finally:
-            self.node.destroy_client(client)
+        client = self._clients.get(node_path)
+        if client is None:
+            client = self._clients[node_path] = self.node.create_client(
+                ListParameters, f"{node_path}/list_parameters")
+        end = time.monotonic() + timeout
+        while not client.service_is_ready():
+            if time.monotonic() > end:
+                return False
+            self.spin(0.05)
+        future = self._futures.get(node_path)
+        if future is None:
+            future = self._futures[node_path] = client.call_async(ListParameters.Request(depth=1))
+        while not future.done():
+            if time.monotonic() > end:
+                return False
+            self.spin(0.05)
+        self.node.destroy_client(self._clients.pop(node_path))
+        self._futures.pop(node_path)
+        return True
 
     def trigger(self, service: str, timeout: float) -> str:
         from std_srvs.srv import Trigger
@@ -288,15 +322,21 @@ class Supervisor:
     def subscribed_by(self, topic: str, node_name: str) -> bool:
         return any(i.node_name == node_name for i in self.node.get_subscriptions_info_by_topic(topic))
 
-    def first_messages(self, topics: dict[str, type], seconds: float) -> dict[str, float | None]:
-        """Subscribe for ``seconds`` and report the newest stamp [s] seen on each topic."""
+    def first_messages(self, topics: dict[str, type], seconds: float,
+                       until=None) -> dict[str, float | None]:
+        """Subscribe for ``seconds`` (or until ``until()`` or every topic has spoken) and
+        report the newest stamp [s] seen on each topic."""
         seen: dict[str, float | None] = {t: None for t in topics}
         subs = []
         for topic, kind in topics.items():
             def on(msg, t=topic):
                 seen[t] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             subs.append(self.node.create_subscription(kind, topic, on, 10))
-        self.spin(seconds)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.spin(0.1)
+            if until is not None and (until() or all(v is not None for v in seen.values())):
+                break
         for s in subs:
             self.node.destroy_subscription(s)
         return seen
@@ -343,22 +383,31 @@ class Launch:
             return 1
         self.logs.mkdir(parents=True, exist_ok=True)
         self.graph = Graph(self.args, self.prefixes, self.logs)
-        self.sup = Supervisor(self.namespaces)
+        self.sup = None
         try:
+            self._spawn()           # before rclpy starts its threads in this process
+            self.sup = Supervisor(self.namespaces)
             self._start()
             if not self.failures and self._signal is None:
                 self._supervise()
+            if self._signal is not None and not self.stop_reason:
+                self.stop_reason = f"stopped by {signal.Signals(self._signal).name}"
         finally:
-            self.graph.stop()
-            self.sup.spin(0.0)
+            interrupted = self._signal
+            for name in self.graph.stop():
+                self.failures.append(f"{name} did not stop within {GRACE:.0f} s of SIGINT")
+            if self.sup is not None:
+                self.sup.spin(0.5)      # the plants' final status, late switch messages
+            self._check_lockstep()
             self._summary()
-            self.sup.close()
-        if self._signal is not None:
-            return 128 + self._signal
+            if self.sup is not None:
+                self.sup.close()
+        if interrupted is not None and not self.stop_reason.startswith("every plant"):
+            return 128 + interrupted
         return 1 if self.failures else 0
 
     # -- start ------------------------------------------------------------------------
-    def _start(self) -> None:
+    def _spawn(self) -> None:
         a = self.args
         paused = a.record is not None
         if paused:
@@ -384,6 +433,11 @@ class Launch:
         print(f"launch.sh: starting {len(self.graph.children)} nodes for {len(self.namespaces)} "
               f"robot(s) (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {self.logs})",
               flush=True)
+
+    def _start(self) -> None:
+        a = self.args
+        paused = a.record is not None
+        clock = "false" if len(self.namespaces) > 1 else "true"
         deadline = time.monotonic() + a.ready_timeout
         # 1. every node answers its parameter service
         waiting = {c.name: c for c in self.graph.children}
@@ -423,15 +477,16 @@ class Launch:
         from contibot_msgs.msg import ControllerState
         for ns in self.namespaces:
             p = f"/{ns}" if ns else ""
-            pending = {f"{p}/{law}_controller/state": ControllerState for law in LAWS}
-            while pending:
-                if self._stopping() or self._plants_done():
-                    return
-                seen = self.sup.first_messages(pending, 0.2)
-                pending = {t: k for t, k in pending.items() if seen[t] is None}
-                if pending and time.monotonic() > deadline:
-                    return self.fail(f"not ready after {a.ready_timeout:.0f} s: no answer to the "
-                                     f"plant's states from {', '.join(sorted(pending))}")
+            topics = {f"{p}/{law}_controller/state": ControllerState for law in LAWS}
+            seen = self.sup.first_messages(
+                topics, max(0.0, deadline - time.monotonic()),
+                until=lambda: self._stopping() or self._plants_done())
+            if self._signal is not None or self.failures or self._plants_done():
+                return
+            pending = sorted(t for t, v in seen.items() if v is None)
+            if pending:
+                return self.fail(f"not ready after {a.ready_timeout:.0f} s: no answer to the "
+                                 f"plant's states from {', '.join(pending)}")
         print(f"launch.sh: ready: {len(self.graph.children)} nodes answer, time runs "
               f"(mode {a.mode}, {a.rate:g} Hz, controller {a.controller})", flush=True)
 
@@ -440,7 +495,18 @@ class Launch:
 
     def _plants_done(self) -> bool:
         plants = [c for c in self.graph.children if c.kind == "plant"]
-        return bool(self.args.sim_duration) and all(c.proc.poll() == 0 for c in plants)
+        return bool(self.args.sim_duration) and all(
+            c.proc.poll() == 0 and _reached_end(c.log) for c in plants)
+
+    def _check_lockstep(self) -> None:
+        """A lockstep run with timeouts is not exact: a failure, not a footnote."""
+        if self.args.mode != "lockstep":
+            return
+        for ns, w in (self.sup.plants.items() if self.sup is not None else ()):
+            if w.status is not None and w.status.lockstep_timeouts:
+                name = f"{ns}/plant" if ns else "plant"
+                self.failures.append(f"{name} advanced {w.status.lockstep_timeouts} period(s) "
+                                     "without an answer (lockstep timeouts): the run is not exact")
 
     def _check_children(self) -> bool:
         """Report a node that ended; True when the run must stop."""
@@ -450,7 +516,7 @@ class Launch:
                 continue
             c.ended = True
             code = c.proc.returncode
-            if c.kind == "plant" and code == 0 and self.args.sim_duration:
+            if c.kind == "plant" and code == 0 and self.args.sim_duration and _reached_end(c.log):
                 continue     # reached its end_time
             self.fail(f"node {c.name} exited with code {code} while the graph ran; "
                       f"the end of its log ({c.log}):\n{tail(c.log)}")

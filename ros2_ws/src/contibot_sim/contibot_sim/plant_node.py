@@ -101,7 +101,10 @@ class PlantNode(Node):
                            v["initial_velocity"], dt=dt, integrator=v["integrator"],
                            disturbance=self._disturbance(v))
         self.mode = v["mode"]
-        self.gate = CommandGate(v["max_force"], v["command_timeout"])
+        # Lockstep: one command per state, the first answer wins (answers to a re-sent
+        # state repeat it); realtime: the newest command wins.
+        self.gate = CommandGate(v["max_force"], v["command_timeout"],
+                                first_answer_wins=v["mode"] == "lockstep")
         self._answer_key: int | None = None
         self._answered = threading.Event()
         self._last_msg: JointState | None = None
@@ -165,6 +168,10 @@ class PlantNode(Node):
         key = stamp_key(msg.header.stamp)
         with self._lock:
             result = self.gate.receive(key, forces_from_msg(msg), self.plant.t, now)
+            # Under the lock that _publish takes to move to the next state: a late
+            # duplicate answer to the previous state can never wake the wait for this one.
+            if result.accepted and key == self._answer_key:
+                self._answered.set()
         if result.stale:
             return
         if not result.accepted:
@@ -175,15 +182,15 @@ class PlantNode(Node):
             self.get_logger().warn(result.reason, throttle_duration_sec=1.0)
         if result.resumed:
             self.get_logger().info("actuator_forces back: commands applied again")
-        if key == self._answer_key:
-            self._answered.set()
 
     def _on_reset(self, request, response):
         with self._lock:
             self.plant.reset()
             self.gate.reset()
+            self._last_msg = None        # never re-send a state of the old time line
+            self._answer_key = None
             self._reset_pending.set()    # the loop sends the t = 0 state before any step
-        self._answered.set()             # wake a lockstep wait at once
+            self._answered.set()         # wake a lockstep wait at once
         response.success = True
         response.message = "plant reset to the initial state at t = 0"
         self.get_logger().info(response.message)
@@ -215,7 +222,9 @@ class PlantNode(Node):
         return forces
 
     def _publish(self, again: bool = False) -> int:
-        """Send the current state (``again``: the same message once more)."""
+        """Send the current state (``again``: the same message once more, unless a reset
+        came in between). Everything that names the awaited state changes under the lock,
+        so that a reset or an answer in the executor sees either the old or the new."""
         with self._lock:
             if again and self._last_msg is not None:
                 msg = self._last_msg
@@ -223,11 +232,10 @@ class PlantNode(Node):
                 msg = joint_state_msg(self.plant.t, self.plant.q, self.plant.qd,
                                       self.plant.generalized_forces())
                 self._last_msg = msg
-        key = stamp_key(msg.header.stamp)
-        self._answer_key = key
-        if not again:
-            self._answered.clear()
-        self.gate.state_sent(key, time.monotonic())
+                self._answer_key = stamp_key(msg.header.stamp)
+                self._answered.clear()
+            key = stamp_key(msg.header.stamp)
+            self.gate.state_sent(key, time.monotonic())
         self.pub_state.publish(msg)      # first: the controllers wait for it
         if self._publish_clock:
             self.pub_clock.publish(Clock(clock=msg.header.stamp))
@@ -240,7 +248,8 @@ class PlantNode(Node):
                 f"end_time {end} s reached: stopping; late cycles {self.counts['late']}, "
                 f"lockstep timeouts {self.counts['lockstep_timeouts']}, lockstep resends "
                 f"{self.counts['resent']}, refused {self.gate.counts['refused']}, clamped "
-                f"{self.gate.counts['clamped']}, command timeouts {self.gate.counts['timeouts']}")
+                f"{self.gate.counts['clamped']}, command timeouts {self.gate.counts['timeouts']}; "
+                f"final q={list(self.plant.q)!r} q_dot={list(self.plant.qd)!r}")
             self.finished.set()      # main() sees it, leaves the spin loop and shuts down
             self._stop.set()
             return

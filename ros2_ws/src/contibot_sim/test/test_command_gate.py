@@ -1,5 +1,6 @@
 """The plant's command gate without DDS: refusal, clamp, staleness, timeout, latency."""
 import math
+import sys
 import threading
 
 from contibot_sim.command_gate import HISTORY, CommandGate
@@ -58,6 +59,8 @@ def test_reset_and_trimming_race_with_the_loop():
     receives: nothing may raise (a KeyError killed the plant loop before the gate)."""
     gate = CommandGate(max_force=10.0, command_timeout=0.1)
     errors = []
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)          # switch threads as often as possible
 
     def loop():
         try:
@@ -76,9 +79,38 @@ def test_reset_and_trimming_race_with_the_loop():
             errors.append(exc)
 
     threads = [threading.Thread(target=loop), threading.Thread(target=executor)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(60)
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60)
+    finally:
+        sys.setswitchinterval(interval)
     assert not errors, errors
     assert len(gate._sent) <= HISTORY
+
+
+def test_a_late_answer_from_before_a_reset_is_stale():
+    gate = CommandGate(max_force=10.0, command_timeout=0.1)
+    for k in range(1, 6):
+        gate.state_sent(k * 10, float(k))
+        gate.receive(k * 10, [1.0] * 6, 0.0)
+    gate.state_sent(60, 6.0)              # sent, then the plant was reset before its answer
+    gate.reset()
+    gate.state_sent(0, 7.0)
+    assert gate.receive(60, [9.0] * 6, 0.0).stale          # the old time line's answer
+    assert gate.receive(0, [2.0] * 6, 0.0).accepted        # the new one goes on
+    gate.state_sent(10, 8.0)
+    assert gate.receive(10, [3.0] * 6, 0.0).accepted       # same stamp as before the reset: fine
+    assert gate.forces(0.0)[0] == [3.0] * 6
+
+
+def test_first_answer_wins_in_lockstep_newest_in_realtime():
+    lockstep = CommandGate(max_force=10.0, command_timeout=0.1, first_answer_wins=True)
+    assert lockstep.receive(3, [1.0] * 6, 0.0).accepted
+    again = lockstep.receive(3, [2.0] * 6, 0.0)
+    assert again.accepted and lockstep.forces(0.0)[0] == [1.0] * 6
+    realtime = CommandGate(max_force=10.0, command_timeout=0.1)
+    realtime.receive(0, [1.0] * 6, 0.0)
+    realtime.receive(0, [2.0] * 6, 0.0)    # a hand publisher leaving every stamp at 0
+    assert realtime.forces(0.0)[0] == [2.0] * 6
