@@ -127,6 +127,7 @@ class PlantNode(Node):
         self._stop = threading.Event()
         self._reset_pending = threading.Event()
         self.finished = threading.Event()
+        self.loop_failure = ""
         self._thread = threading.Thread(target=self._run, name="plant-loop", daemon=True)
         self.get_logger().info(
             f"plant: mode={self.mode} publish_rate={1.0 / self.period:.1f} Hz "
@@ -273,8 +274,9 @@ class PlantNode(Node):
         except Exception as exc:  # the loop must never die silently
             if rclpy.ok() and not self._stop.is_set():
                 self.get_logger().fatal(f"plant loop failed: {exc!r}")
-                raise
-            # shutting down: the context went away under a last publish
+                self.loop_failure = f"the plant loop failed: {exc!r}"
+                self.finished.set()         # the process ends with code 1 (main)
+            # else shutting down: the context went away under a last publish
 
     def _realtime_priority(self) -> None:
         """SCHED_FIFO for the loop thread, as ros2_control's realtime loop asks for."""
@@ -408,7 +410,8 @@ class PlantNode(Node):
 
 def main(args=None) -> None:
     spin(PlantNode, "plant", args, start=PlantNode.start, stop=PlantNode.stop,
-         finished=lambda node: node.finished.is_set())
+         finished=lambda node: node.finished.is_set(),
+         failure=lambda node: node.loop_failure or None)
 
 
 if __name__ == "__main__":
