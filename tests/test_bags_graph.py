@@ -306,26 +306,40 @@ def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_
     # (wait_for_all_acked), and the next goes out only once the controller answered the
     # state and reference it has: no loss whatever the load, no timing assumed.
     player = procs.start("contibot_sim", "player", {
-        "bag": str(bag), "topics": ["/joint_states", "/reference"], "start_paused": True,
+        "bag": str(bag), "topics": ["/joint_states", "/reference"], "start_paused": True, "loop": True,
         "wait_for_all_acked": 5.0, "wait_for_subscribers": 1,
         "remap": "/joint_states:=/what_if/joint_states,/reference:=/what_if/reference"})
     wait_for(lambda: probe.node.count_subscribers("/what_if/pd_controller/actuator_forces") > 0 and
              probe.node.count_publishers("/what_if/pd_controller/actuator_forces") > 0, 30, "the controller")
     stepper = Stepper(probe, "/player/play_next")
-    published: dict[str, set] = {topic: set() for topic in kinds}
     start = time.monotonic()
-    for i, (topic, key) in enumerate(sequence):
-        result = stepper.step()
-        assert result.success and result.message.startswith(topic + " "), (i, topic, result.message)
-        other = "/reference" if topic == "/joint_states" else "/joint_states"
-        first = key not in published[topic]
-        published[topic].add(key)
-        if first and key in published[other]:
-            with arrived:
-                assert arrived.wait_for(lambda: key in answers, 30), \
-                    f"no answer of the controller for the state at {key} ns within 30 s"
-    print(f"replayed {len(sequence)} messages one at a time in {time.monotonic() - start:.1f} s")
-    assert player.wait(30) == 0, procs.log(player)           # the end of the bag ends it
+    # Until the first answer arrives, discovery may still be under way on the far side of a
+    # match (player -> controller, controller -> probe: a volatile reader drops what came
+    # before it matched), so a stamp's answer is awaited briefly and a missed one comes on
+    # the second pass (the loop: stamp 0 again, a plant restart to the controller).
+    unanswered = 0
+    for lap in (1, 2):
+        published: dict[str, set] = {topic: set() for topic in kinds}
+        for i, (topic, key) in enumerate(sequence):
+            result = stepper.step()
+            assert result.success and result.message.startswith(topic + " "), (lap, i, topic, result.message)
+            other = "/reference" if topic == "/joint_states" else "/joint_states"
+            first = key not in published[topic]
+            published[topic].add(key)
+            if first and key in published[other]:
+                with arrived:
+                    proven = bool(answers)
+                    if not arrived.wait_for(lambda: key in answers, 30 if proven else 3):
+                        unanswered += 1
+                        assert not proven, f"no answer of the controller for the state at {key} ns within 30 s"
+                        assert unanswered <= 5, "no answer of the controller for the first 5 stamps (3 s each)"
+            if lap == 2 and set(recorded) <= set(answers):
+                break
+        if set(recorded) <= set(answers):
+            break
+    print(f"replayed {i + 1 + (lap - 1) * len(sequence)} messages one at a time ({lap} pass(es)) in "
+          f"{time.monotonic() - start:.1f} s")
+    assert procs.stop(player) == 0, procs.log(player)
     print(f"replayed into pd: {len(answers)} answers for {len(recorded)} recorded commands")
     assert set(recorded) <= set(answers), f"{len(set(recorded) - set(answers))} recorded commands not answered"
     for key, original in recorded.items():

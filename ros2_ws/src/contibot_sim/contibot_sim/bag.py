@@ -709,8 +709,10 @@ def _walk(f: _Reader, limit: int, unfinished: bool) -> Iterator[tuple[Schema | N
         pos = e
 
 
-def _file_records(f: _Reader, complete: bool) -> Iterator[tuple[Schema | None, Channel, Message]]:
-    """Messages of one file. complete: the file must be whole (its bag was closed)."""
+def _check_file(f: _Reader, complete: bool) -> _End | None:
+    """Structure and CRCs of one file, before any of it is read: its end (None: it has
+    none, a killed writer's file, allowed unless complete), the data-end record where the
+    footer says, the data section's CRC. _Damage otherwise."""
     if f.read(0, min(8, f.size)) != MAGIC:
         raise _Damage("not an MCAP file (no MCAP magic at its start)")
     try:
@@ -718,8 +720,7 @@ def _file_records(f: _Reader, complete: bool) -> Iterator[tuple[Schema | None, C
     except _Cut:
         if complete:
             raise _Damage("the file is cut short (no footer and closing magic)") from None
-        yield from _walk(f, f.size, unfinished=True)       # killed writer: up to its last record
-        return
+        return None
     data_end = end.data_limit - _DATA_END_SIZE
     tail = f.read(data_end, _DATA_END_SIZE)
     if tail[0] != Opcode.DATA_END or int.from_bytes(tail[1:9], "little") != 4:
@@ -727,12 +728,32 @@ def _file_records(f: _Reader, complete: bool) -> Iterator[tuple[Schema | None, C
     crc = int.from_bytes(tail[9:], "little")
     if crc and f.crc(0, data_end) != crc:
         raise _Damage("data section CRC does not match")
+    return end
+
+
+def _file_records(f: _Reader, end: _End | None) -> Iterator[tuple[Schema | None, Channel, Message]]:
+    """Messages of one checked file (end None: a killed writer's file, up to its last record)."""
+    if end is None:
+        yield from _walk(f, f.size, unfinished=True)
+        return
     count = 0
-    for item in _walk(f, data_end, unfinished=False):
+    for item in _walk(f, end.data_limit - _DATA_END_SIZE, unfinished=False):
         count += 1
         yield item
     if end.message_count is not None and count != end.message_count:
         raise _Damage(f"holds {count} messages, its statistics say {end.message_count}")
+
+
+def _open_checked(file: Path, complete: bool) -> tuple[_Reader, _End | None]:
+    try:
+        f = _Reader(file)
+    except OSError as exc:
+        raise BagError(f"{file}: cannot be read ({exc.strerror})") from None
+    try:
+        return f, _check_file(f, complete)
+    except (_Damage, _Cut) as exc:
+        f.close()
+        raise BagError(f"{file}: damaged: {exc}; {RECOVER_HINT}") from None
 
 
 def iter_records(path: Path | str) -> Iterator[tuple[Schema | None, Channel, Message]]:
@@ -741,19 +762,32 @@ def iter_records(path: Path | str) -> Iterator[tuple[Schema | None, Channel, Mes
     A bag with metadata.yaml was closed by its writer: each file must be complete, every
     CRC must match, and the counts and times must agree with metadata.yaml. Without
     metadata.yaml (a killed recorder) a file that has no end yields everything up to its
-    last complete record; damage before that is an error all the same.
+    last complete record; damage before that is an error all the same. Every file's
+    structure, CRCs and message count are checked before the first message is yielded.
     """
     layout = bag_layout(path)
+    complete = layout.info is not None
+    counts = []
+    for file in layout.files:
+        f, end = _open_checked(file, complete)
+        f.close()
+        counts.append(None if end is None else end.message_count)
+    if complete:
+        entries = layout.info.get("files", [])
+        for entry, n in zip(entries, counts):
+            if n is not None and entry["message_count"] != n:
+                _metadata_mismatch(layout, f"file {entry['path']}: {entry['message_count']} messages, "
+                                           f"its statistics say {n}")
+        if None not in counts and layout.info["message_count"] != sum(counts):
+            _metadata_mismatch(layout, f"message_count {layout.info['message_count']}, "
+                                       f"the files' statistics say {sum(counts)}")
     per_file: list[tuple[int, int | None, int | None]] = []
     per_topic: Counter[str] = Counter()
     for file in layout.files:
         count, first, last = 0, None, None
+        f, end = _open_checked(file, complete)
         try:
-            f = _Reader(file)
-        except OSError as exc:
-            raise BagError(f"{file}: cannot be read ({exc.strerror})") from None
-        try:
-            for schema, channel, message in _file_records(f, complete=layout.info is not None):
+            for schema, channel, message in _file_records(f, end):
                 count += 1
                 per_topic[channel.topic] += 1
                 t = message.log_time
@@ -765,17 +799,20 @@ def iter_records(path: Path | str) -> Iterator[tuple[Schema | None, Channel, Mes
         finally:
             f.close()
         per_file.append((count, first, last))
-    if layout.info is not None:
+    if complete:
         _check_against_metadata(layout, per_file, per_topic)
+
+
+def _metadata_mismatch(layout: BagLayout, what: str) -> None:
+    raise BagError(f"{layout.path / 'metadata.yaml'}: {what}; the metadata or the files are damaged "
+                   f"({RECOVER_HINT} and writes a new metadata.yaml)")
 
 
 def _check_against_metadata(layout: BagLayout, per_file, per_topic: Counter) -> None:
     info = layout.info
-    meta = layout.path / "metadata.yaml"
 
     def fail(what: str) -> None:
-        raise BagError(f"{meta}: {what}; the metadata or the files are damaged ({RECOVER_HINT} "
-                       "and writes a new metadata.yaml)")
+        _metadata_mismatch(layout, what)
 
     total = sum(n for n, _, _ in per_file)
     if info["message_count"] != total:

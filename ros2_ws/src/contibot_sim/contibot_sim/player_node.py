@@ -376,7 +376,7 @@ class Player(Node):
         with self._step_cond:
             self._step_cond.notify_all()
         if self._thread.is_alive():
-            self._thread.join(timeout=2.0 + self.params["wait_for_all_acked"])
+            self._thread.join(timeout=3.0)       # every wait of the thread watches _stop
 
 
 # Writers that send a heartbeat every 5 ms while a sample is unacknowledged (Fast DDS's
