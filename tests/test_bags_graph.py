@@ -9,6 +9,7 @@ import numpy as np
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -20,7 +21,7 @@ from contibot_sim.bag import BagWriter, bag_files, iter_records, type_hash
 from contibot_sim.conversions import joint_state_msg, stamp_key
 from contibot_sim.player_node import message_class
 
-from graph import call, wait_for
+from graph import wait_for
 
 PERIOD_NS = 2_000_000
 
@@ -41,7 +42,7 @@ def record_loop(procs, probe, bag, sim_duration=2.0, **recorder):
               "/controller_switch": 1}
     wait_for(lambda: all(probe.node.count_subscribers(t) >= n for t, n in wanted.items()), 60,
              "the recorder to subscribe to the graph")
-    assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
+    assert answered(probe, Trigger, "plant/resume", Trigger.Request()).success   # idempotent
     plant.wait(90)
     time.sleep(0.5)
     assert procs.stop(rec) == 0
@@ -166,13 +167,50 @@ def synthetic_bag(path, n=1000, period=0.002, **writer):
     writer.close()
 
 
+def collect_matched(probe, msg_type, topic: str, qos: int = 1000):
+    """A probe subscription (messages with receive time) and how many writers its reader
+    has matched (the rmw matched event: the reader's side of discovery)."""
+    box: list = []
+    matched = [0]
+
+    def on_matched(status) -> None:
+        matched[0] = status.current_count
+    probe.node.create_subscription(msg_type, topic, lambda m: box.append((time.monotonic(), m)), qos,
+                                   event_callbacks=SubscriptionEventCallbacks(matched=on_matched))
+    return box, matched
+
+
+class Service:
+    """A service client of the probe whose calls are repeated until answered: the first
+    answer of a service just discovered can be lost (wait_for_service sees the request
+    side only). For idempotent calls, or calls whose answer says what was done."""
+
+    def __init__(self, probe, srv_type, name: str) -> None:
+        self.client, self.name = probe.node.create_client(srv_type, name), name
+        assert self.client.wait_for_service(timeout_sec=30), f"service {name} not available"
+
+    def __call__(self, request, attempts: int = 3, timeout: float = 10.0):
+        for _ in range(attempts):
+            done = threading.Event()
+            future = self.client.call_async(request)
+            future.add_done_callback(lambda _: done.set())
+            if done.wait(timeout):
+                return future.result()
+        raise AssertionError(f"no answer of {self.name} in {attempts} calls of {timeout} s")
+
+
+def answered(probe, srv_type, name: str, request):
+    return Service(probe, srv_type, name)(request)
+
+
 def play(procs, probe, params, topic="joint_states"):
-    """Player started paused, resumed once the probe listens; its first message waits for
-    the probe's subscription to be matched (wait_for_subscribers), whatever the load."""
-    got = probe.collect(JointState, topic, qos=1000)
+    """Player started paused and resumed once both sides of the discovery are done: the
+    probe's reader has matched (matched event), and the player holds its first message
+    until its writer has matched the probe (wait_for_subscribers). Whatever the load."""
+    got, matched = collect_matched(probe, JointState, topic)
     player = procs.start("contibot_sim", "player", {"start_paused": True, "wait_for_subscribers": 1, **params})
-    wait_for(lambda: probe.node.count_publishers(topic) > 0, 30, "the player")
-    assert call(probe, Trigger, "player/resume", Trigger.Request(), timeout=30).success
+    wait_for(lambda: matched[0] > 0, 30, f"the probe's reader on {topic} to match the player")
+    assert answered(probe, Trigger, "player/resume", Trigger.Request()).success
     return player, got
 
 
@@ -227,7 +265,7 @@ def test_player_order_counts_rate_loop_and_remap(procs, probe, tmp_path):
 def test_player_publishes_clock(procs, probe, tmp_path):
     bag = tmp_path / "synthetic"
     synthetic_bag(bag, n=500)                                # 1 s at 500 Hz, bag time 5 s on
-    clock = probe.collect(Clock, "/clock")
+    clock, _ = collect_matched(probe, Clock, "/clock", qos=10)
     player, got = play(procs, probe, {"bag": str(bag), "clock_rate": 100.0})
     assert player.wait(60) == 0, procs.log(player)
     wait_for(lambda: len(got) >= 450, 10, "the played messages")
@@ -250,34 +288,18 @@ def test_player_exit_codes(procs, probe, tmp_path):
     synthetic_bag(bag, n=1000, chunk_size=4096, max_bag_size=20000)
     files = bag_files(bag)
     assert len(files) >= 2
-    player = procs.start("contibot_sim", "player", {"bag": str(bag), "start_paused": True})
-    # the services come up after the bag was checked at start-up
+    # It holds its first message until someone listens; its publishers come up after the
+    # bag was checked at start-up.
+    player = procs.start("contibot_sim", "player", {"bag": str(bag), "wait_for_subscribers": 1})
     wait_for(lambda: probe.node.count_publishers("joint_states") > 0, 30, "the player")
     with open(files[-1], "r+b") as f:
         f.truncate(files[-1].stat().st_size // 2)             # damaged under the running player
-    assert call(probe, Trigger, "player/resume", Trigger.Request(), timeout=30).success
+    collect_matched(probe, JointState, "joint_states")       # a listener: playback starts
     assert player.wait(60) == 1, procs.log(player)
     log = procs.log(player)
     failed = [line for line in log.splitlines() if "playback failed" in line]
     assert len(failed) == 1 and failed[0].startswith(f"player: playback failed: {files[-1]}: damaged"), log
     assert "Traceback" not in log, log
-
-
-class Stepper:
-    """~/play_next through the probe, answered within a bound (no polling sleep)."""
-
-    def __init__(self, probe, service: str) -> None:
-        self.client = probe.node.create_client(Trigger, service)
-        self.name = service
-        assert self.client.wait_for_service(timeout_sec=30), f"{service} not available"
-
-    def step(self, timeout: float = 30.0):
-        done = threading.Event()
-        future = self.client.call_async(Trigger.Request())
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            raise AssertionError(f"no answer of {self.name} within {timeout} s")
-        return future.result()
 
 
 def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_path):
@@ -289,7 +311,7 @@ def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_
                 deserialize_message(m.data, ActuatorForces)
                 for _, c, m in iter_records(bag) if c.topic == "/pd_controller/actuator_forces"}
     kinds = {"/joint_states": JointState, "/reference": Reference}
-    sequence = [(c.topic, stamp_key(deserialize_message(m.data, kinds[c.topic]).header.stamp))
+    sequence = [(c.topic, stamp_key(deserialize_message(m.data, kinds[c.topic]).header.stamp), m.log_time)
                 for _, c, m in iter_records(bag) if c.topic in kinds]
     # Replay joint_states and reference into a fresh pd controller under other names.
     answers: dict[int, list] = {}
@@ -311,34 +333,41 @@ def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_
         "remap": "/joint_states:=/what_if/joint_states,/reference:=/what_if/reference"})
     wait_for(lambda: probe.node.count_subscribers("/what_if/pd_controller/actuator_forces") > 0 and
              probe.node.count_publishers("/what_if/pd_controller/actuator_forces") > 0, 30, "the controller")
-    stepper = Stepper(probe, "/player/play_next")
+    play_next = Service(probe, Trigger, "/player/play_next")
     start = time.monotonic()
     # Until the first answer arrives, discovery may still be under way on the far side of a
     # match (player -> controller, controller -> probe: a volatile reader drops what came
     # before it matched), so a stamp's answer is awaited briefly and a missed one comes on
-    # the second pass (the loop: stamp 0 again, a plant restart to the controller).
-    unanswered = 0
+    # the second pass (the loop: stamp 0 again, a plant restart to the controller). A
+    # play_next whose answer was lost (the first call of a service) is called again: its
+    # answer says which message went out.
+    unanswered, steps = 0, 0
     for lap in (1, 2):
         published: dict[str, set] = {topic: set() for topic in kinds}
-        for i, (topic, key) in enumerate(sequence):
-            result = stepper.step()
-            assert result.success and result.message.startswith(topic + " "), (lap, i, topic, result.message)
-            other = "/reference" if topic == "/joint_states" else "/joint_states"
-            first = key not in published[topic]
-            published[topic].add(key)
-            if first and key in published[other]:
-                with arrived:
-                    proven = bool(answers)
-                    if not arrived.wait_for(lambda: key in answers, 30 if proven else 3):
-                        unanswered += 1
-                        assert not proven, f"no answer of the controller for the state at {key} ns within 30 s"
-                        assert unanswered <= 5, "no answer of the controller for the first 5 stamps (3 s each)"
+        pos = 0
+        while pos < len(sequence):
+            result = play_next(Trigger.Request(), timeout=15.0)
+            steps += 1
+            went = next((j for j in range(pos, min(pos + 3, len(sequence)))
+                         if result.message == f"{sequence[j][0]} {sequence[j][2]}"), None)
+            assert result.success and went is not None, (lap, pos, sequence[pos], result.message)
+            for topic, key, _ in sequence[pos:went + 1]:
+                other = "/reference" if topic == "/joint_states" else "/joint_states"
+                first = key not in published[topic]
+                published[topic].add(key)
+                if first and key in published[other]:
+                    with arrived:
+                        proven = bool(answers)
+                        if not arrived.wait_for(lambda: key in answers, 30 if proven else 3):
+                            unanswered += 1
+                            assert not proven, f"no answer of the controller for the state at {key} ns within 30 s"
+                            assert unanswered <= 5, "no answer of the controller for the first 5 stamps (3 s each)"
+            pos = went + 1
             if lap == 2 and set(recorded) <= set(answers):
                 break
         if set(recorded) <= set(answers):
             break
-    print(f"replayed {i + 1 + (lap - 1) * len(sequence)} messages one at a time ({lap} pass(es)) in "
-          f"{time.monotonic() - start:.1f} s")
+    print(f"replayed {steps} messages one at a time ({lap} pass(es)) in {time.monotonic() - start:.1f} s")
     assert procs.stop(player) == 0, procs.log(player)
     print(f"replayed into pd: {len(answers)} answers for {len(recorded)} recorded commands")
     assert set(recorded) <= set(answers), f"{len(set(recorded) - set(answers))} recorded commands not answered"
