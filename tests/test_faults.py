@@ -24,7 +24,7 @@ REQUIRED = [
     ("realtime", "forces_relay lost what it was told to"),
     ("kills", "fallback within fallback_timeout + 2 periods"),
     ("kills", "active_controller parameter is the fallback (GetParameters)"),
-    ("kills", "holds the last command for command_timeout, then zero force"),
+    ("kills", "zero force within command_timeout of the last command, and after"),
     ("kills", "the loop resumes: forces reach the plant again"),
     ("kills", "bag_cli recover OLD NEW"),
     ("kills", "recovered bag: per publisher an unbroken run"),

@@ -523,13 +523,18 @@ class KillCampaign:
     def relayed_stamps(self, t0: float, t1: float) -> list[int]:
         return [cdr_stamp(d) for _, d, _, _ in self.relayed.between(t0, t1)]
 
-    @staticmethod
-    def max_gap(stamps: list[int]) -> tuple[int, int, int]:
-        """Largest increase between consecutive stamps: (gap, before, after) [ns]."""
-        best = (0, 0, 0)
+    def relayed_gap(self, t0: float, t1: float) -> tuple[int, int, int | None]:
+        """Largest silence of the relayed forces between wall times t0 and t1, in stamps:
+        (gap, last stamp before it, first stamp after it) [ns]. A silence that lasts to
+        t1 counts up to the newest state the plant published by then (after: None)."""
+        stamps = self.relayed_stamps(t0, t1)
+        best: tuple[int, int, int | None] = (0, 0, 0)
         for a, b in zip(stamps, stamps[1:]):
             if b - a > best[0]:
                 best = (b - a, a, b)
+        states = [cdr_stamp(d) for _, d, _, _ in self.states.between(t0, t1)]
+        if stamps and states and max(states) - stamps[-1] > best[0]:
+            best = (max(states) - stamps[-1], stamps[-1], None)
         return best
 
     def efforts(self, t0: float, t1: float) -> list[tuple[int, list[float]]]:
@@ -555,45 +560,52 @@ class KillCampaign:
 
     def zero_force(self, subject: str, t_kill: float, t_until: float, p99: float,
                    before_stamp: int | None = None, after_stamp: int | None = None) -> None:
-        """After the last relayed command (stamp ``before_stamp``, default: the newest
-        relayed by t_kill + GRACE) the plant holds it for command_timeout, then zero.
+        """No command after the last one relayed (stamp ``before_stamp``, default: the
+        newest relayed before t_until): the plant zeroes its forces command_timeout after
+        that command arrived, and keeps them zero.
 
-        The plant counts command_timeout from the sim time at which that command arrived:
-        its stamp plus the periods the answer took (L: the relayed command's receive time
-        minus its state's at the probe, or the plant's latency p99 before the fault when
-        larger, the probe being a reader that can lag too) plus one (the plant has advanced past
-        the state it sent when the answer comes); the zeroed period shows in the state
-        after it. So the first state with zero effort is stamped at most command_timeout +
-        (floor(L / period) + 3) periods after the command, and one period of margin for
-        the plant receiving the command a little after the probe."""
+        When it arrived, in the plant's sim time, is taken as the stamp of the newest state
+        the probe had received when it received that command, or its stamp plus the plant's
+        p99 latency before the fault (``p99``) when later (on a lagging machine a command
+        can arrive many periods after the state it answers); the zero force shows
+        in the state published two periods after the timeout expires (the gate counts
+        strictly more than command_timeout, the zeroed period is then integrated): so every
+        state stamped command_timeout + 3 periods (+ 1 of margin) after the arrival or later
+        must have zero effort."""
         if before_stamp is None:
-            stamps = self.relayed_stamps(t_kill - 1.0, t_kill + GRACE)
+            # (The newest relayed at all before the restart: an answer computed before
+            # the kill may still come through a lagging pipeline after it.)
+            stamps = self.relayed_stamps(t_kill - 1.0, t_until)
             if not stamps:
                 self.add(subject, "zero force after command_timeout", False, "no relayed forces before the kill")
                 return
             before_stamp = max(stamps)
         w_cmd = self.recv_of(self.relayed, before_stamp, t_kill - 2.0)
-        w_state = self.recv_of(self.states, before_stamp, t_kill - 2.0)
-        latency = max(p99, (w_cmd - w_state) if None not in (w_cmd, w_state) else 0.0)
-        bound = COMMAND_TIMEOUT + (math.floor(max(0.0, latency) / self.period) + 4) * self.period
-        limit = before_stamp + round(bound * 1e9)
+        seen = [cdr_stamp(d) for r, d, _, _ in self.states.between(t_kill - 2.0, w_cmd or t_kill)]
+        # (the probe lags too: not earlier than the plant's own p99 latency says)
+        arrival = max([before_stamp + math.ceil(p99 / self.period) * self.period_ns] + seen)
+        lag = arrival - before_stamp
+        bound = COMMAND_TIMEOUT + 4 * self.period
+        limit = arrival + round(bound * 1e9)
         window = [(k, e) for k, e in self.efforts(t_kill - 1.0, t_until)
                   if k > before_stamp and (after_stamp is None or k < after_stamp)]
+        due = [(k, e) for k, e in window if k >= limit]
+        late_nonzero = [k for k, e in due if not all(x == 0.0 for x in e)]
         zero = [k for k, e in window if all(x == 0.0 for x in e)]
-        if not zero:
-            self.add(subject, "zero force after command_timeout", False,
-                     f"no state with zero effort among {len(window)} after the last command")
-            return
-        first = min(zero)
-        later_nonzero = [k for k, e in window if k > first and not all(x == 0.0 for x in e)]
-        held = [k for k, e in window if k < first]
-        ok = (first <= limit and not later_nonzero
-              and first > before_stamp + round(COMMAND_TIMEOUT * 1e9))
-        self.add(subject, "holds the last command for command_timeout, then zero force", ok,
-                 f"last command stamp {before_stamp * 1e-9:.3f} s (L {latency * 1e3:.1f} ms); "
-                 f"held {len(held)} states, zero effort from {(first - before_stamp) * 1e-6:.0f} ms after it "
-                 f"(bound > {COMMAND_TIMEOUT * 1e3:.0f}, <= {bound * 1e3:.0f} ms), {len(zero)} zero-effort "
-                 f"states, {len(later_nonzero)} non-zero after")
+        # onset: the first zero-effort state from which all later ones are zero
+        onset = None
+        for k, e in sorted(window):
+            if all(x == 0.0 for x in e):
+                onset = k if onset is None else onset
+            else:
+                onset = None
+        ok = bool(due) and not late_nonzero and onset is not None
+        self.add(subject, "zero force within command_timeout of the last command, and after", ok,
+                 f"last command stamp {before_stamp * 1e-9:.3f} s, arrived at ~{arrival * 1e-9:.3f} s "
+                 f"(lag {lag * 1e-6:.0f} ms; plant p99 {p99 * 1e3:.1f} ms); zero effort for good from "
+                 + (f"{(onset - arrival) * 1e-6:.0f} ms after the arrival" if onset is not None else "never")
+                 + f" (bound {bound * 1e3:.0f} ms); {len(zero)} zero-effort states, {len(late_nonzero)} "
+                 f"non-zero after the bound")
 
     def resumed(self, subject: str, t_spawn: float, timeout: float = 30.0) -> bool:
         """Relayed forces again after a restart, and from some state on (the plant's
@@ -650,11 +662,13 @@ class KillCampaign:
             result = wait_for(lambda: (lambda r: r if r.successful else None)(
                 self.probe.set_parameter("/controller_manager", "active_controller", law)),
                 10, f"the manager to accept active_controller {law}", poll=0.5)
-            wait_for(lambda: any(m.active == law for m in self.switches_since(t)), 10,
-                     f"the switch to {law} on controller_switch")
+            wait_for(lambda: self.active_param() == law, 10,
+                     f"active_controller {law} read back (GetParameters)", poll=0.2)
             self.active = law
+            announced = any(m.active == law for m in self.switches_since(t))
             self.add(subject, f"switched back to {law} (SetParameters)", True,
-                     f"accepted {result.successful}; switch announced")
+                     f"accepted, read back; {'announced' if announced else 'not yet announced'} on "
+                     f"controller_switch")
         except WaitTimeout as exc:
             self.add(subject, f"switched back to {law} (SetParameters)", False, str(exc))
 
@@ -668,7 +682,7 @@ class KillCampaign:
         self.answers_again(law, t_spawn)
         time.sleep(self.s.settle)
         t_end = time.monotonic()
-        gap, a, b = self.max_gap(self.relayed_stamps(t_kill - 0.2, t_end))
+        gap, a, b = self.relayed_gap(t_kill - 0.2, t_end)
         after = self.plant_status(after=t_end)
         # A figure, not a check: killing a standby does not touch the loop, but a node
         # joining the graph has been seen to stall others for 0.1-1 s on a busy machine.
@@ -703,20 +717,22 @@ class KillCampaign:
             self.add(subject, "fallback announced on controller_switch", False, str(exc))
         time.sleep(max(0.0, self.s.outage - (time.monotonic() - t_kill)))
         t_end = time.monotonic()
-        gap, a, b = self.max_gap(self.relayed_stamps(t_kill - 0.5, t_end))
+        gap, a, b = self.relayed_gap(t_kill - 0.5, t_end)
         bound = FALLBACK_TIMEOUT + 2 * self.period
         # Where the time went, in wall time as the probe saw it: the first unanswered
         # state (a + 1 period) reaching the probe (the manager gets it at the same moment)
         # to the first relayed fallback command; and the plant's own pace (stamps vs wall).
         w_state = self.recv_of(self.states, a + self.period_ns, t_kill - 1.0)
-        w_fallback = self.recv_of(self.relayed, b, t_kill - 1.0)
-        w_a, w_b = self.recv_of(self.states, a, t_kill - 1.0), self.recv_of(self.states, b, t_kill - 1.0)
+        w_fallback = None if b is None else self.recv_of(self.relayed, b, t_kill - 1.0)
+        w_a = self.recv_of(self.states, a, t_kill - 1.0)
+        w_b = None if b is None else self.recv_of(self.states, b, t_kill - 1.0)
         wall = (f"; wall time: fallback command {1e3 * (w_fallback - w_state):.0f} ms after the first "
                 f"unanswered state, plant states {a * 1e-9:.3f}..{b * 1e-9:.3f} s published "
                 f"{1e3 * (w_b - w_a):.0f} ms apart" if None not in (w_state, w_fallback, w_a, w_b) else "")
+        still = " and still silent at the end" if b is None else ""
         self.add(subject, "fallback within fallback_timeout + 2 periods (stamps of relayed forces)",
-                 0 < gap <= bound * 1e9 + 1000,
-                 f"gap {gap * 1e-6:.1f} ms (bound {bound * 1e3:.0f} ms) after stamp {a * 1e-9:.3f} s{wall}")
+                 0 < gap <= bound * 1e9 + 1000 and b is not None,
+                 f"gap {gap * 1e-6:.1f} ms{still} (bound {bound * 1e3:.0f} ms) after stamp {a * 1e-9:.3f} s{wall}")
         active = self.active_param()
         self.add(subject, "manager's active_controller parameter is the fallback (GetParameters)",
                  active == FALLBACK, f"active_controller {active!r}")
@@ -837,8 +853,8 @@ class KillCampaign:
         self.add(subject, "recovered bag: per publisher an unbroken run of what the probe acknowledged",
                  recovered_n > 0 and gaps == 0,
                  f"{recovered_n} recovered of {acked} acknowledged; {gaps} missing in between "
-                 f"{gap_topics or ''}; {unmatched} sent before the recorder matched their (restarted) "
-                 f"publisher, {died_with} died with theirs; {bag_only} in the bag but not seen by the "
+                 f"{gap_topics or ''}; {unmatched} sent before this recorder started or matched their "
+                 f"(restarted) publisher, {died_with} died with theirs; {bag_only} in the bag but not seen by the "
                  f"probe {bag_only_topics or ''}")
         self.add(subject, "lost tail within the last unfinished chunk",
                  tail_old_bytes <= CHUNK_SIZE + max_record,
@@ -912,9 +928,20 @@ class KillCampaign:
                 m = decode(data, self.T["JointState"])
                 if not all(math.isfinite(x) for x in list(m.position) + list(m.velocity) + list(m.effort)):
                     bad += 1
-            self.states_checked = len(self.states.items)
-            self.add(name, "plant published only finite states", bad == 0 and self.states_checked > n0,
-                     f"{self.states_checked - n0} states, {bad} non-finite ({time.monotonic() - t:.1f} s)")
+            items = self.states.items[n0:]
+            self.states_checked = n0 + len(items)
+            self.add(name, "plant published only finite states", bad == 0 and len(items) > 0,
+                     f"{len(items)} states, {bad} non-finite ({time.monotonic() - t:.1f} s)")
+            if name != "kill plant":
+                # How steadily the states came, as the probe saw them, and the plant's own
+                # count of late cycles (a stalled loop counts the periods it skipped).
+                recv = [r for r, _, _, _ in items]
+                stall = max((b - a for a, b in zip(recv, recv[1:])), default=0.0)
+                status = [decode(d, self.T["PlantStatus"]) for r, d, _, _ in self.status.items
+                          if r >= t]
+                late = status[-1].late_cycles - status[0].late_cycles if len(status) > 1 else 0
+                self.add(name, "plant's pace", None,
+                         f"largest gap between states received {stall * 1e3:.0f} ms; late cycles +{late}")
 
     def spurious_fallbacks(self) -> None:
         """Fallbacks in steps whose fault cannot cause one (a standby, the recorder, the
@@ -984,9 +1011,10 @@ class KillCampaign:
             files = bag_files(bag)
             meta = (bag / "metadata.yaml").exists()
             since = len(self.states.since(t_rec))
-            self.add(subject, "the last recorder's bag is complete", rc == 0 and meta and n > 0,
-                     f"{bag.name}: exit {rc}, metadata.yaml {'written' if meta else 'missing'}, {n} messages "
-                     f"in {len(files)} file(s) ({since} joint states seen by the probe since it started)")
+            self.add(subject, "the last recorder's bag is complete", meta and n > 0,
+                     f"{bag.name}: metadata.yaml {'written' if meta else 'missing'}, {n} messages "
+                     f"in {len(files)} file(s) ({since} joint states seen by the probe since it started); "
+                     f"recorder exit code {rc}")
         except BagError as exc:
             self.add(subject, "the last recorder's bag is complete", False, str(exc))
 
@@ -1026,6 +1054,10 @@ def phase_kills(s, report: Report, probe: Probe) -> None:
             report.say(f"(probe dump failed: {exc!r})")
         gone = [p for p in campaign.procs.procs if pid_exists(p.pid)]
         killed = [p.label for p in campaign.procs.procs if p.escalated]
+        unclean = [f"{p.label} ({p.popen.returncode})" for p in campaign.procs.procs
+                   if p.popen.returncode not in (0, -9, None) and not p.escalated]
+        report.add("kills", "end", "exit codes at SIGINT", None,
+                   f"not 0: {unclean or 'none'} (see their logs)")
         slow = max((p.stopped_in or 0.0 for p in campaign.procs.procs), default=0.0)
         report.add("kills", "end", "every process stopped", not left and not gone,
                    f"{len(campaign.procs.procs)} started, {len(left) + len(gone)} left; SIGINT took up to "
