@@ -64,7 +64,12 @@ def spin(make: Callable[[], Node], label: str, args=None,
         # spin_once in a loop, not spin(): the Jazzy EventsExecutor's spin() neither
         # fires timers nor returns on SIGINT here.
         while rclpy.ok() and not (finished is not None and finished(node)):
-            runner.spin_once(timeout_sec=0.2)
+            try:
+                runner.spin_once(timeout_sec=0.2)
+            except Exception:   # noqa: BLE001
+                if rclpy.ok():
+                    raise
+                break           # a callback cut short by SIGINT's shutdown: not an error
         if failure is not None:
             failed = failure(node)
     except (KeyboardInterrupt, ExternalShutdownException):
