@@ -430,7 +430,10 @@ def phase_realtime(s, report: Report, probe: Probe) -> None:
             report.add(ph, subject, f"{relay} counts", False, "no counts in its log")
             continue
         n_in = c["received"]
-        ok = (c["received"] == c["dropped"] + c["forwarded"] + c["pending"] + c.get("unsent", 0)
+        # (At most one message off: SIGINT's KeyboardInterrupt can land inside the relay's
+        # callback between counting a message in and forwarding it.)
+        accounted = c["dropped"] + c["forwarded"] + c["pending"] + c.get("unsent", 0)
+        ok = (0 <= c["received"] - accounted <= 1
               and binomial_ok(n_in, c["dropped"], s.drop)
               and binomial_ok(n_in - c["dropped"], c["delayed"], s.delay_fraction))
         report.add(ph, subject, f"{relay} lost what it was told to", ok,
