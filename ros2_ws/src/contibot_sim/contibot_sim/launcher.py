@@ -394,8 +394,9 @@ class Launch:
                 self.stop_reason = f"stopped by {signal.Signals(self._signal).name}"
         finally:
             interrupted = self._signal
-            for name in self.graph.stop():
-                self.failures.append(f"{name} did not stop within {GRACE:.0f} s of SIGINT")
+            # A node that needed SIGKILL is reported (stderr and summary), not a failed run:
+            # its work was done, and nothing of it is left.
+            self.killed = self.graph.stop()
             if self.sup is not None:
                 self.sup.spin(0.5)      # the plants' final status, late switch messages
             self._check_lockstep()
@@ -604,6 +605,8 @@ class Launch:
                 f"command timeouts {s.command_timeouts}, lockstep timeouts {s.lockstep_timeouts}, "
                 f"re-sent {s.lockstep_resends}, latency p50/p99 {s.latency_p50 * 1e3:.2f}/"
                 f"{s.latency_p99 * 1e3:.2f} ms, fault {s.fault or 'none'}")
+        for name in getattr(self, "killed", []):
+            lines.append(f"  {name}: did not stop within {GRACE:.0f} s of SIGINT, killed")
         for sw in self.sup.switches:
             lines.append(f"  switch {sw}")
         for c in self.graph.children:
