@@ -43,9 +43,14 @@ def _die_with_parent(sig: int = signal.SIGTERM) -> None:
         _PRCTL(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
 
 
-def _child_setup(parent: int):
+def _child_setup(parent: int, nice: int = 0):
     def setup() -> None:
         _die_with_parent(signal.SIGTERM)
+        if nice:
+            try:
+                os.nice(nice)
+            except OSError:
+                pass         # not permitted: normal priority
         if os.getppid() != parent:       # the launcher died before prctl took effect
             os._exit(1)
     return setup
@@ -172,7 +177,10 @@ class Graph:
         log = self.logs / f"{ns.replace('/', '-') + '-' if ns else ''}{exe}.log"
         out = open(log, "w")
         proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True, preexec_fn=_child_setup(os.getpid()))
+                                start_new_session=True,
+                                # The recorder is the sink of every topic: ahead of the
+                                # nodes it records when the cores are busy (where allowed).
+                                preexec_fn=_child_setup(os.getpid(), -5 if kind == "recorder" else 0))
         out.close()
         child = Child(name, proc, log, kind, ns)
         self.children.append(child)
@@ -186,6 +194,9 @@ class Graph:
         nodes = [c for c in reversed(self.children) if c.kind != "recorder"]
         recorders = [c for c in self.children if c.kind == "recorder"]
         for group in (nodes, recorders):
+            if group is recorders:
+                for c in group:
+                    _drained(c.proc.pid)
             for c in group:
                 if c.proc.poll() is None:
                     _signal_group(c.proc.pid, signal.SIGINT)
@@ -203,6 +214,31 @@ class Graph:
                     except subprocess.TimeoutExpired:
                         pass
         return killed
+
+
+def _cpu_ticks(pid: int) -> int | None:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return int(fields[11]) + int(fields[12])      # utime + stime
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _drained(pid: int, timeout: float = 30.0) -> None:
+    """Wait (bounded) until a recorder that is still writing what it received has caught
+    up: its CPU use falls to almost nothing once the nodes have stopped publishing."""
+    end = time.monotonic() + timeout
+    last, quiet = _cpu_ticks(pid), 0
+    while last is not None and time.monotonic() < end and quiet < 2:
+        time.sleep(0.25)
+        now = _cpu_ticks(pid)
+        if now is None:
+            return
+        quiet = quiet + 1 if now - last <= 2 else 0      # <= 20 ms of CPU in 250 ms
+        last = now
+    if quiet < 2 and last is not None:
+        print(f"launch.sh: the recorder was still busy {timeout:.0f} s after the nodes stopped; "
+              "stopping it", file=sys.stderr, flush=True)
 
 
 def _signal_group(pid: int, sig: int) -> None:
