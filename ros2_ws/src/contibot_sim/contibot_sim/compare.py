@@ -86,9 +86,13 @@ def load_run(path: Path) -> dict:
     if names != list(JOINT_NAMES):
         raise BagError(f"{path}: joint_states names {names}, expected {list(JOINT_NAMES)}")
     rows = []
+    seen = set()
     for t, q in states:
         key = (int(t), int(round((t - int(t)) * 1e9)))
-        if key in refs and key in forces:
+        # A lockstep plant sends a state nobody answered again, with the same stamp: the
+        # bag then holds it twice; it is one sample.
+        if key in refs and key in forces and key not in seen:
+            seen.add(key)
             rows.append((t, q, refs[key], forces[key]))
     if len(rows) < 10:
         raise BagError(f"{path}: fewer than 10 joint states with their reference and forces")
