@@ -196,6 +196,8 @@ def test_pausing_the_plant_is_not_a_controller_fault(procs, probe, tmp_path):
     switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
     start_graph(procs, probe, active="smc", laws=("pd", "smc"), fallback="pd")
     wait_for(lambda: len(relayed) > 100, 60, "the loop under smc")
+    manager = next(p for label, p in procs.procs if label == "controller_manager")
+    before_pause = len(procs.log(manager))      # (start-up, before the loop ran, may complain)
     assert call(probe, Trigger, "plant/pause", Trigger.Request()).success
     import time
     time.sleep(1.5)                       # six times the fallback timeout
@@ -209,7 +211,7 @@ def test_pausing_the_plant_is_not_a_controller_fault(procs, probe, tmp_path):
     request = GetParameters.Request(names=["active_controller"])
     value = call(probe, GetParameters, "controller_manager/get_parameters", request).values[0]
     assert value.string_value == "pd"
-    manager_log = next(procs.log(p) for label, p in procs.procs if label == "controller_manager")
+    manager_log = procs.log(manager)[before_pause:]
     assert "ERROR" not in manager_log and "unanswered" not in manager_log, manager_log
 
 
