@@ -10,4 +10,4 @@ export ROS_DOMAIN_ID="${CONTIBOT_TEST_DOMAIN:-$(( 100 + $$ % 100 ))}"
 cd "$root"
 echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
 python -m pytest -p no:cacheprovider -q \
-  ros2_ws/src/contibot_sim/test ros2_ws/src/contibot_control/test tests "$@"
+  ros2_ws/src/*/test tests "$@"
