@@ -20,10 +20,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))   # graph helpers shared with the graph tests
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # graph helpers shared with the graph tests
 
 SECTIONS = ("dynamics", "offline", "batched", "realtime", "lockstep", "recorder", "player", "robots")
 ROBOT_COUNTS = (1, 2, 4, 8)
+RECORDER_SECONDS = 60.0
 TARGETS = {
     "forward_dynamics_us": ("<=", 20.0),
     "symbolic_ratio": (">=", 14.0),
@@ -31,7 +33,8 @@ TARGETS = {
     "batched_us_per_plant_step_N1000": ("<=", 1.0),
     "realtime_1000Hz_late_pct": ("<", 1.0),
     "lockstep_steps_per_s": (">=", 1000.0),
-    "recorder_max_lossless_rate": (">=", 5000.0),
+    "recorder_max_lossless_rate": (">=", 20000.0),
+    "recorder_20k_60s_lost": ("<=", 0.0),
 }
 
 
@@ -165,48 +168,13 @@ def bench_lockstep(out: dict) -> None:
 
 
 def bench_recorder(out: dict) -> None:
-    from contibot_sim.bag import iter_records
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-    from contibot_sim.conversions import joint_state_msg
-    from graph import wait_for
-    best = 0.0
-    results = {}
-    for rate in (1000, 2000, 5000, 10000):
-        graph = Graph(f"rec{rate}")
-        try:
-            bag = graph.dir / "bag"
-            pub = graph.probe.node.create_publisher(
-                JointState, "bench_load", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-            rec = graph.procs.start("contibot_sim", "recorder", {"output": str(bag), "topics": ["/bench_load"]})
-            wait_for(lambda: pub.get_subscription_count() > 0, 30, "the recorder to subscribe")
-            time.sleep(0.5)
-            msg = joint_state_msg(0.0, [0.3] * 6, [0.0] * 6, [0.0] * 6)
-            duration, sent = 3.0, 0
-            t0 = time.perf_counter()
-            while (elapsed := time.perf_counter() - t0) < duration:
-                due = int(elapsed * rate)
-                while sent < due:
-                    msg.header.stamp.nanosec = sent
-                    pub.publish(msg)
-                    sent += 1
-                time.sleep(0.0005)
-            achieved = sent / (time.perf_counter() - t0)
-            time.sleep(1.0)
-            graph.procs.stop(rec)
-            written = sum(1 for _ in iter_records(bag))
-            results[rate] = {"sent": sent, "written": written, "achieved_rate": achieved}
-            if written == sent:
-                best = max(best, rate)      # the offered rate, met to within pacing
-        finally:
-            graph.close()
-    out["recorder_runs"] = results
-    out["recorder_max_lossless_rate"] = best
+    from bench_recorder import bench_recorder as run
+    run(out, headline_seconds=RECORDER_SECONDS)
 
 
 def bench_player(out: dict) -> None:
-    from contibot_sim.bag import BagWriter
-    from contibot_sim.conversions import joint_state_msg
+    from contibot_bag.bag import BagWriter
+    from contibot_common.conversions import joint_state_msg
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from graph import wait_for
@@ -224,7 +192,7 @@ def bench_player(out: dict) -> None:
         got = graph.probe.collect(JointState, "joint_states", qos=1000)
         from std_srvs.srv import Trigger
         from graph import call
-        graph.procs.start("contibot_sim", "player", {"bag": str(bag), "start_paused": True})
+        graph.procs.start("contibot_bag", "player", {"bag": str(bag), "start_paused": True})
         wait_for(lambda: graph.probe.node.count_publishers("joint_states") > 0, 30, "the player")
         time.sleep(1.0)
         call(graph.probe, Trigger, "player/resume", Trigger.Request())
@@ -248,7 +216,7 @@ def bench_player(out: dict) -> None:
         # rate 4: the span of the arrivals against the bag's span / 4 (a figure of this
         # machine, not asserted in the graph tests)
         fast = graph.probe.collect(JointState, "/bench_rate4", qos=1000)
-        player = graph.procs.start("contibot_sim", "player", {
+        player = graph.procs.start("contibot_bag", "player", {
             "bag": str(bag), "rate": 4.0, "start_paused": True, "wait_for_subscribers": 1,
             "remap": "/joint_states:=/bench_rate4"})
         wait_for(lambda: graph.probe.node.count_publishers("/bench_rate4") > 0, 30, "the rate-4 player")
@@ -356,6 +324,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=",".join(SECTIONS),
                     help=f"comma-separated sections out of {', '.join(SECTIONS)}")
     ap.add_argument("--robots", default="1,2,4,8", help="robot counts for the robots section (default 1,2,4,8)")
+    ap.add_argument("--recorder-seconds", type=float, default=60.0,
+                    help="length of the recorder's 20000 msg/s run (default 60)")
     ap.add_argument("--json", type=Path, help="where to write the JSON (default results/bench-<time>.json)")
     args = ap.parse_args(argv)
     chosen = [s.strip() for s in args.only.split(",") if s.strip()]
@@ -363,7 +333,8 @@ def main(argv=None) -> int:
     if unknown:
         print(f"bench: unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}", file=sys.stderr)
         return 2
-    global ROBOT_COUNTS
+    global ROBOT_COUNTS, RECORDER_SECONDS
+    RECORDER_SECONDS = args.recorder_seconds
     try:
         ROBOT_COUNTS = tuple(int(x) for x in args.robots.split(","))
         if not all(1 <= k <= 32 for k in ROBOT_COUNTS):

@@ -5,4 +5,4 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$root/scripts/env.sh"
-exec python -m contibot_sim.compare "$@"
+exec python -m contibot_analysis.compare "$@"

@@ -118,7 +118,7 @@ for _ in $(seq 1200); do   # the launch itself gives up after its --ready-timeou
 done
 [ "$ready" = true ] || { wait_launch "$switch_log" "the switch run"; failed_run "$switch_log" "the switch run (never ready)"; }
 step sleep 3
-if ! step python -m contibot_sim.ros_cli --timeout 30 param-set /controller_manager active_controller pd_fsmc >> "$switch_log" 2>&1; then
+if ! step python -m contibot_common.ros_cli --timeout 30 param-set /controller_manager active_controller pd_fsmc >> "$switch_log" 2>&1; then
   stop_all
   failed_run "$switch_log" "the switch (refused or not answered)"
 fi

@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Sets up and builds when needed, then runs the Monte Carlo robustness sweep
-# (contibot_control.sweep) on every core. Arguments go to it, e.g.
+# (contibot_analysis.sweep) on every core. Arguments go to it, e.g.
 #   ./scripts/sweep.sh --plants 200 --spread 0.2 --disturbance 0.4 --out results/sweep
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$root/scripts/prepare.sh"
 cd "$root"
-exec python -m contibot_control.sweep "$@"
+exec python -m contibot_analysis.sweep "$@"

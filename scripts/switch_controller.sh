@@ -20,4 +20,4 @@ while [ $# -gt 0 ]; do
 done
 # shellcheck disable=SC1091
 . "$root/scripts/env.sh"
-exec python -m contibot_sim.ros_cli param-set "$ns/controller_manager" active_controller "$name"
+exec python -m contibot_common.ros_cli param-set "$ns/controller_manager" active_controller "$name"

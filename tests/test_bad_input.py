@@ -16,7 +16,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
-from contibot_sim.conversions import (forces_from_msg, forces_msg, joint_state_msg, reference_msg,
+from contibot_common.conversions import (forces_from_msg, forces_msg, joint_state_msg, reference_msg,
                                       stamp_key, time_to_msg)
 from contibot_sim.dynamics import ContinuumParams, rest_state
 

@@ -35,7 +35,7 @@ from mcap.records import Chunk
 from mcap.stream_reader import breakup_chunk
 
 ROOT = Path(__file__).resolve().parents[1]
-PLAYER = ROOT / "ros2_ws" / "install" / "contibot_sim" / "lib" / "contibot_sim" / "player"
+PLAYER = ROOT / "ros2_ws" / "install" / "contibot_bag" / "lib" / "contibot_bag" / "player"
 CASE_TIMEOUT = 20            # s, one case of one tool (in process)
 STEPS, DT, PERIOD = 600, 0.002, 0.4
 
@@ -45,8 +45,8 @@ def build_bag(folder: Path) -> None:
     """A run as the recorder writes it: states, references, forces, a switch; 4 files."""
     from rclpy.serialization import serialize_message
     from contibot_msgs.msg import ControllerSwitch
-    from contibot_sim.bag import BagWriter
-    from contibot_sim.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
+    from contibot_bag.bag import BagWriter
+    from contibot_common.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
     from contibot_sim.dynamics import ContinuumParams, rest_state
     writer = BagWriter(folder, chunk_size=8192, max_bag_size=40000)
     for topic, kind in (("/joint_states", "sensor_msgs/msg/JointState"), ("/reference", "contibot_msgs/msg/Reference"),
@@ -268,7 +268,7 @@ def check_failure(tool: str, result: dict, case: dict) -> None:
 
 
 def check_recover(result: dict, case: dict) -> None:
-    from contibot_sim.bag import iter_records
+    from contibot_bag.bag import iter_records
     where = f"recover on case {case['id']} ({case['kind']}: {case['what']})"
     assert not result.get("traceback"), f"{where}: {result['traceback']}"
     keep = {tuple(x) for x in case["keep"]}
@@ -332,14 +332,14 @@ def test_two_hundred_corruptions(tmp_path):
     chosen = random.Random(5).sample(cases, 10)
     env = dict(os.environ)
     for case in chosen:
-        for tool, cmd in (("compare", [sys.executable, "-m", "contibot_sim.compare", "--out",
+        for tool, cmd in (("compare", [sys.executable, "-m", "contibot_analysis.compare", "--out",
                                        case["out"] + "-cli", "--period", str(PERIOD), case["bag"]]),
                           ("player", [str(PLAYER), "--ros-args", "-p", f"bag:={case['bag']}"])):
             done = subprocess.run(cmd, capture_output=True, text=True, timeout=60, env=env)
             check_failure(tool, {"code": done.returncode, "stderr": done.stderr}, case)
             assert done.returncode == (1 if tool == "compare" else 2)
         dst = case["dst"] + "-cli"
-        done = subprocess.run([sys.executable, "-m", "contibot_sim.bag_cli", "recover", case["bag"], dst],
+        done = subprocess.run([sys.executable, "-m", "contibot_bag.bag_cli", "recover", case["bag"], dst],
                               capture_output=True, text=True, timeout=60, env=env)
         check_recover({"code": done.returncode, "stdout": done.stdout, "stderr": done.stderr},
                       {**case, "dst": dst})
@@ -390,13 +390,13 @@ def _captured(fn):
 def _harness(tool: str, spec: str, out: str) -> None:
     signal.signal(signal.SIGALRM, _alarm)
     if tool == "compare":
-        from contibot_sim.compare import main
+        from contibot_analysis.compare import main
         run = lambda c: main(["--out", c["out"], "--period", str(PERIOD), c["bag"]])  # noqa: E731
     elif tool == "bag_cli":
-        from contibot_sim.bag_cli import main
+        from contibot_bag.bag_cli import main
         run = lambda c: main(["recover", c["bag"], c["dst"]])  # noqa: E731
     else:
-        from contibot_sim.player_node import main
+        from contibot_bag.player_node import main
         run = lambda c: main(["player", "--ros-args", "-p", f"bag:={c['bag']}"])  # noqa: E731
     results = []
     for case in json.loads(Path(spec).read_text()):

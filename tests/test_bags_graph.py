@@ -17,9 +17,9 @@ from std_srvs.srv import Trigger
 from rosgraph_msgs.msg import Clock
 
 from contibot_msgs.msg import ActuatorForces, Reference
-from contibot_sim.bag import BagWriter, bag_files, iter_records, type_hash
-from contibot_sim.conversions import joint_state_msg, stamp_key
-from contibot_sim.player_node import message_class
+from contibot_bag.bag import BagWriter, bag_files, iter_records, type_hash
+from contibot_common.conversions import joint_state_msg, stamp_key
+from contibot_bag.player_node import message_class
 
 from graph import wait_for
 
@@ -31,7 +31,7 @@ def record_loop(procs, probe, bag, sim_duration=2.0, **recorder):
 
     The plant starts paused and is resumed once the recorder listens to every topic,
     as scripts/launch.sh does."""
-    rec = procs.start("contibot_sim", "recorder", {"output": str(bag), **recorder})
+    rec = procs.start("contibot_bag", "recorder", {"output": str(bag), **recorder})
     plant = procs.start("contibot_sim", "plant", {"mode": "lockstep", "end_time": sim_duration,
                                                    "start_paused": True})
     procs.start("contibot_control", "reference")
@@ -140,7 +140,7 @@ def test_split_by_duration_and_sigkill_recovery(procs, probe, tmp_path):
     assert total == meta["message_count"] == sum(1 for _ in iter_records(bag))
 
     killed = tmp_path / "killed"
-    rec = procs.start("contibot_sim", "recorder", {"output": str(killed), "chunk_size": 4096})
+    rec = procs.start("contibot_bag", "recorder", {"output": str(killed), "chunk_size": 4096})
     time.sleep(1.0)
     procs.start("contibot_sim", "plant", {"publish_rate": 500.0})
     wait_for(lambda: (killed / "killed_0.mcap").exists() and (killed / "killed_0.mcap").stat().st_size > 50000,
@@ -148,7 +148,7 @@ def test_split_by_duration_and_sigkill_recovery(procs, probe, tmp_path):
     procs.stop(rec, signal.SIGKILL)
     assert rec.returncode == -signal.SIGKILL
     recovered = tmp_path / "recovered"
-    done = subprocess.run([sys.executable, "-m", "contibot_sim.bag_cli", "recover", str(killed), str(recovered)],
+    done = subprocess.run([sys.executable, "-m", "contibot_bag.bag_cli", "recover", str(killed), str(recovered)],
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     n = sum(1 for _ in iter_records(recovered))
@@ -208,7 +208,7 @@ def play(procs, probe, params, topic="joint_states"):
     probe's reader has matched (matched event), and the player holds its first message
     until its writer has matched the probe (wait_for_subscribers). Whatever the load."""
     got, matched = collect_matched(probe, JointState, topic)
-    player = procs.start("contibot_sim", "player", {"start_paused": True, "wait_for_subscribers": 1, **params})
+    player = procs.start("contibot_bag", "player", {"start_paused": True, "wait_for_subscribers": 1, **params})
     wait_for(lambda: matched[0] > 0, 30, f"the probe's reader on {topic} to match the player")
     assert answered(probe, Trigger, "player/resume", Trigger.Request()).success
     return player, got
@@ -280,7 +280,7 @@ def test_player_exit_codes(procs, probe, tmp_path):
     line saying what; no traceback; the node is not signalled, it ends its spin."""
     good = tmp_path / "good"
     synthetic_bag(good, n=200)
-    player = procs.start("contibot_sim", "player", {"bag": str(good)})
+    player = procs.start("contibot_bag", "player", {"bag": str(good)})
     assert player.wait(60) == 0, procs.log(player)
     assert "played 200 messages" in procs.log(player)
 
@@ -290,7 +290,7 @@ def test_player_exit_codes(procs, probe, tmp_path):
     assert len(files) >= 2
     # It holds its first message until someone listens; its publishers come up after the
     # bag was checked at start-up.
-    player = procs.start("contibot_sim", "player", {"bag": str(bag), "wait_for_subscribers": 1})
+    player = procs.start("contibot_bag", "player", {"bag": str(bag), "wait_for_subscribers": 1})
     wait_for(lambda: probe.node.count_publishers("joint_states") > 0, 30, "the player")
     with open(files[-1], "r+b") as f:
         f.truncate(files[-1].stat().st_size // 2)             # damaged under the running player
@@ -327,7 +327,7 @@ def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_
     # next. So the replay steps (play_next), each message acknowledged by the controller
     # (wait_for_all_acked), and the next goes out only once the controller answered the
     # state and reference it has: no loss whatever the load, no timing assumed.
-    player = procs.start("contibot_sim", "player", {
+    player = procs.start("contibot_bag", "player", {
         "bag": str(bag), "topics": ["/joint_states", "/reference"], "start_paused": True, "loop": True,
         "wait_for_all_acked": 5.0, "wait_for_subscribers": 1,
         "remap": "/joint_states:=/what_if/joint_states,/reference:=/what_if/reference"})
@@ -384,6 +384,6 @@ def test_bad_player_input_is_refused_with_a_reason(procs, tmp_path):
              ({"bag": str(bag), "remap": "joint_states"}, "from:=to"),
              ({}, "bag:")]
     for params, words in cases:
-        proc = procs.start("contibot_sim", "player", params)
+        proc = procs.start("contibot_bag", "player", params)
         assert proc.wait(30) == 2
         assert words in procs.log(proc), procs.log(proc)

@@ -11,7 +11,7 @@ from contibot_control.closed_loop import simulate
 from contibot_control.laws import build, defaults
 from contibot_control.reference import Reference
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
-from contibot_sim.conversions import forces_from_msg, joint_state_arrays, stamp_key, time_from_msg
+from contibot_common.conversions import forces_from_msg, joint_state_arrays, stamp_key, time_from_msg
 
 from graph import call, set_parameters, wait_for
 

@@ -3,7 +3,7 @@ import os
 import subprocess
 import sys
 
-from contibot_sim.bag import iter_records
+from contibot_bag.bag import iter_records
 
 from graph import ROOT
 

@@ -179,7 +179,7 @@ def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
                  "launch.sh: ready")
         assert proc.poll() is None, output(tmp_path)
         # A switch right after ready is accepted (every controller answers by then).
-        done = subprocess.run([sys.executable, "-m", "contibot_sim.ros_cli", "param-set",
+        done = subprocess.run([sys.executable, "-m", "contibot_common.ros_cli", "param-set",
                                "/controller_manager", "active_controller", "smc"],
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, done.stdout + done.stderr

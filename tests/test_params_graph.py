@@ -20,8 +20,8 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, Paramet
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.serialization import serialize_message
 
-from contibot_sim.bag import BagWriter
-from contibot_sim.conversions import joint_state_msg
+from contibot_bag.bag import BagWriter
+from contibot_common.conversions import joint_state_msg
 
 from graph import Probe, Processes, wait_for
 
@@ -34,8 +34,8 @@ NODES = {   # node name -> (package, executable, start-up parameters)
     "pd_fsmc_controller": ("contibot_control", "pd_fsmc_controller", {}),
     "ctc_controller": ("contibot_control", "ctc_controller", {}),
     "controller_manager": ("contibot_control", "controller_manager", {}),
-    "recorder": ("contibot_sim", "recorder", {}),
-    "player": ("contibot_sim", "player", {"start_paused": True, "loop": True}),
+    "recorder": ("contibot_bag", "recorder", {}),
+    "player": ("contibot_bag", "player", {"start_paused": True, "loop": True}),
 }
 RCLPY_OWN = {"use_sim_time", "start_type_description_service"}   # declared by rclpy itself
 FIELD = {T.PARAMETER_BOOL: "bool_value", T.PARAMETER_INTEGER: "integer_value",
@@ -214,7 +214,7 @@ def test_every_parameter_refuses_bad_values_with_its_name(graph):
 
 
 def ros_cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "contibot_sim.ros_cli", *args], env=os.environ,
+    return subprocess.run([sys.executable, "-m", "contibot_common.ros_cli", *args], env=os.environ,
                           capture_output=True, text=True, timeout=timeout)
 
 

@@ -7,7 +7,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from contibot_msgs.msg import ActuatorForces, PlantStatus
-from contibot_sim.conversions import forces_msg, joint_state_arrays, time_from_msg
+from contibot_common.conversions import forces_msg, joint_state_arrays, time_from_msg
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_sim.plant import Plant
 

@@ -30,7 +30,7 @@ own session, stopped here by pid: SIGINT, then SIGKILL, however this program end
     command_timeout and then applies zero force (joint_states effort exactly 0, status
     command_timeouts up); when the node is back the loop resumes (relayed forces again
     and non-zero effort in the plant's states);
-  - the recorder: the killed bag is recovered with ``python -m contibot_sim.bag_cli
+  - the recorder: the killed bag is recovered with ``python -m contibot_bag.bag_cli
     recover OLD NEW`` and compared with what a probe subscribed to the same topics had
     received; a new recorder writes a new bag (closed complete at the end);
   - the plant: the manager does not fall back while no state arrives; the restarted
@@ -473,7 +473,7 @@ class KillCampaign:
     def start_recorder(self):
         bag = self.s.out / "bags" / f"rec{len(self.bags)}"
         self.bags.append(bag)
-        return self.procs.start("contibot_sim", "recorder", params=dict(
+        return self.procs.start("contibot_bag", "recorder", params=dict(
             output=str(bag), topics=RECORDED, chunk_size=CHUNK_SIZE))
 
     def wait_recorder(self, timeout: float = 60.0) -> None:
@@ -773,14 +773,14 @@ class KillCampaign:
         time.sleep(self.s.settle)
 
     def kill_recorder(self) -> None:
-        from contibot_sim.bag import BagError, iter_records
+        from contibot_bag.bag import BagError, iter_records
         subject = "kill recorder"
         old = self.bags[-1]
         t_kill = self.procs.kill(self.nodes["recorder"])
         _, t_spawn = self.restart("recorder", output=str(self.s.out / "bags" / f"rec{len(self.bags)}"))
         self.bags.append(Path(self.nodes["recorder"].spec["params"]["output"]))
         recovered = old.parent / f"{old.name}-recovered"
-        done = subprocess.run([sys.executable, "-m", "contibot_sim.bag_cli", "recover", str(old), str(recovered)],
+        done = subprocess.run([sys.executable, "-m", "contibot_bag.bag_cli", "recover", str(old), str(recovered)],
                               capture_output=True, text=True, timeout=300)
         self.add(subject, "bag_cli recover OLD NEW", done.returncode == 0,
                  (done.stdout.strip() or done.stderr.strip())[-200:])
@@ -991,7 +991,7 @@ class KillCampaign:
         dump_json(self.s.out / "kills-probe.json", data)
 
     def finish(self) -> None:
-        from contibot_sim.bag import BagError, bag_files, iter_records
+        from contibot_bag.bag import BagError, bag_files, iter_records
         self.spurious_fallbacks()
         self.probe_loss()
         self.cpu()

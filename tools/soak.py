@@ -119,7 +119,7 @@ class Soak:
         self.status = probe.stream(PlantStatus, "/status", depth=100)
         self.switches = probe.stream(ControllerSwitch, "/controller_switch", depth=100, latched=True)
         self.bag = a.out / "bag"
-        self.nodes["recorder"] = self.procs.start("contibot_sim", "recorder", params=dict(output=str(self.bag)))
+        self.nodes["recorder"] = self.procs.start("contibot_bag", "recorder", params=dict(output=str(self.bag)))
         self.nodes["plant"] = self.procs.start("contibot_sim", "plant", params=dict(
             mode="realtime", publish_rate=float(a.rate), start_paused=True))
         self.nodes["reference"] = self.procs.start("contibot_control", "reference")

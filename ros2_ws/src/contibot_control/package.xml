@@ -12,6 +12,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>contibot_msgs</exec_depend>
+  <exec_depend>contibot_common</exec_depend>
   <exec_depend>contibot_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 

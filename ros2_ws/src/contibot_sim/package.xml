@@ -3,22 +3,20 @@
 <package format="3">
   <name>contibot_sim</name>
   <version>0.1.0</version>
-  <description>Continuum-robot plant (three-module Lagrangian dynamics) as a ROS 2 node, with the recorder, player and offline comparison tools.</description>
+  <description>Continuum-robot plant: three-module Lagrangian dynamics, integrators, command gate, the plant node and a transport-fault relay.</description>
   <maintainer email="contibot@example.com">contibot developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>contibot_msgs</exec_depend>
+  <exec_depend>contibot_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -18,14 +18,12 @@ setup(
     zip_safe=True,
     maintainer="contibot developers",
     maintainer_email="contibot@example.com",
-    description="Continuum-robot plant node and experiment tools",
+    description="Continuum-robot plant: three-module Lagrangian dynamics, integrators, the plant node and the transport-fault relay",
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "plant = contibot_sim.plant_node:main",
-            "recorder = contibot_sim.recorder_node:main",
-            "player = contibot_sim.player_node:main",
             "lossy_relay = contibot_sim.lossy_relay_node:main",
         ],
     },

@@ -3,7 +3,7 @@
 Every law works on one state (q of shape (6,)) or on N states at once ((N, 6), one
 plant each, for batched sweeps): the same code, so batched and single runs agree.
 
-Sign convention (MODEL.md section 2): e = q_d - q, e' = q_d' - q'. Every law computes a
+Sign convention (docs/model.md section 2): e = q_d - q, e' = q_d' - q'. Every law computes a
 generalized force tau (6,) [N, N, N, N m, N m, N m] and maps it to actuator forces with
 ``u = force_coefficients(q)^-1 tau`` (u = [F11, F21, F12, F22, F13, F23] in N).
 """

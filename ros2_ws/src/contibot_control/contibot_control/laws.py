@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from contibot_sim.ros_params import Spec
+from contibot_common.params import Spec
 
 from .ctc import CTCLaw
 from .law import ControlLaw

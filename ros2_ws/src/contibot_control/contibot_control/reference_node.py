@@ -9,11 +9,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from contibot_msgs.msg import Reference as ReferenceMsg
-from contibot_sim.conversions import time_from_msg
+from contibot_common.conversions import time_from_msg
 from contibot_sim.dynamics import ContinuumParams, rest_state
-from contibot_sim.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet, Spec
 
-from contibot_sim.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
+from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from .reference import DEFAULT_AMPLITUDE, Reference
 
 SPECS = [

@@ -88,13 +88,3 @@ def test_batched_laws_match_single_laws(name):
             np.testing.assert_allclose(out.u[i], one.u, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(out.tau[i], one.tau, rtol=1e-12, atol=1e-12)
     assert base.l == 0.1
-
-
-def test_sweep_chunk_equals_single_runs():
-    from contibot_control.sweep import draw_params, simulate_batch
-    params = draw_params(3, 0.2, seed=5)
-    run = simulate_batch("pd_fsmc", params, duration=0.3, disturbance=0.4, seeds=[11, 12, 13])
-    for i, p in enumerate(params):
-        trace = simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=0.3,
-                         plant_params=p, disturbance=0.4, seed=11 + i)
-        np.testing.assert_allclose(run["q"][:, i, :], trace.q, rtol=0, atol=1e-12)

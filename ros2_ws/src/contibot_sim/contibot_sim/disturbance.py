@@ -1,4 +1,4 @@
-"""Band-limited white noise on the actuator forces (MODEL.md section 3).
+"""Band-limited white noise on the actuator forces (docs/model.md section 3).
 
 Like Simulink's band-limited white noise block: Gaussian samples held for
 ``sample_time``. The level is relative to the input: the force actually applied is

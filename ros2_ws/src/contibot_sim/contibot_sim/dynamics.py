@@ -1,4 +1,4 @@
-"""Lagrangian dynamics of one continuum section of three modules (MODEL.md section 1).
+"""Lagrangian dynamics of one continuum section of three modules (docs/model.md section 1).
 
 Coordinates ``q = [s1, s2, s3, theta1, theta2, theta3]`` in [m, m, m, rad, rad, rad];
 actuator forces ``u = [F11, F21, F12, F22, F13, F23]`` in N. The equations of motion are
@@ -32,9 +32,8 @@ from typing import Any, Callable, NamedTuple, Sequence
 
 import numpy as np
 
-JOINT_NAMES = ("s1", "s2", "s3", "theta1", "theta2", "theta3")
-FORCE_NAMES = ("F11", "F21", "F12", "F22", "F13", "F23")
-NDOF = 6
+# The orders are written down once, in contibot_common.joints; re-exported here.
+from contibot_common.joints import FORCE_NAMES, JOINT_NAMES, NDOF  # noqa: F401
 
 
 def _triple(name: str, value: Sequence[float]) -> tuple[float, float, float]:
@@ -96,7 +95,7 @@ def _make_coeffs(m, inertia, k1, k2, c1, c2, s0, l, g) -> _Coeffs:
 
 @dataclass(frozen=True)
 class ContinuumParams:
-    """Physical parameters of the three-module section (defaults: MODEL.md table).
+    """Physical parameters of the three-module section (defaults: docs/model.md table).
 
     Attributes
     ----------

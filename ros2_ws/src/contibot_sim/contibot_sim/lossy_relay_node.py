@@ -35,8 +35,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from .node_util import spin
-from .ros_params import ParameterSet, Spec
+from contibot_common.node_util import spin
+from contibot_common.ros_params import ParameterSet, Spec
 
 SPECS = [
     Spec("input_topic", "in", "topic to read (relative names follow the node's namespace)",

@@ -24,31 +24,12 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
+from contibot_common.params import Spec, check  # noqa: F401 (re-exported)
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-
-
-@dataclass(frozen=True)
-class Spec:
-    """One parameter.
-
-    lo/hi bound each number (inclusive unless open_lo); length fixes an array's length
-    (None: any, 0 allowed only with allow_empty); choices restrict a string.
-    """
-
-    name: str
-    default: Any
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    open_lo: bool = False
-    runtime: bool = True
-    length: int | None = None
-    allow_empty: bool = False
-    choices: tuple[str, ...] | None = None
 
 
 TYPE_NAMES = {
@@ -75,33 +56,6 @@ def type_reason(name: str, expected: Parameter.Type, param: Parameter) -> str:
     elif expected == Parameter.Type.DOUBLE_ARRAY and param.type_ == Parameter.Type.INTEGER_ARRAY:
         text += ": write the numbers with a decimal point"
     return text
-
-
-def check(spec: Spec, value: Any) -> str:
-    """'' when value is allowed, else the reason."""
-    if spec.choices is not None and value not in spec.choices:
-        return f"{spec.name} must be one of {list(spec.choices)}, got {value!r}"
-    numbers: Sequence[Any]
-    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
-        numbers = list(value)
-        if spec.length is not None and len(numbers) != spec.length and not (spec.allow_empty and not numbers):
-            allowed = f"{spec.length} values" + (" or none" if spec.allow_empty else "")
-            return f"{spec.name} needs {allowed}, got {len(numbers)}"
-    elif isinstance(value, (int, float)) and not isinstance(value, bool):
-        numbers = [value]
-    else:
-        return ""
-    for x in numbers:
-        if isinstance(x, str):
-            continue
-        if not math.isfinite(x):
-            return f"{spec.name} must be finite, got {x}"
-        if spec.lo is not None and (x < spec.lo or (spec.open_lo and x == spec.lo)):
-            sign = ">" if spec.open_lo else ">="
-            return f"{spec.name} must be {sign} {spec.lo}, got {x}"
-        if spec.hi is not None and x > spec.hi:
-            return f"{spec.name} must be <= {spec.hi}, got {x}"
-    return ""
 
 
 def _descriptor(spec: Spec) -> ParameterDescriptor:

@@ -1,6 +1,6 @@
 """Bag tools: ``recover SRC DST`` rewrites what is intact in a bag into a new, complete one.
 
-    python -m contibot_sim.bag_cli recover BROKEN_BAG NEW_BAG_DIR
+    python -m contibot_bag.bag_cli recover BROKEN_BAG NEW_BAG_DIR
 
 SRC is a bag folder or one .mcap file: left by a killed recorder (no footer, no
 metadata.yaml), or damaged (bad chunks, a damaged summary or metadata.yaml, a missing or

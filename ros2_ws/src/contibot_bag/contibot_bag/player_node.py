@@ -49,9 +49,9 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from .bag import BagError, bag_files, iter_records, one_line
-from .conversions import time_to_msg
-from .node_util import spin
-from .ros_params import ParameterSet, Spec
+from contibot_common.conversions import time_to_msg
+from contibot_common.node_util import spin
+from contibot_common.ros_params import ParameterSet, Spec
 
 SPECS = [
     Spec("bag", "", "bag folder (or .mcap file) to play", runtime=False),

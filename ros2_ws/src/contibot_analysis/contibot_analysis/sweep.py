@@ -10,7 +10,7 @@ every core (a process pool), or on a Dask cluster with ``--dask ADDRESS`` (optio
 so any ``concurrent.futures``-style executor serves). Checked against a two-worker
 LocalCluster on 127.0.0.1: the same rows as the local pool, to the bit.
 
-    python -m contibot_control.sweep --plants 200 --spread 0.2 --out results/sweep
+    python -m contibot_analysis.sweep --plants 200 --spread 0.2 --out results/sweep
 
 Writes ``sweep.json`` (per plant, controller and joint: overshoot %, RMS error),
 ``summary.md`` and ``sweep.png``.
@@ -29,10 +29,10 @@ import numpy as np
 
 from contibot_sim.batch import BatchPlant
 from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams, rest_state
-from contibot_sim.metrics import joint_metrics
+from contibot_analysis.metrics import joint_metrics
 
-from . import laws
-from .reference import Reference
+from contibot_control import laws
+from contibot_control.reference import Reference
 
 LAWS = ("pd", "smc", "pd_fsmc")
 PERIOD = 0.002

@@ -1,6 +1,6 @@
 """Offline comparison of recorded runs: metrics.json, report.md and figures.
 
-    python -m contibot_sim.compare --out results/ BAG [BAG ...]
+    python -m contibot_analysis.compare --out results/ BAG [BAG ...]
 
 Each bag is one run; the controller comes from its /controller_switch record (last one
 in charge), the disturbance level from the bag folder's ``run.yaml`` (written by
@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .bag import BagError, bag_file, one_line, read_messages
-from .dynamics import JOINT_NAMES
+from contibot_bag.bag import BagError, bag_file, one_line, read_messages
+from contibot_sim.dynamics import JOINT_NAMES
 from .metrics import joint_metrics
 
 PAPER = {("pd", False): 7.8, ("pd_fsmc", False): 0.0, ("pd", True): 22.0, ("pd_fsmc", True): 1.3}
@@ -217,7 +217,7 @@ def switch_figure(path: Path, out: Path) -> tuple[str, list[str]]:
 def findings(rows: list[dict], runs: list[dict], amplitude: np.ndarray, center: np.ndarray,
              period: float) -> list[str]:
     """What the numbers say against the paper's claims, computed from the runs."""
-    from .dynamics import ContinuumParams
+    from contibot_sim.dynamics import ContinuumParams
     p = ContinuumParams()
     out = []
     for d in sorted({r["disturbance"] for r in rows}):
@@ -290,7 +290,7 @@ def report(rows: list[dict], figs: list[str], params: dict, notes: list[str] | N
                      f"{r['rms_error']:.4g} | {r['max_abs_error']:.4g} | {r['iae']:.4g} | "
                      f"{r['settling_time']:.3g} | {r['effort']:.4g} | {r['chattering']:.4g} |")
     lines += ["", "## Definitions", "", *[ln.strip() for ln in (
-        __import__("contibot_sim.metrics", fromlist=["x"]).__doc__ or "").splitlines()], ""]
+        __import__("contibot_analysis.metrics", fromlist=["x"]).__doc__ or "").splitlines()], ""]
     lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figs]
     if params:
         lines += ["", "## Parameters used", "", "```yaml", yaml.safe_dump(params, sort_keys=False).rstrip(), "```"]
@@ -310,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
             raise BagError(f"--period must be > 0, got {args.period}")
         runs = [load_run(Path(b)) for b in args.bags]
         from contibot_control.reference import DEFAULT_AMPLITUDE
-        from .dynamics import ContinuumParams, rest_state
+        from contibot_sim.dynamics import ContinuumParams, rest_state
         amplitude, center = np.array(DEFAULT_AMPLITUDE), rest_state(ContinuumParams())
         rows = [row for run in runs for row in metrics_rows(run, args.period, amplitude, center)]
         out = Path(args.out)

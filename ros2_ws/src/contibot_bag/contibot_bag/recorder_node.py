@@ -2,8 +2,11 @@
 
 Subscriptions are raw (serialized CDR, never decoded); log_time is the receive time on
 this node's clock (sim time under use_sim_time), publish_time the publisher's source
-timestamp. New topics are picked up as they appear. SIGINT/SIGTERM close the file
-complete and indexed; after SIGKILL, ``python -m contibot_sim.bag_cli recover`` gets
+timestamp. The receiving thread only takes messages: each callback takes everything its
+subscription has waiting (one executor wake-up per burst, not per message) and queues
+it; a writer thread (``writer_thread``) serializes, compresses and splits, behind a
+queue bounded by ``max_queue_bytes`` (what does not fit is dropped and counted as lost). New topics are picked up as they appear. SIGINT/SIGTERM close the file
+complete and indexed; after SIGKILL, ``python -m contibot_bag.bag_cli recover`` gets
 back everything up to the last written chunk. Services ``~/pause`` and ``~/resume``.
 """
 from __future__ import annotations
@@ -17,8 +20,9 @@ import importlib
 from std_srvs.srv import Trigger
 
 from .bag import BagError, BagWriter
-from .node_util import spin
-from .ros_params import ParameterSet, Spec
+from .writer_thread import InlineBagWriter, ThreadedBagWriter
+from contibot_common.node_util import spin
+from contibot_common.ros_params import ParameterSet, Spec
 
 IGNORED = {"/rosout", "/parameter_events"}
 SPECS = [
@@ -31,6 +35,12 @@ SPECS = [
          0, 2**62, runtime=False),
     Spec("max_bag_duration", 0.0, "start a new file after this much log time (0: never) [s]",
          0.0, 1e9, runtime=False),
+    Spec("max_queue_bytes", 256 * 1024 * 1024, "bound on received bytes waiting to be written [bytes]",
+         1024, 2**40, runtime=False),
+    Spec("take_batch", 1000, "most messages taken from one subscription per callback", 1, 100000,
+         runtime=False),
+    Spec("writer_thread", True, "write on a thread of its own (false: on the receiving thread, "
+         "the old recorder, kept as the bench's baseline)", runtime=False),
     Spec("discovery_period", 0.2, "how often new topics are looked for [s]", 0.01, 10.0, runtime=False),
 ]
 
@@ -72,12 +82,16 @@ class Recorder(Node):
         v = self.params.values
         self.bag = BagWriter(Path(v["output"]), compression=v["compression"], chunk_size=v["chunk_size"],
                              max_bag_size=v["max_bag_size"], max_bag_duration=v["max_bag_duration"])
+        self.writer = (ThreadedBagWriter(self.bag, v["max_queue_bytes"], on_error=self._write_failed)
+                       if v["writer_thread"] else InlineBagWriter(self.bag, on_error=self._write_failed))
+        self._take_batch = v["take_batch"]
         # Loss detection: gaps in the publisher's sequence numbers (topics with one publisher).
         self._single_publisher: dict[str, bool] = {}
         self._last_seq: dict[str, int] = {}
         self.lost: dict[str, int] = {}
         self.paused = False
         self._subs = {}
+        self._types = {}
         self.create_service(Trigger, "~/pause", self._pause)
         self.create_service(Trigger, "~/resume", self._resume)
         self.create_timer(v["discovery_period"], self._discover)
@@ -115,21 +129,38 @@ class Recorder(Node):
             self._single_publisher[topic] = len(infos) == 1
             self._subs[topic] = self.create_subscription(
                 msg_type, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
+            self._types[topic] = msg_type
             self.get_logger().info(f"recording {topic} [{type_name}]")
 
     def _on_message(self, topic: str, data: bytes, info) -> None:
+        """The executor took one message; take whatever else this subscription holds."""
+        clock = self.get_clock()
+        taken = [(data, info, clock.now().nanoseconds)]     # each log time read after its take
+        sub, msg_type = self._subs[topic], self._types[topic]
+        with sub.handle:
+            while len(taken) < self._take_batch:
+                more = sub.handle.take_message(msg_type, True)
+                if more is None:
+                    break
+                taken.append((more[0], more[1], clock.now().nanoseconds))
         if self.paused:
             return
-        now = self.get_clock().now().nanoseconds
-        seq = info.get("publication_sequence_number")
-        if seq and self._single_publisher.get(topic):
-            last = self._last_seq.get(topic)
-            if last is not None and seq > last + 1:
-                self.lost[topic] = self.lost.get(topic, 0) + seq - last - 1
-                self.get_logger().warn(f"{topic}: {seq - last - 1} message(s) lost before this one",
-                                       throttle_duration_sec=1.0)
-            self._last_seq[topic] = seq
-        self.bag.write(topic, data, now, int(info.get("source_timestamp", now)))
+        single = self._single_publisher.get(topic)
+        records = []
+        for payload, meta, now in taken:
+            seq = meta.get("publication_sequence_number")
+            if seq and single:
+                last = self._last_seq.get(topic)
+                if last is not None and seq > last + 1:
+                    self.lost[topic] = self.lost.get(topic, 0) + seq - last - 1
+                    self.get_logger().warn(f"{topic}: {seq - last - 1} message(s) lost before this one",
+                                           throttle_duration_sec=1.0)
+                self._last_seq[topic] = seq
+            records.append((topic, payload, now, int(meta.get("source_timestamp", now))))
+        self.writer.put_many(records)
+
+    def _write_failed(self, exc: BaseException) -> None:
+        self.get_logger().error(f"writing the bag failed, recording stops: {exc}")
 
     def _pause(self, request, response):
         self.paused, response.success, response.message = True, True, "recording paused"
@@ -140,13 +171,19 @@ class Recorder(Node):
         return response
 
     def close(self) -> None:
-        self.bag.close()
+        for sub in self._subs.values():      # nothing new arrives while the queue drains
+            if sub is not None:
+                self.destroy_subscription(sub)
+        if not self.writer.close():
+            self.get_logger().error("the writer thread did not finish within 60 s; the bag is "
+                                    "left as written so far (bag_cli recover)")
         counts = {t: s.written for t, s in self.bag.topics.items()}
         lost = {t: n for t, n in self.lost.items() if n}
-        lost.update({t: s.received - s.written for t, s in self.bag.topics.items() if s.received != s.written})
+        for topic, n in self.writer.dropped.items():
+            lost[topic] = lost.get(topic, 0) + n
         self.get_logger().info(f"bag closed: {sum(counts.values())} messages in "
                                f"{len(self.bag.files)} file(s), per topic {counts}; "
-                               f"lost {lost or 'none'}")
+                               f"lost {lost or 'none'}; queue peak {self.writer.peak_queue_bytes} bytes")
 
 
 def main(args=None) -> None:

@@ -9,11 +9,11 @@ import pytest
 from rclpy.serialization import serialize_message
 
 from contibot_msgs.msg import ControllerSwitch
-from contibot_sim.bag import BagWriter
-from contibot_sim.compare import main as compare_main
-from contibot_sim.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
+from contibot_bag.bag import BagWriter
+from contibot_analysis.compare import main as compare_main
+from contibot_common.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
 from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams, rest_state
-from contibot_sim.metrics import joint_metrics, overshoot_pct, settling_time
+from contibot_analysis.metrics import joint_metrics, overshoot_pct, settling_time
 
 A, C, T = 0.2, 0.1, 2.0          # amplitude, centre, period of the test sine
 t = np.arange(0.0, 4.0005, 0.001)   # through t = 4 s: two whole half periods after 2 s
@@ -92,7 +92,7 @@ def test_comparison_end_to_end(tmp_path):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "contibot_sim.compare", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "contibot_analysis.compare", *map(str, args)],
                           capture_output=True, text=True)
 
 

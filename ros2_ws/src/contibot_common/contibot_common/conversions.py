@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 
 from contibot_msgs.msg import ActuatorForces, Reference
 
-from .dynamics import JOINT_NAMES
+from contibot_common.joints import JOINT_NAMES
 
 JOINT_NAME_LIST = list(JOINT_NAMES)
 

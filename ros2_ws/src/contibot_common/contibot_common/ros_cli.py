@@ -1,11 +1,11 @@
 """Small command-line clients for a running graph (what `ros2 param set` and
 `ros2 service call` do, without the ros2 CLI).
 
-    python -m contibot_sim.ros_cli param-set /controller_manager active_controller smc
-    python -m contibot_sim.ros_cli param-set /pd_controller kp "[3000,3000,3000,30,10,3]"
-    python -m contibot_sim.ros_cli param-get /controller_manager active_controller
-    python -m contibot_sim.ros_cli trigger /plant/resume
-    python -m contibot_sim.ros_cli --timeout 30 wait-subscribed /joint_states=6 /reference=5
+    python -m contibot_common.ros_cli param-set /controller_manager active_controller smc
+    python -m contibot_common.ros_cli param-set /pd_controller kp "[3000,3000,3000,30,10,3]"
+    python -m contibot_common.ros_cli param-get /controller_manager active_controller
+    python -m contibot_common.ros_cli trigger /plant/resume
+    python -m contibot_common.ros_cli --timeout 30 wait-subscribed /joint_states=6 /reference=5
 
 param-set asks the node for the parameter's declared type (DescribeParameters) and reads
 the text as that type, as a user types it: ``50`` for a double is 50.0, ``[1, 2]`` is a

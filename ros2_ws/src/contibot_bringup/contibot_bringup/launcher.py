@@ -390,7 +390,7 @@ class Launch:
         self.failures: list[str] = []
         self.stop_reason = ""
         self._signal: int | None = None
-        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control")}
+        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control", "contibot_bag")}
         if args.robots >= 1:
             self.namespaces = [f"{args.namespace}/robot{r}" if args.namespace else f"robot{r}"
                                for r in range(1, args.robots + 1)]
@@ -428,6 +428,8 @@ class Launch:
                 self._supervise()
             if self._signal is not None and not self.stop_reason:
                 self.stop_reason = f"stopped by {signal.Signals(self._signal).name}"
+        except OSError as exc:      # an executable missing or not runnable: one line, not a traceback
+            self.failures.append(f"cannot start a node: {exc}")
         finally:
             interrupted = self._signal
             # A node that needed SIGKILL is reported (stderr and summary), not a failed run:
@@ -451,7 +453,7 @@ class Launch:
             rec_params = {"output": str(a.record)}
             if a.namespace:
                 rec_params["namespace"] = f"/{a.namespace}"
-            self.graph.start("contibot_sim", "recorder", "", "recorder", rec_params)
+            self.graph.start("contibot_bag", "recorder", "", "recorder", rec_params)
         clock = "false" if len(self.namespaces) > 1 else "true"
         end = f"{a.sim_duration:.6f}" if a.sim_duration else "0.0"
         for ns in self.namespaces:
@@ -628,7 +630,8 @@ class Launch:
     # -- summary ----------------------------------------------------------------------
     def _summary(self) -> None:
         lines = [f"launch.sh: summary ({self.stop_reason or 'stopped after a failure'})"]
-        for ns, w in self.sup.plants.items():
+        plants = self.sup.plants if self.sup is not None else {}   # None: it failed to start
+        for ns, w in plants.items():
             s = w.status
             name = f"{ns}/plant" if ns else "plant"
             if s is None:

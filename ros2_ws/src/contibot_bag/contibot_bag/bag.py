@@ -266,7 +266,7 @@ def _file_index(path: Path) -> tuple[int, str]:
     return (int(m.group(1)) if m else 0, path.name)
 
 
-RECOVER_HINT = "python -m contibot_sim.bag_cli recover keeps its intact chunks"
+RECOVER_HINT = "python -m contibot_bag.bag_cli recover keeps its intact chunks"
 
 # -- metadata.yaml ----------------------------------------------------------------------
 # What rosbag2 (metadata version <= 9) writes; keys with "?" are optional. Every value a

@@ -11,8 +11,8 @@ import rclpy  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from contibot_sim.ros_cli import coerce, format_value  # noqa: E402
-from contibot_sim.ros_params import ParameterSet, Spec  # noqa: E402
+from contibot_common.ros_cli import coerce, format_value  # noqa: E402
+from contibot_common.ros_params import ParameterSet, Spec  # noqa: E402
 
 SPECS = [Spec("gain", 1.0, "a closed range", 0.0, 5.0),
          Spec("width", 1.0, "an open range", 0.0, 5.0, open_lo=True),

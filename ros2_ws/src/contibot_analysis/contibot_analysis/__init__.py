@@ -1,0 +1,1 @@
+"""Offline analysis of contibot runs: metrics, bag comparison and report, the batched robustness sweep."""

@@ -1,0 +1,1 @@
+"""ROS 2 glue shared by the contibot nodes: validated parameters (params is ROS-free), message conversions, node spinning, the ros_cli tool."""

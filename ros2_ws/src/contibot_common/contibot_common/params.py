@@ -1,0 +1,59 @@
+"""Parameter specifications and their checks, ROS-free.
+
+A ``Spec`` states one parameter once: name, default, description, range, length,
+choices and whether it can change at runtime. ``check`` gives the reason a value is
+refused ('' when allowed). The control laws declare their parameters with these; the
+nodes turn them into ROS parameters with ``contibot_common.ros_params.ParameterSet``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter.
+
+    lo/hi bound each number (inclusive unless open_lo); length fixes an array's length
+    (None: any, 0 allowed only with allow_empty); choices restrict a string.
+    """
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    open_lo: bool = False
+    runtime: bool = True
+    length: int | None = None
+    allow_empty: bool = False
+    choices: tuple[str, ...] | None = None
+
+
+def check(spec: Spec, value: Any) -> str:
+    """'' when value is allowed, else the reason."""
+    if spec.choices is not None and value not in spec.choices:
+        return f"{spec.name} must be one of {list(spec.choices)}, got {value!r}"
+    numbers: Sequence[Any]
+    if isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+        numbers = list(value)
+        if spec.length is not None and len(numbers) != spec.length and not (spec.allow_empty and not numbers):
+            allowed = f"{spec.length} values" + (" or none" if spec.allow_empty else "")
+            return f"{spec.name} needs {allowed}, got {len(numbers)}"
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        numbers = [value]
+    else:
+        return ""
+    for x in numbers:
+        if isinstance(x, str):
+            continue
+        if not math.isfinite(x):
+            return f"{spec.name} must be finite, got {x}"
+        if spec.lo is not None and (x < spec.lo or (spec.open_lo and x == spec.lo)):
+            sign = ">" if spec.open_lo else ">="
+            return f"{spec.name} must be {sign} {spec.lo}, got {x}"
+        if spec.hi is not None and x > spec.hi:
+            return f"{spec.name} must be <= {spec.hi}, got {x}"
+    return ""
