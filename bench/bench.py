@@ -35,6 +35,7 @@ TARGETS = {
     "lockstep_steps_per_s": (">=", 1000.0),
     "recorder_max_lossless_rate": (">=", 20000.0),
     "recorder_20k_60s_lost": ("<=", 0.0),
+    "robots_200Hz_largest_K_ok_composed": (">=", 8.0),
 }
 
 
@@ -259,7 +260,18 @@ def _cpu_ticks(pids: list[int]) -> int:
 
 
 def bench_robots(out: dict) -> None:
-    """K robots (plant, reference, 4 controllers, manager each) in realtime at 200 Hz."""
+    """K robots (plant, reference, 4 controllers, manager each) in realtime at 200 Hz,
+    each robot as seven processes and as one composed process, in the same run."""
+    rows = {}
+    for composed in (False, True):
+        rows["composed" if composed else "processes"] = _robots(composed)
+    out["robots_realtime_200Hz"] = rows
+    for kind, by_k in rows.items():
+        ok = [k for k, r in by_k.items() if "error" not in r and r["late_pct"] < 1.0 and not r["robots_faulted"]]
+        out[f"robots_200Hz_largest_K_ok_{kind}"] = max(ok) if ok else 0
+
+
+def _robots(composed: bool) -> dict:
     import signal
     import subprocess
     from contibot_msgs.msg import PlantStatus
@@ -271,7 +283,7 @@ def bench_robots(out: dict) -> None:
         boxes = {r: probe.collect(PlantStatus, f"/robot{r}/status") for r in range(1, k + 1)}
         logs = Path(tempfile.mkdtemp(prefix=f"contibot-bench-robots{k}-"))
         launch = subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--robots", str(k), "--rate", str(rate),
-                                   "--logs", str(logs)], stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                                   "--logs", str(logs)] + (["--composed"] if composed else []), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                                   start_new_session=True)
         try:
             try:
@@ -279,7 +291,7 @@ def bench_robots(out: dict) -> None:
                          f"{k} robots running")
             except AssertionError as exc:
                 rows[k] = {"error": str(exc), "logs": str(logs)}
-                print(f"bench: {k} robot(s): {exc}", flush=True)
+                print(f"bench: {k} robot(s){' composed' if composed else ''}: {exc}", flush=True)
                 continue
             time.sleep(3.0)
             pids = _descendants(launch.pid)
@@ -297,8 +309,9 @@ def bench_robots(out: dict) -> None:
                        "achieved_hz_mean": float(np.mean([last[r].publish_rate_achieved for r in boxes])),
                        # robots whose arm went unstable and whose plant stopped (fault until reset)
                        "robots_faulted": sum(1 for r in boxes if not last[r].running),
+                       "latency_p50_ms_max": max(last[r].latency_p50 for r in boxes) * 1e3,
                        "latency_p99_ms_max": max(last[r].latency_p99 for r in boxes) * 1e3}
-            print(f"bench: {k} robot(s): {rows[k]}", flush=True)
+            print(f"bench: {k} robot(s){' composed' if composed else ''}: {rows[k]}", flush=True)
         finally:
             launch.send_signal(signal.SIGINT)
             try:
@@ -306,7 +319,7 @@ def bench_robots(out: dict) -> None:
             except subprocess.TimeoutExpired:
                 launch.kill()
             probe.close()
-    out["robots_realtime_200Hz"] = rows
+    return rows
 
 
 def check(out: dict) -> dict:

@@ -3,7 +3,8 @@
 ``threaded`` is today's recorder (each callback takes everything its subscription holds;
 a writer thread serializes, compresses and writes behind a bounded queue); ``inline`` is
 the recorder as it was (one message per executor wake-up, written on the receiving
-thread), selected with the recorder's ``writer_thread:=false take_batch:=1``. Each run
+thread, history depth 1000), selected with the recorder's ``writer_thread:=false
+take_batch:=1 depth:=1000``. Each run
 offers JointState-sized messages from a separate process (bench/load.py) and counts what
 reached the bag. Figures: the highest lossless offered rate of each, their CPU, peak RSS
 and peak queue, and a 60 s run at 20000 msg/s over 4 topics with the threaded recorder.
@@ -19,8 +20,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-VARIANTS = {"threaded": {"writer_thread": True, "take_batch": 1000},
-            "inline": {"writer_thread": False, "take_batch": 1}}
+VARIANTS = {"threaded": {"writer_thread": True, "take_batch": 1000, "depth": 10000},
+            "inline": {"writer_thread": False, "take_batch": 1, "depth": 1000}}
 SEARCH = ((1, 5000), (1, 10000), (4, 20000), (8, 20000), (4, 40000))   # (topics, msg/s)
 SEARCH_SECONDS = 5.0
 
@@ -63,7 +64,7 @@ def one_run(variant: str, topics: int, rate: int, seconds: float) -> dict:
             written[channel.topic] = written.get(channel.topic, 0) + 1
         sent = sum(offered["sent"].values())
         got = sum(written.values())
-        queue = re.search(r"queue peak (\d+) bytes", log)
+        queue = re.search(r"writer queue peak (\d+) bytes", log)
         return {"variant": variant, "topics": topics, "offered_rate": rate,
                 "achieved_rate": round(offered["achieved_rate"]), "seconds": seconds,
                 "sent": sent, "written": got, "lost": sent - got, "lossless": got == sent,

@@ -10,10 +10,10 @@ from graph import ROOT
 HOG = "import time\nend = time.monotonic() + 60\nwhile time.monotonic() < end: pass\n"
 
 
-def run(bag, logs):
+def run(bag, logs, *extra):
     done = subprocess.run([str(ROOT / "scripts" / "launch.sh"), "--mode", "lockstep", "--controller", "pd_fsmc",
                            "--disturbance", "0.4", "--sim-duration", "1.0", "--record", str(bag),
-                           "--logs", str(logs)], capture_output=True, text=True, timeout=180)
+                           "--logs", str(logs), *extra], capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr
     # No silent fallback to timeouts: every period was answered.
     assert ", lockstep timeouts 0," in done.stdout, done.stdout
@@ -32,3 +32,14 @@ def test_same_lockstep_run_twice_gives_identical_joint_states(tmp_path):
             hog.wait()
     assert len(quiet) == len(busy) == 501      # t = 0 .. 1 s at 500 Hz, from t = 0 on
     assert quiet == busy                       # serialized payloads, byte for byte
+
+
+def test_composed_robot_gives_the_same_run_as_separate_processes(tmp_path):
+    """launch.sh --composed: the robot's seven nodes in one process, same names and topics,
+    the same lockstep run byte for byte."""
+    separate = run(tmp_path / "separate", tmp_path / "logs-separate")
+    composed = run(tmp_path / "composed", tmp_path / "logs-composed", "--composed")
+    assert (tmp_path / "logs-composed" / "robot.log").exists()
+    assert not (tmp_path / "logs-composed" / "plant.log").exists()     # no separate plant process
+    assert len(separate) == len(composed) == 501
+    assert separate == composed

@@ -37,6 +37,9 @@ SPECS = [
          0.0, 1e9, runtime=False),
     Spec("max_queue_bytes", 256 * 1024 * 1024, "bound on received bytes waiting to be written [bytes]",
          1024, 2**40, runtime=False),
+    Spec("depth", 10000, "subscription history depth: messages DDS holds for the recorder while it "
+         "is not scheduled (the publishers' own depth bounds reliable re-delivery too)", 1, 1000000,
+         runtime=False),
     Spec("take_batch", 1000, "most messages taken from one subscription per callback", 1, 100000,
          runtime=False),
     Spec("writer_thread", True, "write on a thread of its own (false: on the receiving thread, "
@@ -116,7 +119,7 @@ class Recorder(Node):
             if not infos:
                 continue
             latched = any(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
-            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+            qos = QoSProfile(depth=self.params["depth"], reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             try:
                 self.bag.add_topic(topic, type_name, qos_yaml(infos))
@@ -181,9 +184,11 @@ class Recorder(Node):
         lost = {t: n for t, n in self.lost.items() if n}
         for topic, n in self.writer.dropped.items():
             lost[topic] = lost.get(topic, 0) + n
+        self.get_logger().info(f"writer queue peak {self.writer.peak_queue_bytes} bytes "
+                               f"(bound {self.params['max_queue_bytes']})")
         self.get_logger().info(f"bag closed: {sum(counts.values())} messages in "
                                f"{len(self.bag.files)} file(s), per topic {counts}; "
-                               f"lost {lost or 'none'}; queue peak {self.writer.peak_queue_bytes} bytes")
+                               f"lost {lost or 'none'}")
 
 
 def main(args=None) -> None:

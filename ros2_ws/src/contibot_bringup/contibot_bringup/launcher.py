@@ -26,7 +26,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
+
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
+ROBOT_NODES = ("plant", "reference", *(f"{law}_controller" for law in LAWS), "controller_manager")
 GRACE = 5.0              # seconds between SIGINT and SIGKILL at stop
 PR_SET_PDEATHSIG = 1
 
@@ -113,6 +116,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--namespace", type=_namespace, default="", help="namespace of the robot")
     p.add_argument("--robots", type=_number(int, 1, 32, "a whole number from 1 to 32"), default=0,
                    help="K robots robot1..robotK (under --namespace if given), one recorder for all")
+    p.add_argument("--composed", action="store_true",
+                   help="each robot's nodes in one process and one executor (a component container)")
     p.add_argument("--params-file", type=Path, help="ROS parameters YAML passed to every node")
     p.add_argument("--record", type=Path, metavar="DIR", help="also run the recorder, into DIR")
     p.add_argument("--logs", type=Path, metavar="DIR", help="node logs (default: a new temporary folder)")
@@ -140,9 +145,14 @@ class Child:
     name: str           # ns/exe
     proc: subprocess.Popen
     log: Path
-    kind: str           # plant, recorder, node
+    kind: str           # plant, recorder, node (a composed robot is a plant)
     ns: str
     ended: bool = False
+    nodes: tuple[str, ...] = ()     # the nodes it hosts (ns/name), when not just itself
+
+    @property
+    def node_names(self) -> tuple[str, ...]:
+        return self.nodes or (self.name,)
 
 
 def _reached_end(log: Path) -> bool:
@@ -165,12 +175,15 @@ class Graph:
         self.args, self.prefixes, self.logs = args, prefixes, logs
         self.children: list[Child] = []
 
-    def start(self, pkg: str, exe: str, ns: str, kind: str, params: dict[str, str]) -> Child:
+    def start(self, pkg: str, exe: str, ns: str, kind: str, params: dict[str, str],
+              params_file: Path | None = None, nodes: tuple[str, ...] = ()) -> Child:
         cmd = [str(self.prefixes[pkg] / "lib" / pkg / exe), "--ros-args"]
         if ns:
             cmd += ["-r", f"__ns:=/{ns}"]
         if self.args.params_file is not None:
             cmd += ["--params-file", str(self.args.params_file)]
+        if params_file is not None:
+            cmd += ["--params-file", str(params_file)]
         for key, value in params.items():
             cmd += ["-p", f"{key}:={value}"]
         name = f"{ns}/{exe}" if ns else exe
@@ -182,7 +195,7 @@ class Graph:
                                 # nodes it records when the cores are busy (where allowed).
                                 preexec_fn=_child_setup(os.getpid(), -5 if kind == "recorder" else 0))
         out.close()
-        child = Child(name, proc, log, kind, ns)
+        child = Child(name, proc, log, kind, ns, nodes=nodes)
         self.children.append(child)
         return child
 
@@ -390,7 +403,7 @@ class Launch:
         self.failures: list[str] = []
         self.stop_reason = ""
         self._signal: int | None = None
-        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control", "contibot_bag")}
+        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup")}
         if args.robots >= 1:
             self.namespaces = [f"{args.namespace}/robot{r}" if args.namespace else f"robot{r}"
                                for r in range(1, args.robots + 1)]
@@ -457,21 +470,36 @@ class Launch:
         clock = "false" if len(self.namespaces) > 1 else "true"
         end = f"{a.sim_duration:.6f}" if a.sim_duration else "0.0"
         for ns in self.namespaces:
-            self.graph.start("contibot_sim", "plant", ns, "plant", {
-                "start_paused": "true" if paused else "false", "publish_clock": clock,
-                "mode": a.mode, "publish_rate": f"{a.rate:.6f}", "end_time": end,
-                "disturbance_level": f"{a.disturbance:.6f}", "disturbance_seed": str(a.seed)})
+            params = {
+                "plant": {"start_paused": "true" if paused else "false", "publish_clock": clock,
+                          "mode": a.mode, "publish_rate": f"{a.rate:.6f}", "end_time": end,
+                          "disturbance_level": f"{a.disturbance:.6f}", "disturbance_seed": str(a.seed)},
+                "controller_manager": {"active_controller": a.controller, "fallback_controller": a.controller}}
+            if a.composed:
+                self._spawn_composed(ns, params)
+                continue
+            self.graph.start("contibot_sim", "plant", ns, "plant", params["plant"])
             self.graph.start("contibot_control", "reference", ns, "node", {})
             for law in LAWS:
                 self.graph.start("contibot_control", f"{law}_controller", ns, "node", {})
-            self.graph.start("contibot_control", "controller_manager", ns, "node", {
-                "active_controller": a.controller, "fallback_controller": a.controller})
+            self.graph.start("contibot_control", "controller_manager", ns, "node", params["controller_manager"])
         with open(self.logs / "nodes.tsv", "w") as f:
             for c in self.graph.children:
                 f.write(f"{c.name}\t{c.proc.pid}\t{c.log}\n")
-        print(f"launch.sh: starting {len(self.graph.children)} nodes for {len(self.namespaces)} "
+        print(f"launch.sh: starting {sum(len(c.node_names) for c in self.graph.children)} nodes "
+              f"in {len(self.graph.children)} process(es) for {len(self.namespaces)} "
               f"robot(s) (ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, logs in {self.logs})",
               flush=True)
+
+    def _spawn_composed(self, ns: str, params: dict[str, dict[str, str]]) -> None:
+        """One process for the robot's nodes; its parameters keyed by node, in a file."""
+        prefix = f"/{ns}" if ns else ""
+        doc = {f"{prefix}/{node}": {"ros__parameters": {k: yaml.safe_load(v) for k, v in values.items()}}
+               for node, values in params.items()}
+        path = self.logs / f"{ns.replace('/', '-') + '-' if ns else ''}robot-params.yaml"
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        nodes = tuple(f"{ns}/{n}" if ns else n for n in ROBOT_NODES)
+        self.graph.start("contibot_bringup", "robot", ns, "plant", {}, params_file=path, nodes=nodes)
 
     def _start(self) -> None:
         a = self.args
@@ -479,7 +507,7 @@ class Launch:
         clock = "false" if len(self.namespaces) > 1 else "true"
         deadline = time.monotonic() + a.ready_timeout
         # 1. every node answers its parameter service
-        waiting = {c.name: c for c in self.graph.children}
+        waiting = {name: c for c in self.graph.children for name in c.node_names}
         while waiting:
             if self._stopping():
                 return
@@ -526,7 +554,7 @@ class Launch:
             if pending:
                 return self.fail(f"not ready after {a.ready_timeout:.0f} s: no answer to the "
                                  f"plant's states from {', '.join(pending)}")
-        print(f"launch.sh: ready: {len(self.graph.children)} nodes answer, time runs "
+        print(f"launch.sh: ready: {sum(len(c.node_names) for c in self.graph.children)} nodes answer, time runs "
               f"(mode {a.mode}, {a.rate:g} Hz, controller {a.controller})", flush=True)
 
     def _stopping(self) -> bool:

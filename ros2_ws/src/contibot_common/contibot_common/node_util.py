@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Callable
+from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -34,6 +35,15 @@ def make_executor(default: str = "events"):
     return SingleThreadedExecutor()
 
 
+@dataclass
+class Part:
+    """One node of a process: how to make it and, optionally, what to run around it."""
+
+    make: Callable[[], Node]
+    start: Callable[[Node], None] | None = None
+    stop: Callable[[Node], None] | None = None
+
+
 def spin(make: Callable[[], Node], label: str, args=None,
          start: Callable[[Node], None] | None = None,
          stop: Callable[[Node], None] | None = None,
@@ -52,18 +62,34 @@ def spin(make: Callable[[], Node], label: str, args=None,
     reason when the node's work failed; the process then ends with that line on stderr
     (``label: reason``) and code 1, after the same clean shutdown.
     """
+    spin_nodes([Part(make, start, stop)], label, args, errors=errors, executor=executor,
+               finished=(lambda nodes: finished(nodes[0])) if finished is not None else None,
+               failure=(lambda nodes: failure(nodes[0])) if failure is not None else None)
+
+
+def spin_nodes(parts: Sequence[Part], label: str, args=None,
+               errors: tuple[type[Exception], ...] = (ValueError,), executor: str = "events",
+               finished: Callable[[list[Node]], bool] | None = None,
+               failure: Callable[[list[Node]], str | None] | None = None) -> None:
+    """Several nodes in one process and one executor, as a component container runs them.
+
+    Same contract as ``spin``; ``finished`` and ``failure`` get the list of nodes. Nodes
+    are stopped and destroyed in reverse order of creation.
+    """
     rclpy.init(args=args)
-    node = None
+    nodes: list[Node] = []
     failed = None
     try:
         runner = make_executor(executor)
-        node = make()
-        if start is not None:
-            start(node)
-        runner.add_node(node)
+        for part in parts:
+            node = part.make()
+            nodes.append(node)
+            if part.start is not None:
+                part.start(node)
+            runner.add_node(node)
         # spin_once in a loop, not spin(): the Jazzy EventsExecutor's spin() neither
         # fires timers nor returns on SIGINT here.
-        while rclpy.ok() and not (finished is not None and finished(node)):
+        while rclpy.ok() and not (finished is not None and finished(nodes)):
             try:
                 runner.spin_once(timeout_sec=0.2)
             except Exception:   # noqa: BLE001
@@ -71,16 +97,16 @@ def spin(make: Callable[[], Node], label: str, args=None,
                     raise
                 break           # a callback cut short by SIGINT's shutdown: not an error
         if failure is not None:
-            failed = failure(node)
+            failed = failure(nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except errors as exc:
         print(f"{label}: {exc}", file=sys.stderr, flush=True)
         raise SystemExit(2)
     finally:
-        if node is not None:
-            if stop is not None:
-                stop(node)
+        for part, node in reversed(list(zip(parts, nodes))):
+            if part.stop is not None:
+                part.stop(node)
             node.destroy_node()
         rclpy.try_shutdown()
     if failed:
