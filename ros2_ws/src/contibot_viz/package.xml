@@ -18,6 +18,9 @@
   <exec_depend>contibot_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- animate: GIFs through Pillow; MP4s through the ffmpeg of the imageio-ffmpeg wheel
+       (requirements.txt; no rosdep key), only when an .mp4 is asked for -->
+  <exec_depend>python3-pil</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
