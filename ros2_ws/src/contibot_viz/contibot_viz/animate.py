@@ -84,54 +84,58 @@ class RenderStats:
                 f"({per:.3f} s per second of robot time; bags read in {self.read_seconds:.2f} s)")
 
 
+def _strokes(points: np.ndarray) -> np.ndarray:
+    """(F, S, P, 3) base-frame polylines -> (F, S (P + 1), 2) side view, NaN between strokes."""
+    view = side_view(points)
+    gap = np.full(view.shape[:-2] + (1, 2), np.nan)
+    return np.concatenate([view, gap], axis=-2).reshape(view.shape[0], -1, 2)
+
+
 class _Panel:
-    """One bag's artists; ``show(k)`` moves them to frame k."""
+    """One bag's artists; ``show(k)`` moves them to frame k (every frame's points computed at once).
+
+    Only what changes is animated: the poses, and the panel's label when the controller
+    changes within the window (or the bag starts later than the window)."""
 
     def __init__(self, ax, motion: Motion, times: np.ndarray, l: float) -> None:
-        self.ax, self.motion, self.times = ax, motion, times
+        self.ax = ax
         idx = np.searchsorted(motion.t, times, side="right") - 1
-        self.visible = idx >= 0
-        self.shape = arm_shape(motion.q[np.clip(idx, 0, None)], l)
-        ref_idx = np.searchsorted(motion.ref_t, times, side="right") - 1 if len(motion.ref_t) else None
-        self.ref_visible = ref_idx >= 0 if ref_idx is not None else np.zeros(len(times), bool)
-        self.ref = arm_shape(motion.ref_q[np.clip(ref_idx, 0, None)], l) if ref_idx is not None else None
+        s = arm_shape(motion.q[np.clip(idx, 0, None)], l)
+        self.extent = [side_view(s.actuators).reshape(-1, 2)]
+        hide = idx < 0
+        self.poses = {"backbone": side_view(s.backbone), "ends": side_view(s.module_ends),
+                      "actuator1": _strokes(s.actuators[:, :, 0]), "actuator2": _strokes(s.actuators[:, :, 1]),
+                      "discs": _strokes(s.discs)}
+        if len(motion.ref_t):
+            ref_idx = np.searchsorted(motion.ref_t, times, side="right") - 1
+            r = arm_shape(motion.ref_q[np.clip(ref_idx, 0, None)], l)
+            self.extent.append(side_view(r.actuators).reshape(-1, 2))
+            self.poses["ref_backbone"], self.poses["ref_ends"] = side_view(r.backbone), side_view(r.module_ends)
+            for key in ("ref_backbone", "ref_ends"):
+                self.poses[key][ref_idx < 0] = np.nan
+        for key in ("backbone", "ends", "actuator1", "actuator2", "discs"):
+            self.poses[key][hide] = np.nan
         ghost = {"color": COLORS["ghost"], "alpha": 0.35}
-        self.ref_backbone, = ax.plot([], [], lw=6, solid_capstyle="round", **ghost)
-        self.ref_ends, = ax.plot([], [], "o", ms=7, **ghost)
-        self.actuators = [ax.plot([], [], lw=1.4, color=COLORS["actuator1" if j == 0 else "actuator2"])[0]
-                          for _ in range(3) for j in range(2)]
-        self.discs, = ax.plot([], [], lw=2.0, color=COLORS["discs"])
-        self.backbone, = ax.plot([], [], lw=3.0, color=COLORS["backbone"])
-        self.ends, = ax.plot([], [], "o", ms=6, color=COLORS["ends"], mec="k", mew=0.5)
-        self.clock = ax.text(0.03, 0.03, "", transform=ax.transAxes, fontsize=9, family="monospace")
-        self.active = ax.text(0.03, 0.97, "", transform=ax.transAxes, fontsize=9, va="top")
+        style = {"ref_backbone": {"lw": 6, "solid_capstyle": "round", **ghost},
+                 "ref_ends": {"marker": "o", "ls": "", "ms": 7, **ghost},
+                 "actuator1": {"lw": 1.4, "color": COLORS["actuator1"]},
+                 "actuator2": {"lw": 1.4, "color": COLORS["actuator2"]},
+                 "discs": {"lw": 2.0, "color": COLORS["discs"]},
+                 "backbone": {"lw": 3.0, "color": COLORS["backbone"]},
+                 "ends": {"marker": "o", "ls": "", "ms": 6, "color": COLORS["ends"], "mec": "k", "mew": 0.5}}
+        self.lines = {key: ax.plot([], [], **kw)[0] for key, kw in style.items() if key in self.poses}
+        names = [motion.controller_at(float(t)) for t in times]
+        self.labels = ["not started" if h else (f"active: {n}" if n else "") for h, n in zip(hide, names)]
+        self.label = ax.text(0.03, 0.97, self.labels[0], transform=ax.transAxes, fontsize=9, va="top")
         ax.set_title(f"{motion.title}\n{motion.label}", fontsize=9)
-        self.artists = [self.ref_backbone, self.ref_ends, *self.actuators, self.discs, self.backbone,
-                        self.ends, self.clock, self.active]
+        self.artists = list(self.lines.values())
+        if len(set(self.labels)) > 1:
+            self.artists.append(self.label)
 
     def show(self, k: int) -> None:
-        empty: tuple = ([], [])
-        if self.ref is not None and self.ref_visible[k]:
-            self.ref_backbone.set_data(*side_view(self.ref.backbone[k]).T)
-            self.ref_ends.set_data(*side_view(self.ref.module_ends[k]).T)
-        else:
-            self.ref_backbone.set_data(*empty)
-            self.ref_ends.set_data(*empty)
-        if self.visible[k]:
-            s = self.shape
-            for line, points in zip(self.actuators, s.actuators[k].reshape(6, -1, 3)):
-                line.set_data(*side_view(points).T)
-            discs = np.concatenate([side_view(s.discs[k]), np.full((4, 1, 2), np.nan)], axis=1).reshape(-1, 2)
-            self.discs.set_data(*discs.T)
-            self.backbone.set_data(*side_view(s.backbone[k]).T)
-            self.ends.set_data(*side_view(s.module_ends[k]).T)
-        else:
-            for line in (*self.actuators, self.discs, self.backbone, self.ends):
-                line.set_data(*empty)
-        t = self.times[k]
-        self.clock.set_text(f"t = {t:7.3f} s" + ("" if self.visible[k] else "  (not started)"))
-        name = self.motion.controller_at(t)
-        self.active.set_text(f"active: {name}" if name else "")
+        for key, line in self.lines.items():
+            line.set_data(*self.poses[key][k].T)
+        self.label.set_text(self.labels[k])
 
 
 class _Mp4:
@@ -200,9 +204,7 @@ class _Gif:
 
 def _limits(panels: list[_Panel]) -> tuple[tuple[float, float], tuple[float, float]]:
     """One scale for every panel: the extent of every pose and ghost, plus a margin."""
-    pts = [side_view(p.shape.actuators).reshape(-1, 2) for p in panels]
-    pts += [side_view(p.ref.actuators).reshape(-1, 2) for p in panels if p.ref is not None]
-    allp = np.concatenate(pts + [np.zeros((1, 2))])
+    allp = np.concatenate([e for p in panels for e in p.extent] + [np.zeros((1, 2))])
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.05) * 1.1
     # keep the panel's aspect (width : height = PANEL_INCHES) with equal axis scales
@@ -211,11 +213,10 @@ def _limits(panels: list[_Panel]) -> tuple[tuple[float, float], tuple[float, flo
     return (centre[0] - hx, centre[0] + hx), (centre[1] - hz, centre[1] + hz)
 
 
-def _blitter(fig, panels: list[_Panel]):
+def _blitter(fig, panels: list[_Panel], clock, times: np.ndarray):
     """frame(k) -> (H, W, 3) uint8: the static figure drawn once, only the moving artists per frame."""
-    for p in panels:
-        for a in p.artists:
-            a.set_animated(True)
+    for a in [clock] + [a for p in panels for a in p.artists]:
+        a.set_animated(True)
     fig.canvas.draw()
     background = fig.canvas.copy_from_bbox(fig.bbox)
 
@@ -225,6 +226,8 @@ def _blitter(fig, panels: list[_Panel]):
             p.show(k)
             for a in p.artists:
                 p.ax.draw_artist(a)
+        clock.set_text(f"sim time {times[k]:7.3f} s")
+        fig.draw_artist(clock)
         return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     return frame
 
@@ -296,13 +299,14 @@ def render_animation(bags: Sequence[Path | str], out: Path | str, rate: float = 
             ax.set_xlabel("x [m]", fontsize=8)
             ax.tick_params(labelsize=7)
         axes[0][0].set_ylabel("z [m]", fontsize=8)
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0.04, 1, 1))
+        clock = fig.text(0.5, 0.01, "", ha="center", fontsize=9, family="monospace")
         size = tuple(int(v) for v in fig.canvas.get_width_height())
         if gif and n * size[0] * size[1] > GIF_PIXELS:
             raise AnimationError(f"a GIF of {n} frames of {size[0]}x{size[1]} px is held in memory until it is "
                                  f"written (over {GIF_PIXELS // 10**6} MB): write an .mp4, or lower --fps or "
                                  "--dpi, or shorten the window")
-        frame = _blitter(fig, panels)
+        frame = _blitter(fig, panels, clock, times)
         sink = _Gif(tmp, fps, np.concatenate([frame(0), frame(n // 2)])) if gif else _Mp4(tmp, size, fps)
         for k in range(n):
             sink.add(frame(k))
