@@ -280,12 +280,13 @@ def render_animation(bags: Sequence[Path | str], out: Path | str, rate: float = 
         raise AnimationError(f"{n} frames is more than {MAX_FRAMES}: raise --rate, lower --fps or shorten the window")
     times = lo + np.arange(n) * rate / fps
 
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # A Figure on its own Agg canvas: no pyplot state, whatever backend the caller uses.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     t1 = time.perf_counter()
-    fig, axes = plt.subplots(1, len(motions), figsize=(PANEL_INCHES[0] * len(motions), PANEL_INCHES[1]),
-                             dpi=dpi, squeeze=False)
+    fig = Figure(figsize=(PANEL_INCHES[0] * len(motions), PANEL_INCHES[1]), dpi=dpi)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, len(motions), squeeze=False)
     tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
     sink: _Gif | _Mp4 | None = None
     try:
@@ -316,7 +317,6 @@ def render_animation(bags: Sequence[Path | str], out: Path | str, rate: float = 
     finally:
         if sink is not None:
             sink.abort()
-        plt.close(fig)
         tmp.unlink(missing_ok=True)
     return RenderStats(n, size, float(times[-1] - times[0]), read_seconds, time.perf_counter() - t1)
 
