@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 import pytest
+from contibot_common.conversions import joint_state_msg, stamp_key
 from contibot_msgs.msg import Reference
-from contibot_sim.conversions import joint_state_msg, stamp_key
 from contibot_viz.geometry import arm_shape
 from contibot_viz.motion import load_motion
 from graph import ROOT, call, set_parameters, wait_for
@@ -144,7 +144,7 @@ def test_bad_input_is_refused_and_the_node_keeps_running(procs, probe):
 def test_animate_a_recorded_run(procs, probe, tmp_path):
     """A lockstep run recorded by the recorder, animated through scripts/animate.sh."""
     bag = tmp_path / "pd_run"
-    rec = procs.start("contibot_sim", "recorder", {"output": str(bag)})
+    rec = procs.start("contibot_bag", "recorder", {"output": str(bag)})
     plant = procs.start("contibot_sim", "plant", {"mode": "lockstep", "end_time": 1.0, "start_paused": True,
                                                    "initial_offset": SWING})
     procs.start("contibot_control", "reference")

@@ -15,7 +15,9 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>contibot_msgs</exec_depend>
+  <exec_depend>contibot_common</exec_depend>
   <exec_depend>contibot_sim</exec_depend>
+  <exec_depend>contibot_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- animate: GIFs through Pillow; MP4s through the ffmpeg of the imageio-ffmpeg wheel

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from contibot_sim.bag import BagError, one_line
+from contibot_bag.bag import BagError, one_line
 from contibot_sim.dynamics import ContinuumParams
 
 from .geometry import arm_shape, side_view

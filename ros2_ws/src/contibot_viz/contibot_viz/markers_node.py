@@ -25,11 +25,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from contibot_common.conversions import joint_state_arrays
+from contibot_common.node_util import spin
+from contibot_common.ros_params import ParameterSet, Spec
 from contibot_msgs.msg import Reference
-from contibot_sim.conversions import joint_state_arrays
 from contibot_sim.dynamics import ContinuumParams
-from contibot_sim.node_util import spin
-from contibot_sim.ros_params import ParameterSet, Spec
 from geometry_msgs.msg import Point
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

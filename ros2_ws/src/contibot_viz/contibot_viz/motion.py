@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from contibot_sim.bag import BagError, bag_file, bag_layout, iter_records, one_line, read_messages
-from contibot_sim.dynamics import JOINT_NAMES
+from contibot_bag.bag import BagError, bag_file, bag_layout, iter_records, one_line, read_messages
+from contibot_common.joints import JOINT_NAMES
 
 __all__ = ["Motion", "load_motion"]
 

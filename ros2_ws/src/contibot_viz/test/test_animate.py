@@ -6,7 +6,7 @@ from pathlib import Path
 import imageio_ffmpeg
 import numpy as np
 import pytest
-from contibot_sim.bag import BagWriter
+from contibot_bag.bag import BagWriter
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_viz.animate import main, render_animation
 from contibot_viz.motion import load_motion
@@ -22,8 +22,8 @@ DURATION = 2.0
 def write_bag(folder: Path, moving: bool = True, switches=(("", "pd", "startup", 0.0),),
               joint_states: bool = True) -> Path:
     """A run as the recorder writes it: joint states, references, controller switches."""
+    from contibot_common.conversions import joint_state_msg, reference_msg, time_to_msg
     from contibot_msgs.msg import ControllerSwitch
-    from contibot_sim.conversions import joint_state_msg, reference_msg, time_to_msg
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
     writer = BagWriter(folder)
