@@ -5,6 +5,9 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 export ROS_DOMAIN_ID="${CONTIBOT_TEST_DOMAIN:-$(( 100 + $$ % 100 ))}"
+# Chromium for the panel's browser test (tests/test_panel_browser.py skips without it).
+"$root/scripts/setup.sh" --with-browser ||
+  echo "test.sh: Chromium could not be installed: the panel's browser test will skip" >&2
 # shellcheck disable=SC1091
 . "$root/scripts/prepare.sh"
 cd "$root"

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import shutil
 import socket
 import struct
 import time
@@ -34,11 +35,15 @@ def listening(url: str) -> bool:
         return False
 
 
-def start_graph(procs: Processes, plant_rate: float, laws=("pd", "smc"), **bridge: Any) -> dict:
-    """A realtime plant, the reference, the controllers, the manager (pd active) and the
-    bridge on free ports, listening. Returns {"ws": url, "panel": url, "bridge": process}."""
+def start_graph(procs: Processes, plant_rate: float, mode: str = "lockstep", laws=("pd", "smc"),
+                **bridge: Any) -> dict:
+    """The plant, the reference, the controllers, the manager (pd active) and the bridge on
+    free ports, listening. Returns {"ws": url, "panel": url, "bridge": process}.
+
+    Tests run the plant in lockstep: on a busy machine a realtime loop of Python nodes can
+    lag until the arm goes unstable, while lockstep is exact at any speed."""
     port, panel_port = free_port(), free_port()
-    procs.start("contibot_sim", "plant", {"mode": "realtime", "publish_rate": plant_rate,
+    procs.start("contibot_sim", "plant", {"mode": mode, "publish_rate": plant_rate,
                                           "realtime_priority": 0})
     procs.start("contibot_control", "reference")
     for law in laws:
@@ -175,3 +180,27 @@ class Client:
     async def close(self) -> None:
         await self.ws.close()
         self._task.cancel()
+
+
+def chromium_paths() -> tuple[str | None, str | None]:
+    """Debian's Chromium and its WebDriver (scripts/setup.sh --with-browser installs both)."""
+    return shutil.which("chromium"), shutil.which("chromedriver")
+
+
+def open_browser(width: int = 1280, height: int = 800):
+    """Headless Chromium driven by Selenium through the system chromedriver (nothing is
+    downloaded). The caller quits it."""
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    browser, driver = chromium_paths()
+    options = webdriver.ChromeOptions()
+    options.binary_location = browser
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                f"--window-size={width},{height}", "--hide-scrollbars"):
+        options.add_argument(arg)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    return webdriver.Chrome(service=Service(driver), options=options)
+
+
+def panel_stats(driver) -> dict:
+    return driver.execute_script("return window.contibotPanel || {}")

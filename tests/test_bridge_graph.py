@@ -1,4 +1,4 @@
-"""The Foxglove bridge over a real graph (realtime plant, reference, pd and smc, manager),
+"""The Foxglove bridge over a real graph (lockstep plant, reference, pd and smc, manager),
 seen by plain WebSocket clients of the protocol (subprotocol foxglove.sdk.v1)."""
 import asyncio
 import json
@@ -13,6 +13,7 @@ from graph import Probe, Processes, call, wait_for
 from rcl_interfaces.srv import GetParameters
 
 PLANT_RATE = 200.0
+PERIOD_NS = 5_000_000
 SCENE_RATE = 20.0
 PARAM = "/controller_manager.active_controller"
 TOPICS = ("/joint_states", "/arm_scene", "/tf", "/panel/scene", "/status", "/controller_switch",
@@ -41,8 +42,16 @@ def manager_active(probe) -> str:
 
 
 def rate(messages, seconds: float) -> float:
+    """Messages per second of wall time over the last ``seconds``."""
     end = messages[-1][0]
     return sum(1 for t, _, _ in messages if t > end - seconds) / seconds
+
+
+def coverage(messages, since: float = 0.0) -> float:
+    """Share of the plant's states (one per period) between the first and the last stamp
+    received after ``since`` that arrived."""
+    stamps = {lt for t, lt, _ in messages if t > since}
+    return len(stamps) / ((max(stamps) - min(stamps)) // PERIOD_NS + 1)
 
 
 def test_channels_scenes_parameters_and_plant_services(graph):
@@ -61,8 +70,9 @@ def test_channels_scenes_parameters_and_plant_services(graph):
         states, scenes, panel = [await c.subscribe(t) for t in ("/joint_states", "/arm_scene", "/panel/scene")]
         await c.until(lambda: len(c.messages.get(scenes, [])) > 3 * SCENE_RATE, 30, "3 s of scenes")
         js, sc, ps = c.messages[states], c.messages[scenes], c.messages[panel]
-        print(f"joint_states {rate(js, 2.0):.1f} Hz, arm_scene {rate(sc, 2.0):.1f} Hz")
-        assert 0.7 * PLANT_RATE < rate(js, 2.0) < 1.1 * PLANT_RATE
+        print(f"joint_states {rate(js, 2.0):.1f} Hz ({100 * coverage(js):.1f} % of the plant's "
+              f"states), arm_scene {rate(sc, 2.0):.1f} Hz")
+        assert coverage(js) > 0.9             # topic_rate 0: every state (best effort)
         assert 0.7 * SCENE_RATE < rate(sc, 2.0) < 1.1 * SCENE_RATE
         # A typed scene: entities "arm" and "reference" in frame base, stamped with its state.
         _, log_time, payload = sc[-1]
@@ -152,9 +162,12 @@ def test_hostile_client_is_refused_and_others_keep_being_served(graph):
         assert any("unknown field(s) ['now']" in line for line in lines)
         # The other client was served all along, at the plant's rate.
         elapsed = time.monotonic() - start
-        got = sum(1 for t, _, _ in good.messages[states] if t > start)
-        print(f"second client: {got / elapsed:.0f} joint states/s while the first was refused")
-        assert got > 0.5 * PLANT_RATE * elapsed
+        received = [t for t, _, _ in good.messages[states] if t > start]
+        share = coverage(good.messages[states], start)
+        silence = np.diff([start, *received]).max()
+        print(f"second client: {len(received) / elapsed:.0f} joint states/s ({100 * share:.1f} % of "
+              f"the plant's states, longest silence {silence:.3f} s) while the first was refused")
+        assert len(received) > 50 and share > 0.8 and silence < 1.0
         count = len(good.messages[states])
         await good.until(lambda: len(good.messages[states]) > count + 50, 10, "more joint states")
         await good.close()

@@ -77,7 +77,8 @@ SPECS = [
     Spec("call_timeout", 2.0, "longest wait for the ROS service a client's request calls [s]",
          0.01, 60.0),
 ]
-FAST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)   # never slows a writer
+# Best effort never slows the loop's writers; the depth rides out a moment of a busy executor.
+FAST = QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)
 SLOW = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -81,8 +81,8 @@ def to_dict(msg: Any) -> Any:
         return [to_dict(v) for v in msg]
     if hasattr(msg, "tolist"):       # numpy arrays (fixed arrays), array.array (sequences)
         return msg.tolist()
-    if isinstance(msg, bytes):
-        return list(msg)
+    if isinstance(msg, bytes):       # a ``byte`` field (one byte), or byte[] items
+        return msg[0] if len(msg) == 1 else list(msg)
     return msg
 
 

@@ -66,10 +66,6 @@ class Entity:
     spheres: list[Sphere] = field(default_factory=list)
 
 
-def _with_alpha(color: RGBA, alpha: float) -> RGBA:
-    return (*color[:3], alpha)
-
-
 def arm_entities(q: Sequence[float], reference: Sequence[float] | None = None,
                  l: float = 0.1) -> list[Entity]:
     """The arm at ``q`` and, if given, the reference pose as a ghost.
@@ -98,10 +94,11 @@ def arm_entities(q: Sequence[float], reference: Sequence[float] | None = None,
     entities = [arm]
     if reference is not None:
         ghost = arm_shape(reference, l)
+        # wider than the arm, so that it shows as a halo around an arm that tracks it
         entities.append(Entity("reference", lines=[
-            Line(ghost.backbone, GHOST, 0.010),
-            Line(ghost.discs.reshape(-1, 3), _with_alpha(DISC, GHOST[3]), 0.006, segments=True),
-        ], spheres=[Sphere(p, 0.025, GHOST) for p in ghost.module_ends]))
+            Line(ghost.backbone, GHOST, 0.024),
+            Line(ghost.discs.reshape(-1, 3), GHOST, 0.012, segments=True),
+        ], spheres=[Sphere(p, 0.040, GHOST) for p in ghost.module_ends]))
     return entities
 
 
@@ -143,23 +140,26 @@ def scene_update(entities: list[Entity], stamp_ns: int, frame_id: str = FRAME) -
         for e in entities])
 
 
+def module_frames(q: Sequence[float], l: float = 0.1) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Frames ``module_1..3`` at the module ends: (name, origin (3,) [m], quaternion (x, y,
+    z, w)). Each is the base frame turned about y by the bend so far, so that its -z axis
+    runs along the backbone leaving that end (the straight arm hangs along -z)."""
+    shape = arm_shape(q, l)
+    phi = np.cumsum(np.asarray(q, dtype=float)[3:])
+    # base frame (x, z) = (n1, -n2): a turn by phi from n2 is a turn by -phi about y
+    return [(f"module_{i}", end, np.array([0.0, math.sin(-0.5 * a), 0.0, math.cos(-0.5 * a)]))
+            for i, (end, a) in enumerate(zip(shape.module_ends, phi), start=1)]
+
+
 def frame_transforms(q: Sequence[float], stamp_ns: int, l: float = 0.1,
                      parent: str = FRAME) -> FrameTransforms:
-    """Frames ``module_1..3`` at the module ends, each the base frame turned about y by
-    the bend so far, so that its -z axis runs along the backbone (the straight arm hangs
-    along -z)."""
-    shape = arm_shape(q, l)
+    """``module_frames`` as ``foxglove.FrameTransforms`` from ``parent``."""
     ts = timestamp(stamp_ns)
-    phi = np.cumsum(np.asarray(q, dtype=float)[3:])
-    transforms = []
-    for i, (end, angle) in enumerate(zip(shape.module_ends, phi), start=1):
-        # base frame (x, z) = (n1, -n2): a turn by phi from n2 is a turn by -phi about y
-        half = -0.5 * float(angle)
-        transforms.append(FrameTransform(
-            timestamp=ts, parent_frame_id=parent, child_frame_id=f"module_{i}",
-            translation=Vector3(x=float(end[0]), y=float(end[1]), z=float(end[2])),
-            rotation=Quaternion(x=0.0, y=math.sin(half), z=0.0, w=math.cos(half))))
-    return FrameTransforms(transforms=transforms)
+    return FrameTransforms(transforms=[
+        FrameTransform(timestamp=ts, parent_frame_id=parent, child_frame_id=name,
+                       translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                       rotation=Quaternion(x=float(r[0]), y=float(r[1]), z=float(r[2]), w=float(r[3])))
+        for name, p, r in module_frames(q, l)])
 
 
 # -- JSON for the browser panel ----------------------------------------------------------
