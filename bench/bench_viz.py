@@ -98,8 +98,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy
     from bridge_graph import chromium_paths, start_graph
+    from contibot_common.conversions import stamp_key
     from contibot_msgs.msg import PlantStatus
-    from contibot_sim.conversions import stamp_key
     from graph import Probe, Processes, wait_for
     from sensor_msgs.msg import JointState
 

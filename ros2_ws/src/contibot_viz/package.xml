@@ -18,6 +18,8 @@
   <exec_depend>contibot_common</exec_depend>
   <exec_depend>contibot_sim</exec_depend>
   <exec_depend>contibot_bag</exec_depend>
+  <exec_depend>contibot_control</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- animate: GIFs through Pillow; MP4s through the ffmpeg of the imageio-ffmpeg wheel

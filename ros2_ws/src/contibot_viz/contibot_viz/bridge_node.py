@@ -31,12 +31,13 @@ import time
 from collections import OrderedDict, deque
 
 import foxglove
+from contibot_common.conversions import joint_state_arrays, stamp_key
+from contibot_common.node_util import spin
+from contibot_common.params import Spec
+from contibot_common.ros_params import ParameterSet
 from contibot_control.laws import LAW_NAMES
 from contibot_msgs.msg import ActuatorForces, ControllerState, ControllerSwitch, PlantStatus, Reference
-from contibot_sim.conversions import joint_state_arrays, stamp_key
 from contibot_sim.dynamics import ContinuumParams
-from contibot_sim.node_util import spin
-from contibot_sim.ros_params import ParameterSet, Spec
 from foxglove import Channel, Parameter, Schema, Service, ServiceSchema, StatusLevel
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 from foxglove.websocket import Capability, ServerListener
