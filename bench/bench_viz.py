@@ -103,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     from graph import Probe, Processes, wait_for
     from sensor_msgs.msg import JointState
 
+    sys.setswitchinterval(1e-4)   # the probe's thread and the client's loop share this GIL
     rclpy.init()
     figures: dict = {"plant_rate_hz": args.rate, "mode": args.mode, "laws": args.laws}
     with tempfile.TemporaryDirectory(prefix="bench_viz_") as logs:

@@ -36,21 +36,23 @@ def listening(url: str) -> bool:
 
 
 def start_graph(procs: Processes, plant_rate: float, mode: str = "lockstep", laws=("pd", "smc"),
-                **bridge: Any) -> dict:
+                namespace: str | None = None, **bridge: Any) -> dict:
     """The plant, the reference, the controllers, the manager (pd active) and the bridge on
-    free ports, listening. Returns {"ws": url, "panel": url, "bridge": process}.
+    free ports, listening, all in ``namespace`` if given. Returns {"ws": url, "panel": url,
+    "bridge": process}.
 
     Tests run the plant in lockstep: on a busy machine a realtime loop of Python nodes can
     lag until the arm goes unstable, while lockstep is exact at any speed."""
     port, panel_port = free_port(), free_port()
     procs.start("contibot_sim", "plant", {"mode": mode, "publish_rate": plant_rate,
-                                          "realtime_priority": 0})
-    procs.start("contibot_control", "reference")
+                                          "realtime_priority": 0}, namespace=namespace)
+    procs.start("contibot_control", "reference", namespace=namespace)
     for law in laws:
-        procs.start("contibot_control", f"{law}_controller")
-    procs.start("contibot_control", "controller_manager", {"active_controller": "pd"})
+        procs.start("contibot_control", f"{law}_controller", namespace=namespace)
+    procs.start("contibot_control", "controller_manager", {"active_controller": "pd"},
+                namespace=namespace)
     proc = procs.start("contibot_viz", "foxglove_bridge",
-                       {"port": port, "panel_port": panel_port, **bridge})
+                       {"port": port, "panel_port": panel_port, **bridge}, namespace=namespace)
     ws = f"ws://127.0.0.1:{port}"
     wait_for(lambda: listening(ws) or proc.poll() is not None, 30, f"the bridge to listen at {ws}")
     assert proc.poll() is None, f"the bridge ended:\n{procs.log(proc)}"

@@ -189,3 +189,26 @@ def test_a_client_without_the_subprotocol_is_turned_away(graph):
             async with websockets.connect(graph["ws"]):
                 pass
     asyncio.run(scenario())
+
+
+def test_a_namespaced_robot_is_served_under_its_namespace(procs, probe):
+    """As launch.sh --robots starts robots: every node under /robot2, relative names."""
+    urls = start_graph(procs, PLANT_RATE, namespace="/robot2", laws=("pd", "smc"), panel=False)
+    name = "/robot2/controller_manager.active_controller"
+
+    async def scenario():
+        c = Client()
+        await c.connect(urls["ws"], ("/robot2/panel/scene", "/robot2/joint_states", "/robot2/status"))
+        assert not any(t.startswith("/joint_states") or t == "/panel/scene" for t in c.channels)
+        scenes = await c.subscribe("/robot2/panel/scene")
+        await c.until(lambda: len(c.messages.get(scenes, [])) > 10, 60, "scenes of robot2")
+        assert await c.get_parameters([]) == [{"name": name, "value": "pd"}]
+        assert await c.set_parameter(name, "smc") == [{"name": name, "value": "smc"}]
+        kind, answer = await c.call_service("pause", b"")
+        assert kind == "ok" and answer["success"], answer
+        await c.close()
+
+    asyncio.run(scenario())
+    answer = call(probe, GetParameters, "/robot2/controller_manager/get_parameters",
+                  GetParameters.Request(names=["active_controller"]))
+    assert answer.values[0].string_value == "smc"

@@ -26,6 +26,7 @@ thread encodes and sends (the oldest is dropped, and counted, when it is full).
 """
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections import OrderedDict, deque
@@ -403,6 +404,9 @@ class Listener(ServerListener):
 
 
 def main(args=None) -> None:
+    # The worker must get the GIL soon after a scene is posted, not after the default 5 ms
+    # switch interval of the executor thread (the scene's latency tail).
+    sys.setswitchinterval(1e-3)
     spin(BridgeNode, "foxglove_bridge", args, stop=BridgeNode.stop)
 
 
