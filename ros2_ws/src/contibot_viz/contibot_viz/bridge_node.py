@@ -12,11 +12,9 @@ A Foxglove WebSocket server (``foxglove-sdk``; subprotocol ``foxglove.sdk.v1``) 
   subscribed only while a client subscribes to them (or to the scene), and forwarded
   at most ``topic_rate`` times per second; scenes go out at ``scene_rate``, each stamped
   (log time) with the joint state it shows.
-- parameter ``<manager>.active_controller`` (Parameters capability), read and set
-  through the manager's own GetParameters / SetParameters services, so a refusal of the
-  manager (a controller that is not running) reaches the client.
-- services (JSON): ``pause``, ``resume``, ``reset`` (the plant's Trigger services) and
-  ``switch_controller`` (``{"controller": "smc"}``).
+- parameter ``<namespace>/controller_manager.active_controller`` (Parameters
+  capability) and services ``pause``, ``resume``, ``reset``, ``switch_controller``: what a
+  client may do, done over the graph's ROS services (``bridge.Actions``).
 
 The panel (``web/``) is served over HTTP on ``host:panel_port`` and speaks the same
 protocol to this server. Every client input is checked; a refusal is one status line
@@ -39,19 +37,17 @@ from contibot_common.ros_params import ParameterSet
 from contibot_control.laws import LAW_NAMES
 from contibot_msgs.msg import ActuatorForces, ControllerState, ControllerSwitch, PlantStatus, Reference
 from contibot_sim.dynamics import ContinuumParams
-from foxglove import Channel, Parameter, Schema, Service, ServiceSchema, StatusLevel
+from foxglove import Channel, Parameter, Schema
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
-from foxglove.websocket import Capability, ServerListener
-from rcl_interfaces.srv import GetParameters, SetParameters
+from foxglove.websocket import Capability
 from rclpy.node import Node
-from rclpy.parameter import Parameter as RosParameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
 from . import msg_json, scene
-from .bridge_protocol import RateGate, RequestError, check_bind, check_controller, parse_request
+from .bridge import Actions, Listener
+from .bridge_protocol import RateGate, check_bind
 from .panel_server import PanelServer
 
 try:
@@ -85,7 +81,6 @@ SLOW = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 OUTBOX_SIZE = 256
-TRIGGERS = {"pause": "plant/pause", "resume": "plant/resume", "reset": "reset"}
 
 
 class Forward:
@@ -115,10 +110,6 @@ def forwards() -> list[Forward]:
     return topics
 
 
-class CallError(Exception):
-    """A ROS service a client's request needed did not answer."""
-
-
 class BridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("foxglove_bridge")
@@ -128,7 +119,7 @@ class BridgeNode(Node):
         if warning:
             self.get_logger().warn(warning)
         ns = self.get_namespace().rstrip("/")
-        self.param_name = f"{ns}/controller_manager.active_controller"
+        self.actions = Actions(self, lambda: self.params["call_timeout"])
         self.fox_context = foxglove.Context()
         self.outbox: deque = deque()
         self.dropped = 0
@@ -136,7 +127,6 @@ class BridgeNode(Node):
         self._stop = threading.Event()
         self._refs: OrderedDict[int, list[float]] = OrderedDict()   # stamp -> q_d
         self._newest_ref: list[float] | None = None
-        self._active = ""
         self._stamp = 0                      # newest joint state stamp [ns]: log time of the rest
         self._scene_gate = RateGate(v["scene_rate"])
         self.forwards = {f.name: f for f in forwards()}
@@ -152,10 +142,6 @@ class BridgeNode(Node):
                                      context=self.fox_context,
                                      schema=Schema(name="contibot/PanelScene", encoding="jsonschema",
                                                    data=msg_json.dumps(scene.PANEL_SCHEMA)))
-        self._service_clients = {
-            "get": self.create_client(GetParameters, "controller_manager/get_parameters"),
-            "set": self.create_client(SetParameters, "controller_manager/set_parameters"),
-            **{k: self.create_client(Trigger, name) for k, name in TRIGGERS.items()}}
         for f in self.forwards.values():
             if not f.fast:
                 self._subscribe(f)
@@ -166,10 +152,12 @@ class BridgeNode(Node):
             self.server = foxglove.start_server(
                 name=f"contibot {ns or '/'}", host=v["host"], port=v["port"], context=self.fox_context,
                 capabilities=[Capability.Parameters, Capability.Services, Capability.Time],
-                server_listener=Listener(self), supported_encodings=["json"], services=self._fox_services())
+                server_listener=Listener(self.actions, self._on_subscribed), supported_encodings=["json"],
+                services=self.actions.services())
         except RuntimeError as exc:
             self._stop.set()
             raise ValueError(f"cannot listen on {v['host']}:{v['port']}: {exc}") from None
+        self.actions.server = self.server
         self.panel = None
         if v["panel"]:
             self.panel = PanelServer(v["host"], v["panel_port"], self.server.port)
@@ -195,6 +183,12 @@ class BridgeNode(Node):
             elif not wanted and f.subscription is not None:
                 self.destroy_subscription(f.subscription)
                 f.subscription = None
+
+    def _on_subscribed(self, channel_id: int) -> None:
+        """A client subscribed (server thread): a latched topic's last message goes again."""
+        for f in self.forwards.values():
+            if f.channel.id() == channel_id and f.last is not None:
+                self._post(("again", f))
 
     def _post(self, item: tuple) -> None:
         if len(self.outbox) >= OUTBOX_SIZE:
@@ -224,7 +218,7 @@ class BridgeNode(Node):
             self._on_message(f, msg)
 
     def _on_active(self, f: Forward, msg: String) -> None:
-        self._active = msg.data
+        self.actions.active = msg.data
         self._on_message(f, msg)
         self._post(("parameter", msg.data))
 
@@ -251,7 +245,7 @@ class BridgeNode(Node):
         elif kind == "scene":
             self._send_scene(item[1])
         elif kind == "parameter":
-            self.server.publish_parameter_values([Parameter(self.param_name, value=item[1])])
+            self.server.publish_parameter_values([Parameter(self.actions.param_name, value=item[1])])
         elif kind == "again":          # a new subscriber of a latched topic gets its last message
             f = item[1]
             if f.last is not None:
@@ -280,84 +274,6 @@ class BridgeNode(Node):
             self.panel_channel.log(msg_json.dumps(data), log_time=key)
         self.server.broadcast_time(key)
 
-    # -- client side: requests that call ROS services ---------------------------------
-    def call(self, which: str, request, what: str):
-        """A ROS service call from a server thread, bounded by call_timeout; requests
-        are sent again every 0.5 s (a request just after discovery can be lost)."""
-        client = self._service_clients[which]
-        deadline = time.monotonic() + self.params["call_timeout"]
-        while time.monotonic() < deadline:
-            if not client.service_is_ready():
-                time.sleep(0.05)
-                continue
-            future = client.call_async(request)
-            done = threading.Event()
-            future.add_done_callback(lambda _, done=done: done.set())
-            if done.wait(min(0.5, max(0.0, deadline - time.monotonic()))):
-                return future.result()
-            client.remove_pending_request(future)
-        raise CallError(f"{what}: {client.srv_name} did not answer within "
-                        f"{self.params['call_timeout']} s (is the node running?)")
-
-    def active_controller(self) -> str:
-        """The manager's parameter, asked over ROS (the latched topic's if it does not answer)."""
-        try:
-            answer = self.call("get", GetParameters.Request(names=["active_controller"]),
-                               f"get {self.param_name}")
-            if answer.values:
-                return answer.values[0].string_value
-        except CallError as exc:
-            self.refuse(str(exc), StatusLevel.Warning)
-        return self._active
-
-    def set_active_controller(self, value) -> str:
-        """Set the manager's parameter; "" when it took it, else why not."""
-        reason = check_controller(value, LAW_NAMES)
-        if reason:
-            return reason
-        request = SetParameters.Request(
-            parameters=[RosParameter("active_controller", value=value).to_parameter_msg()])
-        try:
-            result = self.call("set", request, f"set {self.param_name}").results[0]
-        except CallError as exc:
-            return str(exc)
-        if not result.successful:
-            return f"the controller manager refused {value!r}: {result.reason}"
-        self._active = value
-        return ""
-
-    def refuse(self, line: str, level: StatusLevel = StatusLevel.Error) -> None:
-        self.get_logger().warn(f"client request refused: {line}", throttle_duration_sec=1.0)
-        self.server.publish_status(line, level)
-
-    def _fox_services(self) -> list[Service]:
-        trigger_schema = ServiceSchema("std_srvs/srv/Trigger")
-        services = [Service(name, schema=trigger_schema, handler=lambda req, n=name: self._trigger(n, req))
-                    for name in TRIGGERS]
-        services.append(Service("switch_controller", schema=ServiceSchema("contibot/SwitchController"),
-                                handler=self._switch))
-        return services
-
-    def _trigger(self, name: str, req) -> bytes:
-        try:
-            parse_request(name, req.payload, {})
-            answer = self.call(name, Trigger.Request(), name)
-        except (RequestError, CallError) as exc:
-            self.refuse(str(exc))
-            raise
-        return msg_json.dumps({"success": answer.success, "message": answer.message})
-
-    def _switch(self, req) -> bytes:
-        try:
-            controller = parse_request("switch_controller", req.payload, {"controller": str})["controller"]
-            reason = self.set_active_controller(controller)
-        except ValueError as exc:
-            reason = str(exc)
-        if reason:
-            self.refuse(reason)
-            raise ValueError(reason)
-        return msg_json.dumps({"success": True, "message": f"active controller: {controller}"})
-
     def stop(self) -> None:
         self._stop.set()
         self._wake.set()
@@ -367,40 +283,6 @@ class BridgeNode(Node):
         self.server.stop()
         if self.dropped:
             self.get_logger().info(f"{self.dropped} messages dropped by the full outbox")
-
-
-class Listener(ServerListener):
-    """The server's callbacks (its threads): parameters and new subscribers."""
-
-    def __init__(self, bridge: BridgeNode) -> None:
-        self.bridge = bridge
-
-    def on_subscribe(self, client, channel) -> None:
-        for f in self.bridge.forwards.values():
-            if f.channel.id() == channel.id and f.last is not None:
-                self.bridge._post(("again", f))
-
-    def on_get_parameters(self, client, param_names: list[str], request_id: str | None = None) -> list:
-        name = self.bridge.param_name
-        if param_names and name not in param_names:
-            return []
-        return [Parameter(name, value=self.bridge.active_controller())]
-
-    def on_set_parameters(self, client, parameters: list, request_id: str | None = None) -> list:
-        name = self.bridge.param_name
-        out = []
-        for p in parameters:
-            if p.name != name:
-                self.bridge.refuse(f"client {client.id}: unknown parameter {p.name!r}; "
-                                   f"the one that can be set is {name!r}")
-                continue
-            reason = self.bridge.set_active_controller(p.get_value())
-            if reason:
-                self.bridge.refuse(f"client {client.id}: {reason}")
-                out.append(Parameter(name, value=self.bridge.active_controller()))
-            else:
-                out.append(p)
-        return out
 
 
 def main(args=None) -> None:
