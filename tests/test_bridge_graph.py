@@ -2,14 +2,15 @@
 seen by plain WebSocket clients of the protocol (subprotocol foxglove.sdk.v1)."""
 import asyncio
 import json
+import subprocess
 import time
 
 import numpy as np
 import pytest
-from bridge_graph import Client, protobuf_fields, start_graph
+from bridge_graph import Client, free_port, protobuf_fields, start_graph
 from contibot_msgs.msg import PlantStatus
 from contibot_viz.geometry import arm_shape
-from graph import Probe, Processes, call, wait_for
+from graph import Probe, Processes, call, executable, wait_for
 from rcl_interfaces.srv import GetParameters
 
 PLANT_RATE = 200.0
@@ -54,6 +55,16 @@ def coverage(messages, since: float = 0.0) -> float:
     return len(stamps) / ((max(stamps) - min(stamps)) // PERIOD_NS + 1)
 
 
+async def switch(client: Client, name: str, value: str, timeout: float = 15.0) -> None:
+    """Set the parameter through the client until the manager takes it (a controller just
+    started may not have answered a state yet: the manager refuses it until it has)."""
+    deadline = time.monotonic() + timeout
+    while (got := await client.set_parameter(name, value)) != [{"name": name, "value": value}]:
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{name} stayed {got}: {client.statuses()[-1:]}")
+        await asyncio.sleep(0.5)
+
+
 def test_channels_scenes_parameters_and_plant_services(graph):
     async def scenario():
         c = Client()
@@ -94,7 +105,7 @@ def test_channels_scenes_parameters_and_plant_services(graph):
         # active_controller through the Parameters capability, checked over ROS.
         assert await c.get_parameters([]) == [{"name": PARAM, "value": "pd"}]
         switches = await c.subscribe("/controller_switch")
-        assert await c.set_parameter(PARAM, "smc") == [{"name": PARAM, "value": "smc"}]
+        await switch(c, PARAM, "smc")
         assert manager_active(graph["probe"]) == "smc"
         await c.until(lambda: any(json.loads(p)["active"] == "smc" for _, _, p in c.messages.get(switches, [])),
                       10, "the manager's switch message")
@@ -203,7 +214,7 @@ def test_a_namespaced_robot_is_served_under_its_namespace(procs, probe):
         scenes = await c.subscribe("/robot2/panel/scene")
         await c.until(lambda: len(c.messages.get(scenes, [])) > 10, 60, "scenes of robot2")
         assert await c.get_parameters([]) == [{"name": name, "value": "pd"}]
-        assert await c.set_parameter(name, "smc") == [{"name": name, "value": "smc"}]
+        await switch(c, name, "smc")
         kind, answer = await c.call_service("pause", b"")
         assert kind == "ok" and answer["success"], answer
         await c.close()
@@ -212,3 +223,26 @@ def test_a_namespaced_robot_is_served_under_its_namespace(procs, probe):
     answer = call(probe, GetParameters, "/robot2/controller_manager/get_parameters",
                   GetParameters.Request(names=["active_controller"]))
     assert answer.values[0].string_value == "smc"
+
+
+@pytest.mark.parametrize(("params", "words"), [
+    (["host:=0.0.0.0"], "set allow_remote:=true"),
+    (["port:={port}", "panel_port:={port}"], "choose another panel_port"),
+    (["scene_rate:=0.0"], "scene_rate must be > 0.0"),
+    (['host:=""'], "host is empty")])
+def test_bad_start_up_parameters_are_one_line_and_exit_2(params, words):
+    port = free_port()
+    args = [a for p in params for a in ("-p", p.format(port=port))]
+    done = subprocess.run([executable("contibot_viz", "foxglove_bridge"), "--ros-args", *args],
+                          capture_output=True, text=True, timeout=30, check=False)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1 and words in lines[0], (done.returncode, lines)
+
+
+def test_allow_remote_listens_with_a_warning(procs):
+    port = free_port()
+    proc = procs.start("contibot_viz", "foxglove_bridge",
+                       {"host": "0.0.0.0", "allow_remote": True, "port": port, "panel": False})
+    wait_for(lambda: "not loopback" in procs.log(proc) and "Foxglove WebSocket" in procs.log(proc), 30,
+             "the warning and the server")
+    assert procs.stop(proc) == 0

@@ -49,8 +49,16 @@ def test_panel_shows_the_moving_arm_and_switches_to_smc(procs, probe, tmp_path):
         print(f"arm region {arm['width']}x{arm['height']} px: {100 * changed:.2f} % of pixels changed in 1 s")
         assert changed > 0.002, "the arm did not move between the two screenshots"
 
-        driver.find_element("id", "ctl-smc").click()
-        wait_for(lambda: manager_active(probe) == "smc", 15, "the manager's active_controller to be smc")
+        # (Clicked again while the manager refuses smc: it takes a controller only once that
+        # one has answered a state, which a just-started graph may not have yet.)
+        for attempt in range(5):
+            driver.find_element("id", "ctl-smc").click()
+            try:
+                wait_for(lambda: manager_active(probe) == "smc", 3, "the manager's active_controller to be smc")
+                break
+            except AssertionError:
+                if attempt == 4:
+                    raise AssertionError(f"smc refused: {driver.find_element('id', 'message').text}") from None
         wait_for(lambda: "active" in driver.find_element("id", "ctl-smc").get_attribute("class"), 10,
                  "the smc button to show it is active")
         wait_for(lambda: "smc" in driver.find_element("id", "switch").text, 10, "the last switch")
