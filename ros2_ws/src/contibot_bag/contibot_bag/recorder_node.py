@@ -21,6 +21,7 @@ from std_srvs.srv import Trigger
 
 from .bag import BagError, BagWriter
 from .writer_thread import InlineBagWriter, ThreadedBagWriter
+from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import spin
 from contibot_common.ros_params import ParameterSet, Spec
 
@@ -98,6 +99,7 @@ class Recorder(Node):
         self.create_service(Trigger, "~/pause", self._pause)
         self.create_service(Trigger, "~/resume", self._resume)
         self.create_timer(v["discovery_period"], self._discover)
+        Diagnostics(self, self._diagnose)
         self._discover()
         self.get_logger().info(f"recording into {v['output']}")
 
@@ -122,7 +124,7 @@ class Recorder(Node):
             qos = QoSProfile(depth=self.params["depth"], reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             try:
-                self.bag.add_topic(topic, type_name, qos_yaml(infos))
+                self.writer.add_topic(topic, type_name, qos_yaml(infos))
                 pkg, kind, name = type_name.split("/")
                 msg_type = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
             except Exception as exc:
@@ -161,6 +163,19 @@ class Recorder(Node):
                 self._last_seq[topic] = seq
             records.append((topic, payload, now, int(meta.get("source_timestamp", now))))
         self.writer.put_many(records)
+
+    def _diagnose(self):
+        """ERROR when the bag cannot be written, WARN once a message was lost, else OK."""
+        written = sum(s.written for s in self.bag.topics.values())
+        lost = sum(self.lost.values()) + sum(self.writer.dropped.values())
+        values = {"messages_written": written, "messages_lost": lost, "topics": len(self.bag.topics),
+                  "current_file": self.bag.files[-1].path if self.bag.files else "",
+                  "queued_bytes": getattr(self.writer, "queued_bytes", 0), "paused": self.paused}
+        if self.writer.error is not None:
+            return ERROR, f"cannot write the bag: {self.writer.error}", values
+        if lost:
+            return WARN, f"{lost} message(s) lost", values
+        return OK, "paused" if self.paused else "recording", values
 
     def _write_failed(self, exc: BaseException) -> None:
         self.get_logger().error(f"writing the bag failed, recording stops: {exc}")

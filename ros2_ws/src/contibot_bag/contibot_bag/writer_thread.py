@@ -45,6 +45,7 @@ class ThreadedBagWriter:
         self._queue: deque[Record] = deque()
         self._queued_bytes = 0
         self._lock = threading.Lock()
+        self._bag_lock = threading.Lock()     # the bag is not thread-safe: one user at a time
         self._ready = threading.Condition(self._lock)
         self._closing = False
         self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
@@ -53,6 +54,11 @@ class ThreadedBagWriter:
     @property
     def queued_bytes(self) -> int:
         return self._queued_bytes
+
+    def add_topic(self, *args, **kwargs) -> None:
+        """``BagWriter.add_topic``, between two batches of the writer thread."""
+        with self._bag_lock:
+            self.bag.add_topic(*args, **kwargs)
 
     def put_many(self, records: list[Record]) -> None:
         """Queue records (from the receiving thread); drops and counts what does not fit."""
@@ -77,17 +83,18 @@ class ThreadedBagWriter:
                     return
                 batch = list(self._queue)
                 self._queue.clear()
-            for topic, data, log_ns, pub_ns in batch:
-                if self.error is None:
-                    try:
-                        self.bag.write(topic, data, log_ns, pub_ns)
-                        continue
-                    except Exception as exc:   # noqa: BLE001 - reported through on_error and close
-                        self.error = exc
-                        if self._on_error is not None:
-                            self._on_error(exc)
-                with self._lock:
-                    self.dropped[topic] = self.dropped.get(topic, 0) + 1
+            with self._bag_lock:
+                for topic, data, log_ns, pub_ns in batch:
+                    if self.error is None:
+                        try:
+                            self.bag.write(topic, data, log_ns, pub_ns)
+                            continue
+                        except Exception as exc:   # noqa: BLE001 - reported through on_error and close
+                            self.error = exc
+                            if self._on_error is not None:
+                                self._on_error(exc)
+                    with self._lock:
+                        self.dropped[topic] = self.dropped.get(topic, 0) + 1
             with self._lock:
                 self._queued_bytes -= sum(len(r[1]) for r in batch)
 
@@ -128,6 +135,9 @@ class InlineBagWriter:
         self.peak_queue_bytes = 0
         self.error: BaseException | None = None
         self._on_error = on_error
+
+    def add_topic(self, *args, **kwargs) -> None:
+        self.bag.add_topic(*args, **kwargs)
 
     def put_many(self, records: list[Record]) -> None:
         for topic, data, log_ns, pub_ns in records:

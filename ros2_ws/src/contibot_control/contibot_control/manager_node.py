@@ -39,6 +39,7 @@ from contibot_common.conversions import forces_from_msg, forces_msg, stamp_key, 
 from contibot_common.ros_params import ParameterSet, Spec
 
 from .laws import LAW_NAMES
+from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -99,6 +100,9 @@ class ControllerManager(Node):
         # the slow timer only repeats the complaint while no fallback is possible.
         self._fallback_timer = None
         self.create_timer(0.1, self._watchdog)
+        self._last_switch = "none"
+        self._fallbacks = 0
+        Diagnostics(self, self._diagnose)
         self._announce(0.0, "", self.active, "startup", math.nan, math.nan)
 
     def _alive(self, name: str) -> bool:
@@ -200,8 +204,26 @@ class ControllerManager(Node):
         if latest is not None and stamp_key(latest.header.stamp) > self._relayed_key:
             self._relay(latest)
 
+    def _diagnose(self):
+        """ERROR when the active controller is silent, WARN when another one is or a
+        fallback happened, else OK."""
+        silent = [n for n in LAW_NAMES if not self._alive(n)]
+        values = {"active_controller": self.active, "silent_controllers": ", ".join(silent) or "none",
+                  "fallbacks": self._fallbacks, "last_switch": self._last_switch}
+        if self.active in silent:
+            return ERROR, f"active controller {self.active!r} is silent", values
+        if silent or self._fallbacks:
+            what = [f"silent: {', '.join(silent)}"] if silent else []
+            what += [f"{self._fallbacks} fallback(s)"] if self._fallbacks else []
+            return WARN, "; ".join(what), values
+        return OK, f"relaying {self.active}", values
+
     def _announce(self, stamp: float, previous: str, active: str, reason: str, gap: float,
                   jump: float) -> None:
+        if previous:
+            self._last_switch = (f"{previous} -> {active} ({reason}) at t={stamp:.3f} s, "
+                                 f"force gap {gap:.3g} N, largest step {jump:.3g} N")
+            self._fallbacks += reason == "fallback"
         msg = ControllerSwitch()
         msg.header.stamp = time_to_msg(stamp)
         msg.previous, msg.active, msg.reason = previous, active, reason

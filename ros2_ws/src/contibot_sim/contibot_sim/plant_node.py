@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -25,6 +26,7 @@ from .command_gate import CommandGate
 from contibot_common.conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
 from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
+from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from .plant import Plant, PlantFault
 from contibot_common.ros_params import ParameterSet, Spec
@@ -124,6 +126,8 @@ class PlantNode(Node):
         self.create_service(Trigger, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/resume", self._on_resume)
         self.create_timer(1.0 / v["status_rate"], self._publish_status)
+        self._diag_mark = (0, 0)     # (steps, late cycles) at the last diagnostics report
+        Diagnostics(self, self._diagnose)
         self._stop = threading.Event()
         self._reset_pending = threading.Event()
         self.finished = threading.Event()
@@ -390,6 +394,28 @@ class PlantNode(Node):
         msg.latency_p99 = float(np.percentile(lat, 99))
         self.pub_status.publish(msg)
 
+    def _diagnose(self):
+        """Level: ERROR on a fault, WARN when over 1 % of the last second's periods were
+        late or a lockstep period advanced without an answer, else OK."""
+        steps = self.plant.steps // self.steps_per_period
+        late = self.counts["late"]
+        d_steps, d_late = steps - self._diag_mark[0], late - self._diag_mark[1]
+        self._diag_mark = (steps, late)
+        values = {"mode": self.mode, "sim_time": self.plant.t, "rate_target_hz": 1.0 / self.period,
+                  "rate_achieved_hz": self._achieved, "late_cycles": late,
+                  "refused_commands": self.gate.counts["refused"],
+                  "clamped_commands": self.gate.counts["clamped"],
+                  "command_timeouts": self.gate.counts["timeouts"],
+                  "lockstep_timeouts": self.counts["lockstep_timeouts"], "fault": self.plant.fault,
+                  "paused": not self._running.is_set()}
+        if self.plant.fault:
+            return ERROR, f"stopped: {self.plant.fault}", values
+        if self.mode == "realtime" and d_late > 0.01 * max(1, d_steps + d_late):
+            return WARN, f"{d_late} late cycle(s) in the last second", values
+        if self.counts["lockstep_timeouts"]:
+            return WARN, f"{self.counts['lockstep_timeouts']} lockstep period(s) advanced without an answer", values
+        return OK, "paused" if values["paused"] else "running", values
+
     def start(self) -> None:
         # The loop thread must get the GIL back as soon as its deadline comes, not after
         # the default 5 ms switch interval of a callback running in the executor thread.
@@ -404,6 +430,11 @@ class PlantNode(Node):
             self._thread.join(timeout=2.0)
         try:
             self._publish_status()      # the final figures, for the launcher's summary
+            # What was published reaches every reliable reader (the recorder) before the
+            # process goes: at most 1 s per publisher, as ros2 bag play --wait-for-all-acked.
+            for pub in (self.pub_state, self.pub_clock, self.pub_status):
+                if pub is not None:
+                    pub.wait_for_all_acked(Duration(seconds=1.0))
         except Exception:  # noqa: BLE001 - the context may already be gone at SIGINT
             pass
 
