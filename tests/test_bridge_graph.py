@@ -2,6 +2,8 @@
 seen by plain WebSocket clients of the protocol (subprotocol foxglove.sdk.v1)."""
 import asyncio
 import json
+import os
+import signal
 import subprocess
 import time
 
@@ -246,3 +248,42 @@ def test_allow_remote_listens_with_a_warning(procs):
     wait_for(lambda: "not loopback" in procs.log(proc) and "Foxglove WebSocket" in procs.log(proc), 30,
              "the warning and the server")
     assert procs.stop(proc) == 0
+
+
+def test_launch_sh_foxglove_serves_the_graph_and_the_panel(tmp_path):
+    """launch.sh --foxglove: the bridge and arm_markers with the graph, on the ports it prints."""
+    import urllib.request
+
+    from graph import ROOT
+    ws_port, panel_port = free_port(), free_port()
+    launch = subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--foxglove", "--mode", "lockstep",
+                               "--controller", "pd", "--duration", "60", "--logs", str(tmp_path / "logs"),
+                               "--foxglove-port", str(ws_port), "--panel-port", str(panel_port)],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        lines = []
+        deadline = time.monotonic() + 90
+        while not any("Foxglove: connect to" in line for line in lines):
+            assert time.monotonic() < deadline and launch.poll() is None, "".join(lines)
+            lines.append(launch.stdout.readline())
+        assert f"ws://127.0.0.1:{ws_port}" in lines[-1] and f"http://127.0.0.1:{panel_port}/" in lines[-1]
+        assert "9 nodes answer" in "".join(lines)      # 7 of the robot, arm_markers, foxglove_bridge
+
+        async def look() -> int:
+            client = Client()
+            await client.connect(f"ws://127.0.0.1:{ws_port}", topics=("/arm_scene", "/joint_states"))
+            sub = await client.subscribe("/arm_scene")
+            await client.until(lambda: len(client.messages.get(sub, [])) >= 5, 20, "arm scenes")
+            await client.close()
+            return len(client.messages[sub])
+
+        assert asyncio.run(look()) >= 5
+        with urllib.request.urlopen(f"http://127.0.0.1:{panel_port}/", timeout=10) as page:
+            assert page.status == 200 and b"<html" in page.read().lower()
+    finally:
+        launch.send_signal(signal.SIGINT)
+        try:
+            launch.wait(60)
+        except subprocess.TimeoutExpired:
+            os.killpg(launch.pid, signal.SIGKILL)
+            launch.wait(10)

@@ -13,6 +13,7 @@
   <exec_depend>contibot_sim</exec_depend>
   <exec_depend>contibot_control</exec_depend>
   <exec_depend>contibot_bag</exec_depend>
+  <exec_depend>contibot_viz</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

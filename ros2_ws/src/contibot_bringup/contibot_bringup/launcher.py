@@ -116,6 +116,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--namespace", type=_namespace, default="", help="namespace of the robot")
     p.add_argument("--robots", type=_number(int, 1, 32, "a whole number from 1 to 32"), default=0,
                    help="K robots robot1..robotK (under --namespace if given), one recorder for all")
+    p.add_argument("--foxglove", action="store_true",
+                   help="also serve the graph to Foxglove (ws://127.0.0.1:8765) and the browser panel "
+                        "(http://127.0.0.1:8080/), and publish arm_markers; robot k of --robots K on "
+                        "ports 8765+k-1 and 8080+k-1")
+    p.add_argument("--foxglove-port", type=_number(int, 1024, 65000, "a port from 1024 to 65000"), default=8765,
+                   help="WebSocket port of the first robot (default 8765)")
+    p.add_argument("--panel-port", type=_number(int, 1024, 65000, "a port from 1024 to 65000"), default=8080,
+                   help="panel HTTP port of the first robot (default 8080)")
     p.add_argument("--composed", action="store_true",
                    help="each robot's nodes in one process and one executor (a component container)")
     p.add_argument("--params-file", type=Path, help="ROS parameters YAML passed to every node")
@@ -403,7 +411,8 @@ class Launch:
         self.failures: list[str] = []
         self.stop_reason = ""
         self._signal: int | None = None
-        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup")}
+        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup",
+                                                               "contibot_viz")}
         if args.robots >= 1:
             self.namespaces = [f"{args.namespace}/robot{r}" if args.namespace else f"robot{r}"
                                for r in range(1, args.robots + 1)]
@@ -483,6 +492,11 @@ class Launch:
             for law in LAWS:
                 self.graph.start("contibot_control", f"{law}_controller", ns, "node", {})
             self.graph.start("contibot_control", "controller_manager", ns, "node", params["controller_manager"])
+        if a.foxglove:
+            for k, ns in enumerate(self.namespaces):
+                self.graph.start("contibot_viz", "arm_markers", ns, "node", {})
+                self.graph.start("contibot_viz", "foxglove_bridge", ns, "node", {
+                    "port": str(a.foxglove_port + k), "panel_port": str(a.panel_port + k)})
         with open(self.logs / "nodes.tsv", "w") as f:
             for c in self.graph.children:
                 f.write(f"{c.name}\t{c.proc.pid}\t{c.log}\n")
@@ -556,6 +570,11 @@ class Launch:
                                  f"plant's states from {', '.join(pending)}")
         print(f"launch.sh: ready: {sum(len(c.node_names) for c in self.graph.children)} nodes answer, time runs "
               f"(mode {a.mode}, {a.rate:g} Hz, controller {a.controller})", flush=True)
+        if a.foxglove:
+            for k, ns in enumerate(self.namespaces):
+                robot = f" ({ns})" if ns else ""
+                print(f"launch.sh: Foxglove{robot}: connect to ws://127.0.0.1:{a.foxglove_port + k}; "
+                      f"panel: http://127.0.0.1:{a.panel_port + k}/", flush=True)
 
     def _stopping(self) -> bool:
         return self._signal is not None or self._check_children()
