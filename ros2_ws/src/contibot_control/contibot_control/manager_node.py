@@ -38,6 +38,7 @@ from contibot_msgs.msg import ActuatorForces, ControllerSwitch
 from contibot_common.conversions import forces_from_msg, forces_msg, stamp_key, time_to_msg
 from contibot_common.ros_params import ParameterSet, Spec
 
+from .blend import Blend
 from .laws import LAW_NAMES
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
@@ -58,18 +59,6 @@ SPECS = [
 ]
 
 
-class _Blend:
-    """A switch in progress: forces move from the old output to the new one."""
-
-    def __init__(self, previous: str, reason: str, held: list[float] | None) -> None:
-        self.previous = previous
-        self.reason = reason
-        self.held = held            # fallback: the last relayed forces, held
-        self.start: float | None = None   # stamp [s] of the first blended command
-        self.gap = math.nan         # |new - old| at the start: what a hard switch applies
-        self.jump = 0.0             # largest change between consecutive commands
-
-
 class ControllerManager(Node):
     def __init__(self) -> None:
         super().__init__("controller_manager")
@@ -86,7 +75,7 @@ class ControllerManager(Node):
         self._last_relayed: list[float] | None = None
         self._latest: dict[str, ActuatorForces] = {}
         self._relayed_key = -1
-        self._blend: _Blend | None = None
+        self._blend: Blend | None = None
         self.pub = self.create_publisher(ActuatorForces, "actuator_forces", LOOP_WRITE_QOS)
         self.pub_switch = self.create_publisher(ControllerSwitch, "controller_switch", LATCHED)
         self.pub_active = self.create_publisher(String, "active_controller", ACTIVE_QOS)
@@ -190,7 +179,7 @@ class ControllerManager(Node):
         # From what the plant gets now: the old controller's output, or, after a fallback
         # or in the middle of another blend, the forces last relayed (held).
         held = self._last_relayed if reason == "fallback" or mid_blend else None
-        self._blend = _Blend(previous, reason, held)
+        self._blend = Blend(previous, reason, held)
         # What the new one has answered already no longer waits.
         self._pending.clear()
         self._answered_key = -1
@@ -267,32 +256,21 @@ class ControllerManager(Node):
         key = stamp_key(msg.header.stamp)
         u = forces_from_msg(msg)
         b = self._blend
+        done = False
         if b is not None:
-            t = key * 1e-9
-            if b.start is None:
-                b.start = t
             old = b.held
             if old is None and b.previous in self._latest:
                 old = forces_from_msg(self._latest[b.previous])
-            if old is None:
-                old = u
-            if math.isnan(b.gap):
-                b.gap = max(abs(x - y) for x, y in zip(u, old))
-            duration = self.params["blend_time"]
-            # The first blended command already moves one period's share towards the new.
-            step = t - self._relayed_key * 1e-9 if self._relayed_key >= 0 else 0.0
-            alpha = 1.0 if duration <= 0.0 else min(1.0, max(0.0, (t - b.start + step) / duration))
-            if alpha < 1.0:
-                u = [(1.0 - alpha) * y + alpha * x for x, y in zip(u, old)]
-                msg = forces_msg(u, msg.header.stamp)
-            if self._last_relayed is not None:
-                b.jump = max(b.jump, max(abs(x - y) for x, y in zip(u, self._last_relayed)))
+            blended, done = b.apply(key * 1e-9, u, u if old is None else old, self.params["blend_time"],
+                                    self._relayed_key * 1e-9 if self._relayed_key >= 0 else None,
+                                    self._last_relayed)
+            if blended != u:
+                u, msg = blended, forces_msg(blended, msg.header.stamp)
         self._relayed_key = key
         self._relayed_msg = msg
         self.pub.publish(msg)
         self._last_relayed = u
-        if b is not None and (self.params["blend_time"] <= 0.0 or
-                              key * 1e-9 - b.start >= self.params["blend_time"]):
+        if done:
             self._finish_blend()
 
     def _watchdog(self) -> None:
