@@ -137,5 +137,26 @@ PY
 )"
 step python -c "$parameters_py" "$out/parameters.yaml"
 step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" "${runs[@]}"
-echo "run.sh: results in $out (report.md, metrics.json, figures, bags/)"
+# The arm's motion: the three controllers under the disturbance side by side, and the
+# switch run (GIFs, so that the report shows them wherever it is read).
+echo "run.sh: animations"
+step "$root/scripts/animate.sh" "$out/bags/pd_dist0.4" "$out/bags/smc_dist0.4" "$out/bags/pd_fsmc_dist0.4" \
+  --out "$out/animation_disturbance.gif" --fps 10 --stats
+step "$root/scripts/animate.sh" "$demo" --out "$out/animation_switch_demo.gif" --fps 10 --stats
+cat >> "$out/report.md" <<'MD'
+
+## Animations
+
+The arm's motion (side view, the reference as a translucent ghost, sim time and the
+active controller in each panel), drawn from the bags by `scripts/animate.sh`.
+
+PD, SMC and PD+FSMC under the disturbance:
+
+![PD, SMC and PD+FSMC under the disturbance](animation_disturbance.gif)
+
+The switch run (PD, switched to PD+FSMC while the arm moves):
+
+![The switch run](animation_switch_demo.gif)
+MD
+echo "run.sh: results in $out (report.md, metrics.json, figures, animations, bags/)"
 sed -n "/## Paper vs contibot/,/## Every metric/p" "$out/report.md" | head -n 40
