@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 import websockets
+
 from graph import Processes, wait_for
 
 SUBPROTOCOL = "foxglove.sdk.v1"

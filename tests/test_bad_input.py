@@ -15,11 +15,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from contibot_common.conversions import (
+    forces_from_msg,
+    forces_msg,
+    joint_state_msg,
+    reference_msg,
+    stamp_key,
+    time_to_msg,
+)
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
-from contibot_common.conversions import (forces_from_msg, forces_msg, joint_state_msg, reference_msg,
-                                      stamp_key, time_to_msg)
 from contibot_sim.dynamics import ContinuumParams, rest_state
-
 from graph import call, wait_for
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -306,7 +311,7 @@ def test_after_a_real_plant_reset_the_controller_follows_the_new_time(procs, pro
     """A reset in a lockstep loop: the first state after it may be stamped one period
     (the plant steps once more with the answer in flight), not 0; the controller refuses
     at most STALE_RUN - 1 such older states, starts its law again, answers the new time."""
-    states = probe.collect(JointState, "joint_states", 1000)
+    probe.collect(JointState, "joint_states", 1000)
     pd_states = probe.collect(ControllerState, "pd_controller/state", 1000)
     procs.start("contibot_sim", "plant", {"mode": "lockstep", "start_paused": True})
     procs.start("contibot_control", "reference")

@@ -44,9 +44,10 @@ STEPS, DT, PERIOD = 600, 0.002, 0.4
 def build_bag(folder: Path) -> None:
     """A run as the recorder writes it: states, references, forces, a switch; 4 files."""
     from rclpy.serialization import serialize_message
-    from contibot_msgs.msg import ControllerSwitch
+
     from contibot_bag.bag import BagWriter
     from contibot_common.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
+    from contibot_msgs.msg import ControllerSwitch
     from contibot_sim.dynamics import ContinuumParams, rest_state
     writer = BagWriter(folder, chunk_size=8192, max_bag_size=40000)
     for topic, kind in (("/joint_states", "sensor_msgs/msg/JointState"), ("/reference", "contibot_msgs/msg/Reference"),

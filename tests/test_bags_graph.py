@@ -11,16 +11,14 @@ from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rosgraph_msgs.msg import Clock
-
-from contibot_msgs.msg import ActuatorForces, Reference
 from contibot_bag.bag import BagWriter, bag_files, iter_records, type_hash
-from contibot_common.conversions import joint_state_msg, stamp_key
 from contibot_bag.player_node import message_class
-
+from contibot_common.conversions import joint_state_msg, stamp_key
+from contibot_msgs.msg import ActuatorForces, Reference
 from graph import wait_for
 
 PERIOD_NS = 2_000_000

@@ -9,11 +9,12 @@ import time
 
 import numpy as np
 import pytest
+from rcl_interfaces.srv import GetParameters
+
 from bridge_graph import Client, free_port, protobuf_fields, start_graph
 from contibot_msgs.msg import PlantStatus
 from contibot_viz.geometry import arm_shape
 from graph import Probe, Processes, call, executable, wait_for
-from rcl_interfaces.srv import GetParameters
 
 PLANT_RATE = 200.0
 PERIOD_NS = 5_000_000

@@ -7,12 +7,11 @@ from rcl_interfaces.srv import GetParameters
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from contibot_common.conversions import forces_from_msg, joint_state_arrays, stamp_key, time_from_msg
 from contibot_control.closed_loop import simulate
 from contibot_control.laws import build, defaults
 from contibot_control.reference import Reference
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
-from contibot_common.conversions import forces_from_msg, joint_state_arrays, stamp_key, time_from_msg
-
 from graph import call, set_parameters, wait_for
 
 PERIOD = 0.002

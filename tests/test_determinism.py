@@ -4,7 +4,6 @@ import subprocess
 import sys
 
 from contibot_bag.bag import iter_records
-
 from graph import ROOT
 
 HOG = "import time\nend = time.monotonic() + 60\nwhile time.monotonic() < end: pass\n"

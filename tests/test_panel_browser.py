@@ -5,11 +5,12 @@ import time
 
 import numpy as np
 import pytest
+from PIL import Image
+from rcl_interfaces.srv import GetParameters
+
 from bridge_graph import chromium_paths, open_browser, panel_stats, start_graph
 from contibot_msgs.msg import PlantStatus
 from graph import call, wait_for
-from PIL import Image
-from rcl_interfaces.srv import GetParameters
 
 if None in chromium_paths():
     pytest.skip("Chromium and chromedriver are not installed and could not be: run "

@@ -6,16 +6,17 @@ import time
 
 import numpy as np
 import pytest
-from contibot_common.conversions import joint_state_msg, stamp_key
-from contibot_msgs.msg import Reference
-from contibot_viz.geometry import arm_shape
-from contibot_viz.motion import load_motion
-from graph import ROOT, call, set_parameters, wait_for
 from PIL import Image
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
+
+from contibot_common.conversions import joint_state_msg, stamp_key
+from contibot_msgs.msg import Reference
+from contibot_viz.geometry import arm_shape
+from contibot_viz.motion import load_motion
+from graph import ROOT, call, set_parameters, wait_for
 
 SWING = [0.01, 0.0, -0.01, 0.3, -0.2, 0.1]     # the arm starts away from rest and swings
 PLANT = {"publish_rate": 100.0, "initial_offset": SWING}

@@ -69,9 +69,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import (Interrupted, Probe, Processes, WaitTimeout, cdr_stamp, close_all,  # noqa: E402
-                     decode, dump_json, ignore_signals, install_signal_handlers, pid_exists, table,
-                     wait_for)
+from harness import (  # noqa: E402
+    Interrupted,
+    Probe,
+    Processes,
+    WaitTimeout,
+    cdr_stamp,
+    close_all,
+    decode,
+    dump_json,
+    ignore_signals,
+    install_signal_handlers,
+    pid_exists,
+    table,
+    wait_for,
+)
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 # Realtime at 200 Hz answers one period late (two at p99): SMC and CTC hold with that
@@ -191,6 +203,7 @@ class Report:
 def msg_types():
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
+
     from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus, Reference
     return dict(JointState=JointState, String=String, ActuatorForces=ActuatorForces,
                 ControllerSwitch=ControllerSwitch, PlantStatus=PlantStatus, Reference=Reference)
@@ -662,7 +675,7 @@ class KillCampaign:
             if self.active_param() == law:
                 self.active = law
                 return
-            result = wait_for(lambda: (lambda r: r if r.successful else None)(
+            wait_for(lambda: (lambda r: r if r.successful else None)(
                 self.probe.set_parameter("/controller_manager", "active_controller", law)),
                 10, f"the manager to accept active_controller {law}", poll=0.5)
             wait_for(lambda: self.active_param() == law, 10,
@@ -692,7 +705,8 @@ class KillCampaign:
         self.add(subject, "the loop goes on: largest silence of the relayed forces", None,
                  f"largest gap between relayed stamps {gap * 1e-6:.1f} ms "
                  f"({'under' if gap < COMMAND_TIMEOUT * 1e9 else 'NOT under'} command_timeout "
-                 f"{COMMAND_TIMEOUT * 1e3:.0f} ms); command_timeouts +{after.command_timeouts - before.command_timeouts}")
+                 f"{COMMAND_TIMEOUT * 1e3:.0f} ms); command_timeouts "
+                 f"+{after.command_timeouts - before.command_timeouts}")
         # (A fallback between the two others may happen, see spurious fallbacks below; a
         # switch to the controller while it is dead may not.)
         to_dead = [m for m in self.switches_since(t_kill) if m.active == law
@@ -714,8 +728,9 @@ class KillCampaign:
             wait_for(lambda: [m for m in self.switches_since(t_kill) if m.reason == "fallback"],
                      max(2.0, self.s.outage), "a fallback switch on controller_switch")
             switch = [m for m in self.switches_since(t_kill) if m.reason == "fallback"][0]
-            self.add(subject, f"fallback announced on controller_switch", switch.active == FALLBACK,
-                     f"{switch.previous} -> {switch.active} ({switch.reason}) at t={switch.header.stamp.sec + switch.header.stamp.nanosec * 1e-9:.3f} s")
+            self.add(subject, "fallback announced on controller_switch", switch.active == FALLBACK,
+                     f"{switch.previous} -> {switch.active} ({switch.reason}) at "
+                     f"t={switch.header.stamp.sec + switch.header.stamp.nanosec * 1e-9:.3f} s")
         except WaitTimeout as exc:
             self.add(subject, "fallback announced on controller_switch", False, str(exc))
         time.sleep(max(0.0, self.s.outage - (time.monotonic() - t_kill)))
@@ -863,7 +878,8 @@ class KillCampaign:
                  tail_old_bytes <= CHUNK_SIZE + max_record,
                  f"{tail_n} messages ({tail_bytes} B) after the recovered ones, the oldest "
                  f"{(t_kill - oldest_tail) if oldest_tail else 0:.2f} s before the kill; "
-                 f"{tail_old_bytes} B acknowledged > {GRACE} s before it (bound: chunk_size {CHUNK_SIZE} B + one message)")
+                 f"{tail_old_bytes} B acknowledged > {GRACE} s before it "
+                 f"(bound: chunk_size {CHUNK_SIZE} B + one message)")
         try:
             self.wait_recorder()
             self.add(subject, "a new recorder records into a new bag", True,

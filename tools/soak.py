@@ -6,9 +6,10 @@ processes in their own sessions, the recorder (every topic, into OUT/bag), the p
 (realtime at ``--rate``, held paused until the recorder listens to every topic, so the
 bag starts at t = 0), the reference, the four controllers and the controller manager
 (``--controller`` active, ``--fallback`` as fallback). It prints, at the start, every
-minute and at the end (the start figures 10 s after the plant resumed): the plant's periods, late cycles, command timeouts, refused and
-clamped commands, state-to-force latency; the recorder's losses (its "lost before this
-one" warnings while it runs, a lower bound as they are throttled; the exact count from
+minute and at the end (the start figures 10 s after the plant resumed): the plant's
+periods, late cycles, command timeouts, refused and clamped commands, state-to-force
+latency; the recorder's losses (its "lost before this one" warnings while it runs, a
+lower bound as they are throttled; the exact count from
 its closing line at the end) and bag size; RSS and open file descriptors
 (/proc/<pid>/fd) of every node; and at the end a summary table with the RSS growth per
 node extrapolated to an hour. Every process it started is stopped (SIGINT, then SIGKILL)
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import json
 import math
 import os
 import re
@@ -30,9 +30,23 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import (Interrupted, Probe, Processes, WaitTimeout, close_all, cpu_seconds,  # noqa: E402
-                     decode, dump_json, ignore_signals, install_signal_handlers, open_fds,
-                     pid_exists, rss_kib, table, wait_for)
+from harness import (  # noqa: E402
+    Interrupted,
+    Probe,
+    Processes,
+    WaitTimeout,
+    close_all,
+    cpu_seconds,
+    decode,
+    dump_json,
+    ignore_signals,
+    install_signal_handlers,
+    open_fds,
+    pid_exists,
+    rss_kib,
+    table,
+    wait_for,
+)
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 WARM_UP = 10.0   # s after the resume before the start figures
@@ -270,7 +284,8 @@ def summary(soak: Soak, stopped: dict) -> tuple[str, list[str]]:
     for _, d, _, _ in soak.switches.items:
         m = decode(d, ControllerSwitch)
         if m.reason == "fallback":
-            fallbacks.append(f"{m.previous}->{m.active} at t={m.header.stamp.sec + m.header.stamp.nanosec * 1e-9:.1f} s")
+            t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            fallbacks.append(f"{m.previous}->{m.active} at t={t:.1f} s")
     loop = table([
         ["wall time", f"{last['t']:.0f} s"],
         ["plant periods", f"{st.get('steps', 0)} (expected ~{round(last['t'] * soak.args.rate)})"],

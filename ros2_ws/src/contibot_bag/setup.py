@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -17,7 +16,8 @@ setup(
     zip_safe=True,
     maintainer="contibot developers",
     maintainer_email="contibot@example.com",
-    description="Bags in rosbag2's MCAP layout: the format (write, read, check, recover), the recorder and player nodes, and bag_cli.",
+    description=("Bags in rosbag2's MCAP layout: the format (write, read, check, recover), the"
+                 " recorder and player nodes, and bag_cli."),
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={

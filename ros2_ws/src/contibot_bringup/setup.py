@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -17,7 +16,8 @@ setup(
     zip_safe=True,
     maintainer="contibot developers",
     maintainer_email="contibot@example.com",
-    description="Starting and supervising a contibot graph (scripts/launch.sh): every node, readiness, supervision, clean stop.",
+    description=("Starting and supervising a contibot graph (scripts/launch.sh): every node,"
+                 " readiness, supervision, clean stop."),
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={

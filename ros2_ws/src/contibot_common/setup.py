@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -17,7 +16,8 @@ setup(
     zip_safe=True,
     maintainer="contibot developers",
     maintainer_email="contibot@example.com",
-    description="ROS 2 glue shared by the contibot nodes: validated parameters (params is ROS-free), message conversions, node spinning, the ros_cli tool.",
+    description=("ROS 2 glue shared by the contibot nodes: validated parameters (params is"
+                 " ROS-free), message conversions, node spinning, the ros_cli tool."),
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={

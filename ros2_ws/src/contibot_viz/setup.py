@@ -15,7 +15,8 @@ setup(
     zip_safe=True,
     maintainer="contibot developers",
     maintainer_email="contibot@example.com",
-    description="Seeing the arm: ROS-free arm geometry, arm_markers node, Foxglove bridge with a browser control panel, and animations from bags.",
+    description=("Seeing the arm: ROS-free arm geometry, arm_markers node, Foxglove bridge with a"
+                 " browser control panel, and animations from bags."),
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={

@@ -48,10 +48,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from .bag import BagError, bag_files, iter_records, one_line
 from contibot_common.conversions import time_to_msg
 from contibot_common.node_util import spin
 from contibot_common.ros_params import ParameterSet, Spec
+
+from .bag import BagError, bag_files, iter_records, one_line
 
 SPECS = [
     Spec("bag", "", "bag folder (or .mcap file) to play", runtime=False),

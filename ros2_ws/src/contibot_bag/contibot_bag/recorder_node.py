@@ -5,25 +5,27 @@ this node's clock (sim time under use_sim_time), publish_time the publisher's so
 timestamp. The receiving thread only takes messages: each callback takes everything its
 subscription has waiting (one executor wake-up per burst, not per message) and queues
 it; a writer thread (``writer_thread``) serializes, compresses and splits, behind a
-queue bounded by ``max_queue_bytes`` (what does not fit is dropped and counted as lost). New topics are picked up as they appear. SIGINT/SIGTERM close the file
+queue bounded by ``max_queue_bytes`` (what does not fit is dropped and counted as lost).
+New topics are picked up as they appear. SIGINT/SIGTERM close the file
 complete and indexed; after SIGKILL, ``python -m contibot_bag.bag_cli recover`` gets
 back everything up to the last written chunk. Services ``~/pause`` and ``~/resume``.
 """
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import yaml
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
-import importlib
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from .bag import BagError, BagWriter
-from .writer_thread import InlineBagWriter, ThreadedBagWriter
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import spin
 from contibot_common.ros_params import ParameterSet, Spec
+
+from .bag import BagError, BagWriter
+from .writer_thread import InlineBagWriter, ThreadedBagWriter
 
 IGNORED = {"/rosout", "/parameter_events"}
 SPECS = [

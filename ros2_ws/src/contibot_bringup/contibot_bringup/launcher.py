@@ -29,6 +29,7 @@ from pathlib import Path
 import yaml
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
+PACKAGES = ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup", "contibot_viz")
 ROBOT_NODES = ("plant", "reference", *(f"{law}_controller" for law in LAWS), "controller_manager")
 GRACE = 5.0              # seconds between SIGINT and SIGKILL at stop
 PR_SET_PDEATHSIG = 1
@@ -289,6 +290,7 @@ class Supervisor:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
+
         from contibot_msgs.msg import ControllerSwitch, PlantStatus
 
         self.rclpy = rclpy
@@ -411,8 +413,7 @@ class Launch:
         self.failures: list[str] = []
         self.stop_reason = ""
         self._signal: int | None = None
-        self.prefixes = {pkg: _package_prefix(pkg) for pkg in ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup",
-                                                               "contibot_viz")}
+        self.prefixes = {pkg: _package_prefix(pkg) for pkg in PACKAGES}
         if args.robots >= 1:
             self.namespaces = [f"{args.namespace}/robot{r}" if args.namespace else f"robot{r}"
                                for r in range(1, args.robots + 1)]
@@ -655,8 +656,9 @@ class Launch:
         return False
 
     def _diagnose_stall(self, ns: str, s, waited: float) -> str:
-        from contibot_msgs.msg import ActuatorForces, Reference
         from sensor_msgs.msg import JointState
+
+        from contibot_msgs.msg import ActuatorForces, Reference
         p = f"/{ns}" if ns else ""
         topics = {f"{p}/joint_states": JointState, f"{p}/reference": Reference,
                   f"{p}/actuator_forces": ActuatorForces}
@@ -705,7 +707,8 @@ class Launch:
                 elif "lost none" not in closed[-1]:
                     self.failures.append("the recorder lost messages")
         lines.append(f"  logs: {self.logs}")
-        lines.append(f"  result: {'FAILED: ' + '; '.join(f.splitlines()[0] for f in self.failures) if self.failures else 'ok'}")
+        failed = "; ".join(f.splitlines()[0] for f in self.failures)
+        lines.append(f"  result: {'FAILED: ' + failed if self.failures else 'ok'}")
         print("\n".join(lines), flush=True)
 
 

@@ -1,1 +1,2 @@
-"""ROS 2 glue shared by the contibot nodes: validated parameters (params is ROS-free), message conversions, node spinning, the ros_cli tool."""
+"""ROS 2 glue shared by the contibot nodes: validated parameters (params is ROS-free), message
+conversions, node spinning, diagnostics, the ros_cli tool."""

@@ -23,7 +23,6 @@ import time
 
 import rclpy
 
-
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
               6: "a bool array", 7: "an integer array", 8: "a double array", 9: "a string array"}
 _BOOLS = {"true": True, "false": False}

@@ -19,18 +19,15 @@ Who refuses what (rclpy checks the descriptor before any on-set callback runs):
 """
 from __future__ import annotations
 
-import math
 import re
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-from contibot_common.params import Spec, check  # noqa: F401 (re-exported)
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from contibot_common.params import Spec, check  # noqa: F401 (re-exported)
 
 TYPE_NAMES = {
     Parameter.Type.NOT_SET: "not set", Parameter.Type.BOOL: "a bool",

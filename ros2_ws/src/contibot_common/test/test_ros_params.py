@@ -1,7 +1,7 @@
 """ros_params refusals in one process (a node on a private context), ros_cli's typing."""
 import math
-import re
 import os
+import re
 
 import pytest
 

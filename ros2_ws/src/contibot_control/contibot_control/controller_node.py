@@ -27,14 +27,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
-from contibot_common.conversions import (forces_msg, joint_state_arrays, reference_arrays, stamp_key,
-                                      time_from_msg)
+from contibot_common.conversions import forces_msg, joint_state_arrays, reference_arrays, stamp_key, time_from_msg
+from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
+from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
 
 from . import laws
 from .law import ReferenceSample
-from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

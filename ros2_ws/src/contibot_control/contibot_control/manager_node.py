@@ -30,18 +30,17 @@ from collections import OrderedDict
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from contibot_msgs.msg import ActuatorForces, ControllerSwitch
 from contibot_common.conversions import forces_from_msg, forces_msg, stamp_key, time_to_msg
+from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet, Spec
+from contibot_msgs.msg import ActuatorForces, ControllerSwitch
 
 from .blend import Blend
 from .laws import LAW_NAMES
-from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
-from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -8,12 +8,12 @@ from __future__ import annotations
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from contibot_msgs.msg import Reference as ReferenceMsg
 from contibot_common.conversions import time_from_msg
-from contibot_sim.dynamics import ContinuumParams, rest_state
-from contibot_common.ros_params import ParameterSet, Spec
-
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
+from contibot_common.ros_params import ParameterSet, Spec
+from contibot_msgs.msg import Reference as ReferenceMsg
+from contibot_sim.dynamics import ContinuumParams, rest_state
+
 from .reference import DEFAULT_AMPLITUDE, Reference
 
 SPECS = [

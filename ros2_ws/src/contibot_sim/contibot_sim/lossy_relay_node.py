@@ -14,7 +14,8 @@ waits for it, as on an ordered link; with ``reorder`` true later messages overta
 delayed ones (a datagram link). Counts (received, dropped, delayed, forwarded, pending)
 are published as JSON (std_msgs/String) on ``~/status`` every ``status_period`` and
 logged when the node exits (received = dropped + forwarded + pending + unsent, unsent:
-a delayed message whose publish failed because the node was shutting down). Put it in a graph with remapping, e.g. between the plant
+a delayed message whose publish failed because the node was shutting down). Put it in a
+graph with remapping, e.g. between the plant
 and the control side::
 
     lossy_relay --ros-args -r __node:=states_relay -p input_topic:=joint_states \\

@@ -20,16 +20,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from contibot_common.conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
+from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
+from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
+from contibot_common.ros_params import ParameterSet, Spec
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
 from .command_gate import CommandGate
-from contibot_common.conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
 from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
-from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
-from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from .plant import Plant, PlantFault
-from contibot_common.ros_params import ParameterSet, Spec
 
 DEFAULT = ContinuumParams()
 PHYSICAL = ("mass", "inertia", "k1", "k2", "c1", "c2", "s0", "l", "g")

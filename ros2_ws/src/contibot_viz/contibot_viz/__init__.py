@@ -1,1 +1,2 @@
-"""Seeing the arm: ROS-free arm geometry, arm_markers node, Foxglove bridge with a browser control panel, and animations from bags."""
+"""Seeing the arm: ROS-free arm geometry, arm_markers node, Foxglove bridge with a browser
+control panel, and animations from bags."""

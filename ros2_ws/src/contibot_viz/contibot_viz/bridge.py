@@ -17,13 +17,14 @@ import threading
 import time
 from collections.abc import Callable
 
-from contibot_control.laws import LAW_NAMES
 from foxglove import Parameter, Service, ServiceSchema, StatusLevel
 from foxglove.websocket import ServerListener
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 from std_srvs.srv import Trigger
+
+from contibot_control.laws import LAW_NAMES
 
 from . import msg_json
 from .bridge_protocol import RequestError, check_controller, parse_request

@@ -30,13 +30,6 @@ import time
 from collections import OrderedDict, deque
 
 import foxglove
-from contibot_common.conversions import joint_state_arrays, stamp_key
-from contibot_common.node_util import spin
-from contibot_common.params import Spec
-from contibot_common.ros_params import ParameterSet
-from contibot_control.laws import LAW_NAMES
-from contibot_msgs.msg import ActuatorForces, ControllerState, ControllerSwitch, PlantStatus, Reference
-from contibot_sim.dynamics import ContinuumParams
 from foxglove import Channel, Parameter, Schema
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 from foxglove.websocket import Capability
@@ -44,6 +37,14 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+
+from contibot_common.conversions import joint_state_arrays, stamp_key
+from contibot_common.node_util import spin
+from contibot_common.params import Spec
+from contibot_common.ros_params import ParameterSet
+from contibot_control.laws import LAW_NAMES
+from contibot_msgs.msg import ActuatorForces, ControllerState, ControllerSwitch, PlantStatus, Reference
+from contibot_sim.dynamics import ContinuumParams
 
 from . import msg_json, scene
 from .bridge import Actions, Listener

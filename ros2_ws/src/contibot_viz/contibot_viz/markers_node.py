@@ -25,17 +25,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from contibot_common.conversions import joint_state_arrays
-from contibot_common.node_util import spin
-from contibot_common.ros_params import ParameterSet, Spec
-from contibot_msgs.msg import Reference
-from contibot_sim.dynamics import ContinuumParams
 from geometry_msgs.msg import Point
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
+
+from contibot_common.conversions import joint_state_arrays
+from contibot_common.node_util import spin
+from contibot_common.ros_params import ParameterSet, Spec
+from contibot_msgs.msg import Reference
+from contibot_sim.dynamics import ContinuumParams
 
 from .geometry import ArmShape, arm_shape
 

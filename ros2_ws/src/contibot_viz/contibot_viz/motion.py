@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from contibot_bag.bag import BagError, bag_file, bag_layout, iter_records, one_line, read_messages
 from contibot_common.joints import JOINT_NAMES
 
@@ -49,7 +50,9 @@ class Motion:
                 names.append(name)
         if not names:
             return "controller unknown"
-        return " -> ".join(names) if len(names) <= 4 else f"{names[0]} -> ... -> {names[-1]} ({len(names) - 1} switches)"
+        if len(names) <= 4:
+            return " -> ".join(names)
+        return f"{names[0]} -> ... -> {names[-1]} ({len(names) - 1} switches)"
 
 
 def _topics(path: Path) -> set[str]:
@@ -84,7 +87,8 @@ def load_motion(path: Path | str, namespace: str | None = None) -> Motion:
         candidates = sorted(t for t in topics if t.rsplit("/", 1)[-1] == "joint_states")
     if not candidates:
         where = f" under namespace {namespace!r}" if namespace is not None else ""
-        raise BagError(f"{path}: no joint_states topic{where} in this bag (topics: {', '.join(sorted(topics)) or 'none'})")
+        listed = ", ".join(sorted(topics)) or "none"
+        raise BagError(f"{path}: no joint_states topic{where} in this bag (topics: {listed})")
     if len(candidates) > 1:
         raise BagError(f"{path}: several joint_states topics ({', '.join(candidates)}); choose one with --namespace")
     ns = candidates[0][: -len("joint_states")]

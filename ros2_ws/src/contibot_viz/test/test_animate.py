@@ -6,11 +6,12 @@ from pathlib import Path
 import imageio_ffmpeg
 import numpy as np
 import pytest
+from PIL import Image
+
 from contibot_bag.bag import BagWriter
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_viz.animate import main, render_animation
 from contibot_viz.motion import load_motion
-from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[4]
 REST = rest_state(ContinuumParams())
@@ -22,10 +23,11 @@ DURATION = 2.0
 def write_bag(folder: Path, moving: bool = True, switches=(("", "pd", "startup", 0.0),),
               joint_states: bool = True) -> Path:
     """A run as the recorder writes it: joint states, references, controller switches."""
-    from contibot_common.conversions import joint_state_msg, reference_msg, time_to_msg
-    from contibot_msgs.msg import ControllerSwitch
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
+
+    from contibot_common.conversions import joint_state_msg, reference_msg, time_to_msg
+    from contibot_msgs.msg import ControllerSwitch
     writer = BagWriter(folder)
     topics = [("/reference", "contibot_msgs/msg/Reference"),
               ("/controller_switch", "contibot_msgs/msg/ControllerSwitch"),
@@ -152,7 +154,8 @@ def test_bad_output_paths_give_one_line_and_exit_1(bags, tmp_path, capsys, out, 
 @pytest.mark.parametrize("extra, words", [
     (["--fps", "30"], "fps for a GIF must divide 100"), (["--fps", "0"], "fps must be an integer from 1 to 60"),
     (["--start", "1.5", "--end", "1.0"], "empty time window"), (["--start", "5", "--end", "6"], "no joint state"),
-    (["--dpi", "1000"], "dpi must be"), (["--rate", "0.1", "--fps", "50", "--dpi", "200"], "is held in memory"), (["--namespace", "/other"], "no joint_states topic under namespace"),
+    (["--dpi", "1000"], "dpi must be"), (["--rate", "0.1", "--fps", "50", "--dpi", "200"], "is held in memory"),
+    (["--namespace", "/other"], "no joint_states topic under namespace"),
 ])
 def test_bad_values_give_one_line_and_exit_1(bags, tmp_path, capsys, extra, words):
     assert main([str(bags["moving"]), "--out", str(tmp_path / "x.gif"), *extra]) == 1

@@ -7,13 +7,14 @@ import urllib.request
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from sensor_msgs.msg import JointState
+
 from contibot_msgs.msg import ControllerSwitch
 from contibot_viz import msg_json, scene
 from contibot_viz.bridge_protocol import RateGate, RequestError, check_bind, check_controller, parse_request
 from contibot_viz.geometry import arm_shape
 from contibot_viz.panel_server import WEB_DIR, PanelServer
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from sensor_msgs.msg import JointState
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 
