@@ -280,6 +280,8 @@ class PlantWatch:
     progress_sim: float = -1.0
     progress_timeouts: int = 0
     fault_reported: str = ""
+    rate_checked: bool = False
+    first_status: object = None      # realtime: the status the rate check counts from
 
 
 class Supervisor:
@@ -631,6 +633,34 @@ class Launch:
                 return
             if self._check_plants():
                 return
+            if a.mode == "realtime":
+                self._check_rate()
+
+    def _check_rate(self) -> None:
+        """Realtime: say once, early, when this machine does not carry the rate, from what
+        the plant measured over its first seconds (late cycles, state-to-force latency),
+        instead of leaving the user to find out from a diverging arm."""
+        period = 1.0 / self.args.rate
+        for ns, w in self.sup.plants.items():
+            s = w.status
+            if w.rate_checked or s is None or not s.running or s.paused:
+                continue
+            if w.first_status is None:
+                w.first_status = s
+                continue
+            cycles = s.steps - w.first_status.steps + s.late_cycles - w.first_status.late_cycles
+            if s.sim_time - w.first_status.sim_time < 2.0 or cycles <= 0:
+                continue
+            w.rate_checked = True
+            late = 100.0 * (s.late_cycles - w.first_status.late_cycles) / cycles
+            if late >= 1.0 or s.latency_p99 > period:
+                name = f"{ns}/plant" if ns else "plant"
+                print(f"launch.sh: warning: this machine does not carry {self.args.rate:g} Hz for "
+                      f"{name}: {late:.1f} % late cycles, state-to-force latency p99 "
+                      f"{s.latency_p99 * 1e3:.1f} ms against a {period * 1e3:.1f} ms period; the "
+                      "controllers act on older states than they assume and an arm may diverge. "
+                      "Try a lower --rate, --composed, or --mode lockstep (exact at any speed).",
+                      file=sys.stderr, flush=True)
 
     def _check_plants(self) -> bool:
         now = time.monotonic()
