@@ -92,6 +92,10 @@ class Recorder(Node):
                        if v["writer_thread"] else InlineBagWriter(self.bag, on_error=self._write_failed))
         self._take_batch = v["take_batch"]
         # Loss detection: gaps in the publisher's sequence numbers (topics with one publisher).
+        # Sequence numbers are per publisher and the message info does not say which
+        # publisher sent a message: gaps count only on topics seen with one publisher
+        # throughout (checked at every discovery, and a sequence number going back shows
+        # a second one between two checks).
         self._single_publisher: dict[str, bool] = {}
         self._last_seq: dict[str, int] = {}
         self.lost: dict[str, int] = {}
@@ -115,6 +119,9 @@ class Recorder(Node):
         return topic == "/clock" or not ns or topic.startswith(ns + "/")
 
     def _discover(self) -> None:
+        for topic, sub in self._subs.items():
+            if sub is not None and self._single_publisher.get(topic) and self.count_publishers(topic) > 1:
+                self._several_publishers(topic)
         for topic, types in self.get_topic_names_and_types():
             if topic in self._subs or not self._wanted(topic):
                 continue
@@ -158,7 +165,10 @@ class Recorder(Node):
             seq = meta.get("publication_sequence_number")
             if seq and single:
                 last = self._last_seq.get(topic)
-                if last is not None and seq > last + 1:
+                if last is not None and seq <= last:
+                    self._several_publishers(topic)
+                    single = False
+                elif last is not None and seq > last + 1:
                     self.lost[topic] = self.lost.get(topic, 0) + seq - last - 1
                     self.get_logger().warn(f"{topic}: {seq - last - 1} message(s) lost before this one",
                                            throttle_duration_sec=1.0)
@@ -178,6 +188,12 @@ class Recorder(Node):
         if lost:
             return WARN, f"{lost} message(s) lost", values
         return OK, "paused" if self.paused else "recording", values
+
+    def _several_publishers(self, topic: str) -> None:
+        """No loss can be told from the sequence numbers of a topic with several publishers."""
+        self._single_publisher[topic] = False
+        self.lost.pop(topic, None)
+        self._last_seq.pop(topic, None)
 
     def _write_failed(self, exc: BaseException) -> None:
         self.get_logger().error(f"writing the bag failed, recording stops: {exc}")
