@@ -141,3 +141,15 @@ def set_parameters(probe: Probe, node: str, **values):
     request = SetParameters.Request()
     request.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
     return call(probe, SetParameters, f"{node}/set_parameters", request).results
+
+
+def get_parameters(probe: Probe, node: str, names: list[str]) -> dict[str, Any]:
+    """Values by name, through the standard rcl_interfaces/srv/GetParameters service."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+    answer = call(probe, GetParameters, f"{node}/get_parameters", GetParameters.Request(names=names))
+    values = {}
+    for name, value in zip(names, answer.values):
+        v = parameter_value_to_python(value)
+        values[name] = v.tolist() if hasattr(v, "tolist") else list(v) if isinstance(v, (list, tuple)) else v
+    return values

@@ -10,27 +10,35 @@ from contibot_common.conversions import forces_msg, joint_state_arrays, time_fro
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_sim.plant import Plant
-from graph import call, set_parameters, wait_for
+from graph import call, get_parameters, set_parameters, wait_for
 
 U = [3.0, 1.0, -2.0, 2.5, 0.5, 1.5]
 
 
 def test_publishes_at_its_rate(procs, probe):
-    states = probe.collect(JointState, "joint_states")
+    """Every period's state, stamped on the period grid, names in order. The rate the
+    machine achieves is a figure of the bench (and of PlantStatus), not asserted here:
+    a busy machine slows the probe, not the plant's grid."""
+    states = probe.collect(JointState, "joint_states", qos=1000)     # reliable, deep: nothing lost
+    status = probe.collect(PlantStatus, "status")
     procs.start("contibot_sim", "plant", {"publish_rate": 500.0})
     wait_for(lambda: len(states) > 50, 15, "joint_states")
     n0, t0 = len(states), time.monotonic()
     time.sleep(2.0)
     rate = (len(states) - n0) / (time.monotonic() - t0)
-    print(f"measured joint_states rate: {rate:.1f} Hz (target 500)")
-    assert rate > 400, rate
+    print(f"measured joint_states rate at the probe: {rate:.1f} Hz (target 500)")
+    wait_for(lambda: time_from_msg(states[-1][1].header.stamp) - time_from_msg(states[n0][1].header.stamp) > 1.0,
+             30, "1 s of sim time")
     msgs = [m for _, m in states[n0:]]
     assert list(msgs[0].name) == ["s1", "s2", "s3", "theta1", "theta2", "theta3"]
-    # Sim time moves by whole periods; a test process that stalls may miss a few
-    # messages (reliable, depth 1), but almost every step arrives.
     periods = np.diff([time_from_msg(m.header.stamp) for m in msgs]) / 0.002
-    np.testing.assert_allclose(periods, np.round(periods), atol=1e-6)
-    assert np.mean(periods == 1) > 0.95 or np.mean(np.round(periods) == 1) > 0.95, periods
+    np.testing.assert_allclose(periods, np.round(periods), atol=1e-6)      # on the grid
+    assert np.all(np.round(periods) >= 1)                                    # never back, never twice
+    # the plant skips periods only when it fell 10 periods behind (counted as late cycles)
+    wait_for(lambda: status, 10, "plant status")
+    assert status[-1][1].publish_rate_target == 500.0
+    skipped = int(np.sum(np.round(periods) - 1))
+    assert skipped <= status[-1][1].late_cycles, (skipped, status[-1][1].late_cycles)
 
 
 def test_lockstep_responds_as_the_dynamics_predicts(procs, probe):
@@ -104,18 +112,23 @@ def test_invalid_parameters_are_refused_with_a_reason(procs, probe):
     wait_for(lambda: len(states) > 10, 15, "joint_states")
     bad = [dict(max_force=-1.0), dict(mass=[0.5, 0.0, 0.2]), dict(mass=[0.5, 0.2]),
            dict(disturbance_level=float("nan")), dict(publish_rate=100.0)]
+    before = get_parameters(probe, "plant", ["max_force", "mass", "disturbance_level", "publish_rate"])
     for values in bad:
         (result,) = set_parameters(probe, "plant", **values)
         assert not result.successful, values
-        assert result.reason, values
+        # the reason names the parameter, whoever refused it (rclpy's range check or ours)
+        (name,) = values
+        assert name in result.reason, (values, result.reason)
         print(values, "->", result.reason)
+    assert get_parameters(probe, "plant", list(before)) == before      # every old value stays
     (ok,) = set_parameters(probe, "plant", max_force=50.0)
     assert ok.successful
+    assert get_parameters(probe, "plant", ["max_force"]) == {"max_force": 50.0}
 
 
 def test_reset_returns_to_the_initial_state(procs, probe):
     pub = probe.node.create_publisher(ActuatorForces, "actuator_forces", 10)
-    states = probe.collect(JointState, "joint_states")
+    states = probe.collect(JointState, "joint_states", qos=1000)
     procs.start("contibot_sim", "plant", {"command_timeout": 5.0})
     wait_for(lambda: len(states) > 10, 15, "joint_states")
     pub.publish(forces_msg([0.0, 0.0, 0.0, 0.0, 10.0, -10.0], states[-1][1].header.stamp))
@@ -124,7 +137,12 @@ def test_reset_returns_to_the_initial_state(procs, probe):
     result = call(probe, Trigger, "reset", Trigger.Request())
     assert result.success
     n = len(states)
-    wait_for(lambda: len(states) > n + 5, 10, "states after reset")
+    # (the probe may still be reading states from before the reset: wait for time to restart)
+    wait_for(lambda: any(time_from_msg(m.header.stamp) < 0.05 for _, m in states[n:]), 10,
+             "a state near t = 0 after the reset")
     after = [m for _, m in states[n:]]
-    first = min(after, key=lambda m: time_from_msg(m.header.stamp))
-    assert time_from_msg(first.header.stamp) < 0.05
+    # back to q0 (the gravity rest state, initial_offset 0) at rest: the t = 0 state itself
+    zero = [m for m in after if time_from_msg(m.header.stamp) == 0.0]
+    assert zero, "no t = 0 state after the reset"
+    np.testing.assert_allclose(zero[0].position, rest_state(ContinuumParams()), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(zero[0].velocity, np.zeros(6), rtol=0, atol=0)
