@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from contibot_common.stamps import seconds
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # graph helpers shared with the graph tests
@@ -174,10 +176,11 @@ def bench_recorder(out: dict) -> None:
 
 
 def bench_player(out: dict) -> None:
-    from contibot_bag.bag import BagWriter
-    from contibot_common.conversions import joint_state_msg
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
+
+    from contibot_bag.bag import BagWriter
+    from contibot_common.conversions import joint_state_msg
     from graph import wait_for
     graph = Graph("play")
     try:
@@ -192,6 +195,7 @@ def bench_player(out: dict) -> None:
         writer.close()
         got = graph.probe.collect(JointState, "joint_states", qos=1000)
         from std_srvs.srv import Trigger
+
         from graph import call
         graph.procs.start("contibot_bag", "player", {"bag": str(bag), "start_paused": True})
         wait_for(lambda: graph.probe.node.count_publishers("joint_states") > 0, 30, "the player")
@@ -199,7 +203,7 @@ def bench_player(out: dict) -> None:
         call(graph.probe, Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: len(got) >= n, 30, "the played messages")
         recv = np.array([t for t, _ in got])
-        sent = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in got])
+        sent = np.array([seconds(m.header.stamp) for _, m in got])
         # Arrival time against recorded time, both from the first message; the constant
         # transport delay (the median) taken out.
         drift = (recv - recv[0]) - (sent - sent[0])
@@ -224,7 +228,7 @@ def bench_player(out: dict) -> None:
         call(graph.probe, Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: player.poll() is not None, 30, "the rate-4 player to finish")
         wait_for(lambda: len(fast) >= n, 5, "the rate-4 messages")
-        sent = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in fast]
+        sent = [seconds(m.header.stamp) for _, m in fast]
         out["player_rate4_span_s"] = fast[-1][0] - fast[0][0]
         out["player_rate4_span_error_pct"] = 100 * (out["player_rate4_span_s"] / ((sent[-1] - sent[0]) / 4) - 1)
     finally:
@@ -274,6 +278,7 @@ def bench_robots(out: dict) -> None:
 def _robots(composed: bool) -> dict:
     import signal
     import subprocess
+
     from contibot_msgs.msg import PlantStatus
     from graph import Probe, wait_for
     rate = 200
@@ -283,8 +288,8 @@ def _robots(composed: bool) -> dict:
         boxes = {r: probe.collect(PlantStatus, f"/robot{r}/status") for r in range(1, k + 1)}
         logs = Path(tempfile.mkdtemp(prefix=f"contibot-bench-robots{k}-"))
         launch = subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--robots", str(k), "--rate", str(rate),
-                                   "--logs", str(logs)] + (["--composed"] if composed else []), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
-                                  start_new_session=True)
+                                   "--logs", str(logs)] + (["--composed"] if composed else []),
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
         try:
             try:
                 wait_for(lambda: all(any(m.steps > rate for _, m in b) for b in boxes.values()), 120,

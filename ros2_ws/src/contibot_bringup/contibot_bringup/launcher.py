@@ -28,6 +28,8 @@ from pathlib import Path
 
 import yaml
 
+from contibot_common.stamps import seconds
+
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 PACKAGES = ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup", "contibot_viz")
 ROBOT_NODES = ("plant", "reference", *(f"{law}_controller" for law in LAWS), "controller_manager")
@@ -324,7 +326,7 @@ class Supervisor:
 
     def _on_switch(self, ns: str, msg) -> None:
         if msg.previous:
-            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            t = seconds(msg.header.stamp)
             where = f"{ns}: " if ns else ""
             self.switches.append(f"{where}t={t:.3f} s {msg.previous} -> {msg.active} ({msg.reason}), "
                                  f"outputs {msg.force_gap:.3f} N apart, largest step {msg.force_jump:.3f} N")
@@ -391,7 +393,7 @@ class Supervisor:
         subs = []
         for topic, kind in topics.items():
             def on(msg, t=topic):
-                seen[t] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                seen[t] = seconds(msg.header.stamp)
             subs.append(self.node.create_subscription(kind, topic, on, 10))
         end = time.monotonic() + seconds
         while time.monotonic() < end:

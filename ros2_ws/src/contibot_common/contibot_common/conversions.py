@@ -12,6 +12,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from contibot_common.joints import JOINT_NAMES
+from contibot_common.stamps import seconds, stamp_key  # noqa: F401 (stamp_key re-exported)
 from contibot_msgs.msg import ActuatorForces, Reference
 
 JOINT_NAME_LIST = list(JOINT_NAMES)
@@ -23,13 +24,7 @@ def time_to_msg(t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def time_from_msg(stamp: Time) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
-def stamp_key(stamp: Time) -> int:
-    """Exact integer key of a stamp [ns], for matching messages to states."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+time_from_msg = seconds       # the stamp in seconds (contibot_common.stamps)
 
 
 def joint_state_msg(t: float, q: Sequence[float], qd: Sequence[float],

@@ -17,6 +17,7 @@ import numpy as np
 
 from contibot_bag.bag import BagError, bag_file, bag_layout, iter_records, one_line, read_messages
 from contibot_common.joints import JOINT_NAMES
+from contibot_common.stamps import seconds
 
 __all__ = ["Motion", "load_motion"]
 
@@ -63,7 +64,7 @@ def _topics(path: Path) -> set[str]:
 
 
 def _stamp(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return seconds(msg.header.stamp)
 
 
 def _positions(msg) -> list[float] | None:
