@@ -1,25 +1,30 @@
-"""N plants stepped at once: the same kernel and integrator on (N,) arrays.
+"""N plants stepped at once: the same kernel and integrator for every plant.
 
-Each of the six state components is an (N,) array, one entry per plant, so one RK4 step
-of N plants costs a few hundred numpy operations whatever N is. The plants may differ in
-every physical parameter (``batch_coeffs``); used by benchmarks and robustness sweeps.
+Compiled (``compiled``) where available: each plant runs its steps in registers, the
+plants spread over every core, and plant i gives the floats of the single-plant run
+of its parameters. The numpy path (the reference) holds each of the six state
+components as an (N,) array, one entry per plant, so that one RK4 step of N plants
+costs a few hundred numpy operations whatever N is. The plants may differ in every
+physical parameter (``batch_coeffs``); used by benchmarks and robustness sweeps.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
+from . import compiled
 from .dynamics import ContinuumParams, accelerations, batch_coeffs
 from .integrators import INTEGRATORS, rk4_step
 
 
 class BatchPlant:
-    """N continuum sections, state ``q``/``qd`` as lists of six (N,) arrays.
+    """N continuum sections.
 
     params : one ContinuumParams per plant
     q0, qd0 : (N, 6) or (6,) initial states
     dt : physics step [s]
+    integrator : name in ``INTEGRATORS``
     """
 
     def __init__(self, params: Sequence[ContinuumParams], q0, qd0, dt: float = 1e-3,
@@ -28,41 +33,61 @@ class BatchPlant:
             raise ValueError("BatchPlant needs at least one parameter set")
         if not dt > 0.0:
             raise ValueError(f"dt must be > 0 s, got {dt}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         self.n = len(params)
         self.coeffs = batch_coeffs(params)
+        self._carray = np.ascontiguousarray([p._carray for p in params])     # (N, 32)
         self.dt = float(dt)
+        self.integrator = integrator
         self._step = INTEGRATORS[integrator]
         self.q0 = np.broadcast_to(np.asarray(q0, dtype=float), (self.n, 6)).copy()
         self.qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (self.n, 6)).copy()
         self.reset()
 
     def reset(self) -> None:
-        self.q = [self.q0[:, j].copy() for j in range(6)]
-        self.qd = [self.qd0[:, j].copy() for j in range(6)]
+        self._q = self.q0.copy()        # (N, 6), C order: one plant's state is one row
+        self._qd = self.qd0.copy()
         self.steps = 0
         self.t = 0.0
 
     def advance(self, u: np.ndarray, duration: float) -> None:
-        """Integrate ``duration`` seconds with actuator forces u (N, 6) held."""
+        """Integrate ``duration`` seconds with actuator forces u (N, 6) held.
+
+        No fault checks: a plant that diverges carries inf/nan on (see ``state``).
+        """
+        u = np.ascontiguousarray(u, dtype=float)
+        if u.shape != (self.n, 6):
+            raise ValueError(f"u must be ({self.n}, 6) actuator forces, got shape {u.shape}")
+        n = max(1, round(duration / self.dt))
+        fast = compiled.kernels()
+        if fast is not None:
+            fast.batch_advance(self.integrator, self._q, self._qd, u, self._carray, self.dt, n)
+        else:
+            self._advance_numpy(u, n)
+        self.steps += n
+        self.t = self.steps * self.dt
+
+    def _advance_numpy(self, u: np.ndarray, n: int) -> None:
         cols = [np.ascontiguousarray(u[:, j]) for j in range(6)]
         c = self.coeffs
-        n = max(1, round(duration / self.dt))
+        q, qd = list(self._q.T.copy()), list(self._qd.T.copy())
         # Stacked (6, N) temporaries only while they stay small (about 100 kB): larger
         # ones go through mmap at every operation and cost more than they save.
         if self._step is rk4_step and self.n <= 2048:
-            self._advance_rk4(cols, n)
-            return
-        for _ in range(n):
-            self.q, self.qd = self._step(lambda a, b: accelerations(a, b, cols, c), self.q, self.qd, self.dt)
-            self.steps += 1
-            self.t = self.steps * self.dt
+            q, qd = self._advance_rk4(q, qd, cols, n)
+        else:
+            for _ in range(n):
+                q, qd = self._step(accelerations, q, qd, self.dt, cols, c)
+        self._q[:] = np.array(q).T
+        self._qd[:] = np.array(qd).T
 
-    def _advance_rk4(self, cols: list[np.ndarray], n: int) -> None:
+    def _advance_rk4(self, q, qd, cols: list[np.ndarray], n: int):
         """rk4_step on the state stacked as (6, N) arrays: the same arithmetic as the
         list version, in a few whole-array operations instead of six per update."""
         c, dt = self.coeffs, self.dt
         h, s = 0.5 * dt, dt / 6.0
-        q, v = np.array(self.q), np.array(self.qd)
+        q, v = np.array(q), np.array(qd)
 
         def accel(x, y):
             return np.array(accelerations(list(x), list(y), cols, c))
@@ -77,10 +102,8 @@ class BatchPlant:
             a4 = accel(q + dt * v3, v4)
             q = q + s * (v + 2.0 * v2 + 2.0 * v3 + v4)
             v = v + s * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            self.steps += 1
-            self.t = self.steps * dt
-        self.q, self.qd = list(q), list(v)
+        return list(q), list(v)
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(q, qd) as (N, 6) arrays."""
-        return np.stack(self.q, axis=1), np.stack(self.qd, axis=1)
+        """(q, qd) as (N, 6) arrays (copies)."""
+        return self._q.copy(), self._qd.copy()

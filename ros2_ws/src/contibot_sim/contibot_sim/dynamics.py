@@ -27,8 +27,9 @@ The kernel is written with plain arithmetic so that the same code runs on Python
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -118,6 +119,7 @@ class ContinuumParams:
     l: float = 0.1
     g: float = 9.81
     _coeffs: _Coeffs = field(init=False, repr=False, compare=False)
+    _carray: np.ndarray = field(init=False, repr=False, compare=False)   # _coeffs, for compiled
 
     def __post_init__(self) -> None:
         try:
@@ -147,8 +149,9 @@ class ContinuumParams:
         object.__setattr__(self, "_coeffs", _make_coeffs(
             values["m"], values["I"], values["k1"], values["k2"], values["c1"],
             values["c2"], values["s0"], l, g))
+        object.__setattr__(self, "_carray", np.array(self._coeffs, dtype=float))
 
-    def scaled(self, mass: float = 1.0, spring: float = 1.0, damping: float = 1.0) -> "ContinuumParams":
+    def scaled(self, mass: float = 1.0, spring: float = 1.0, damping: float = 1.0) -> ContinuumParams:
         """A copy with masses (and inertias), springs and dampers multiplied by factors."""
         return ContinuumParams(
             m=tuple(mass * v for v in self.m), I=tuple(mass * v for v in self.I),  # type: ignore[union-attr]
@@ -167,13 +170,16 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
     """Entries of D and of ``rhs = Fcoeff(q) u - bias(q, qd)``.
 
     Works elementwise: q, qd, u may hold floats or (N,) arrays; with ``u=None`` the
-    actuator part is left out (rhs = -bias). Returns ``(D, rhs)``: D a 6x6 nested list
-    (structural zeros are the float 0.0), rhs a list of 6.
+    actuator part is left out (rhs = -bias). Returns ``(D, rhs)``: D a 6x6 nested tuple
+    (structural zeros are the float 0.0), rhs a tuple of 6.
+
+    The same function, compiled by numba, is the compiled path's kernel
+    (``compiled``): tuples rather than lists so that it allocates nothing there.
     """
     s1, s2, s3, t1, t2, t3 = q
     v1, v2, v3, w1, w2, w3 = qd
-    m1, m2, m3, i1, i2, i3, k11, k12, k13, k21, k22, k23, \
-        c11, c12, c13, c21, c22, c23, s01, s02, s03, l, g, \
+    _m1, m2, m3, _i1, _i2, i3, k11, k12, k13, k21, k22, k23, \
+        c11, c12, c13, c21, c22, c23, s01, s02, s03, _l, _g, \
         hl, m23, mtot, i23, i123, gy2, gy3, gy23, gtot = c
     sa1 = sin(t1)
     ca1 = cos(t1)
@@ -204,12 +210,12 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
     d33 = m2 * (x2t1 * x2t1 + y2t1 * y2t1) + m3 * (x3t1 * x3t1 + y3t1 * y3t1) + i123
     d34 = m3 * (x3t1 * x3t2 + y3t1 * y3t2) + i23
     d44 = m3 * (x3t2 * x3t2 + y3t2 * y3t2) + i23
-    D = [[mtot, d01, d02, d03, d04, 0.0],
-         [d01, m23, d12, d13, d14, 0.0],
-         [d02, d12, m3, d23, 0.0, 0.0],
-         [d03, d13, d23, d33, d34, i3],
-         [d04, d14, 0.0, d34, d44, i3],
-         [0.0, 0.0, 0.0, i3, i3, i3]]
+    D = ((mtot, d01, d02, d03, d04, 0.0),
+         (d01, m23, d12, d13, d14, 0.0),
+         (d02, d12, m3, d23, 0.0, 0.0),
+         (d03, d13, d23, d33, d34, i3),
+         (d04, d14, 0.0, d34, d44, i3),
+         (0.0, 0.0, 0.0, i3, i3, i3))
 
     # Accelerations of the masses at zero qdd: a_i = (dJ_i/dt) qd.
     w12 = w1 + w2
@@ -256,7 +262,7 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
         r3 = r3 + hl * (u11 - u21 + u12 - u22 + n3) + s2 * st2 * p3
         r4 = r4 + hl * (u12 - u22 + n3)
         r5 = r5 + hl * n3
-    return D, [r0, r1, r2, r3, r4, r5]
+    return D, (r0, r1, r2, r3, r4, r5)
 
 
 _ZERO6 = [0.0] * 6
@@ -307,11 +313,13 @@ def forward_dynamics(q: Sequence[float], qd: Sequence[float], u: Sequence[float]
 
     q, qd: (6,); u: (6,) [F11, F21, F12, F22, F13, F23] in N;
     tau_ext: (6,) generalized forces added to Fcoeff u, or None.
+    Compiled (``compiled``, about 1 us a call) where numba is available, else numpy.
     """
-    D, rhs = _kernel(_split(q), _split(qd), _split(u), p._coeffs, math.sin, math.cos)
-    if tau_ext is not None:
-        rhs = [r + float(t) for r, t in zip(rhs, tau_ext)]
-    return np.array(_solve(D, rhs))
+    fast = _compiled.kernels()
+    if fast is not None:
+        return fast.forward_dynamics(q, qd, u, p._carray, tau_ext)
+    return np.array(accelerations(_split(q), _split(qd), _split(u), p._coeffs,
+                                  None if tau_ext is None else _split(tau_ext)))
 
 
 def energy(q: Sequence[float], qd: Sequence[float], p: ContinuumParams) -> float:
@@ -351,14 +359,14 @@ def rest_state(p: ContinuumParams) -> np.ndarray:
                     + [0.0, 0.0, 0.0])
 
 
-def _solve(D: list[list[Any]], rhs: list[Any]) -> list[Any]:
+def _solve(D: Sequence[Sequence[Any]], rhs: Sequence[Any]) -> tuple[Any, ...]:
     """Solve ``D qdd = rhs`` by the structure of D, elementwise (floats or (N,) arrays).
 
     The theta3 row ``I3 (a3 + a4 + a5) = r5`` eliminates a5 (its Schur complement takes
     I3 off the theta1/theta2 block), and the remaining 5x5 matrix, symmetric positive
     definite like D, is factored ``L diag(d) L^T`` in straight-line code without
     pivoting. Several times faster than ``numpy.linalg.solve`` on one 6x6 system, and
-    the same code solves N systems at once.
+    the same code solves N systems at once (and, compiled, one system in ~30 ns).
     """
     (a00, a01, a02, a03, a04, _), (_, a11, a12, a13, a14, _), (_, _, a22, a23, a24, _), \
         (_, _, _, a33, a34, i3), (_, _, _, _, a44, _), _ = D
@@ -398,23 +406,32 @@ def _solve(D: list[list[Any]], rhs: list[Any]) -> list[Any]:
     x2 = y2 / d2 - l32 * x3 - l42 * x4
     x1 = y1 / d1 - l21 * x2 - l31 * x3 - l41 * x4
     x0 = r0 / a00 - l10 * x1 - l20 * x2 - l30 * x3 - l40 * x4
-    return [x0, x1, x2, x3, x4, r5 / i3 - x3 - x4]
+    return (x0, x1, x2, x3, x4, r5 / i3 - x3 - x4)
 
 
-def accelerations(q: list[Any], qd: list[Any], u: list[Any] | None, c: _Coeffs,
-                  tau_ext: list[Any] | None = None) -> list[Any]:
-    """qdd as a list of six components: the integrator's hot path.
+def _plus(x: Sequence[Any], y: Sequence[Any]) -> list[Any]:
+    """x + y, component by component (``compiled`` gives numba a tuple twin)."""
+    return [a + b for a, b in zip(x, y)]
+
+
+def _accelerations(q, qd, u, c, tau_ext, sin, cos):
+    """Kernel, external forces, solve: the body shared by the numpy and compiled paths."""
+    D, rhs = _kernel(q, qd, u, c, sin, cos)
+    if tau_ext is not None:
+        rhs = _plus(rhs, tau_ext)
+    return _solve(D, rhs)
+
+
+def accelerations(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Coeffs,
+                  tau_ext: Sequence[Any] | None = None) -> tuple[Any, ...]:
+    """qdd as six components: the numpy path's hot path (the reference of ``compiled``).
 
     Components are floats (one plant, ``c`` from ``ContinuumParams``) or (N,) arrays (N
     plants, ``c`` from ``batch_coeffs``); the same kernel and solver serve both.
     """
     if isinstance(q[0], np.ndarray):
-        D, rhs = _kernel(q, qd, u, c, np.sin, np.cos)
-    else:
-        D, rhs = _kernel(q, qd, u, c, math.sin, math.cos)
-    if tau_ext is not None:
-        rhs = [r + t for r, t in zip(rhs, tau_ext)]
-    return _solve(D, rhs)
+        return _accelerations(q, qd, u, c, tau_ext, np.sin, np.cos)
+    return _accelerations(q, qd, u, c, tau_ext, math.sin, math.cos)
 
 
 def batch_coeffs(params: Sequence[ContinuumParams]) -> _Coeffs:
@@ -477,3 +494,8 @@ def actuator_forces(q, tau, l: float) -> np.ndarray:
     u = [0.5 * (p1 + n1), 0.5 * (p1 - n1), 0.5 * (p2 + n2), 0.5 * (p2 - n2),
          0.5 * (p3 + n3), 0.5 * (p3 - n3)]
     return _stack(u, np.asarray(q))
+
+
+# The compiled twins of the functions above (numba), used where available; imported last
+# because ``compiled`` compiles this module's own functions.
+from . import compiled as _compiled

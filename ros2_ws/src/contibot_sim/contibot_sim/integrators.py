@@ -1,49 +1,61 @@
-"""Fixed-step integrators for ``qdd = accel(q, qd)``.
+"""Fixed-step integrators for ``qdd = accel(q, qd, *args)``.
 
-States are lists of six components, each a float (one plant) or an (N,) array (N plants
-stepped at once); the same code serves both, so batched and single runs agree.
+States are six components, each a float (one plant) or an (N,) array (N plants stepped
+at once); the same code serves both, so batched and single runs agree. numba compiles
+these very functions for the compiled path (``compiled``), on tuples of six floats: the
+component-wise helpers ``_axpy`` and ``_rk4_sum`` are the only parts it replaces (by
+their tuple twins there), so the arithmetic of a step is written once.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Protocol
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
-Accel = Callable[[list[Any], list[Any]], list[Any]]
+Accel = Callable[..., Sequence[Any]]
 
 
 class Integrator(Protocol):
-    """One fixed step of length dt [s]: returns the new (q, qd)."""
+    """One fixed step of length dt [s]: returns the new (q, qd).
 
-    def __call__(self, accel: Accel, q: list[Any], qd: list[Any],
-                 dt: float) -> tuple[list[Any], list[Any]]: ...
+    ``accel(q, qd, *args)`` gives the accelerations; args are passed through (forces,
+    coefficients, ...), so that no closure is built per step.
+    """
+
+    def __call__(self, accel: Accel, q: Sequence[Any], qd: Sequence[Any], dt: float,
+                 *args: Any) -> tuple[list[Any], list[Any]]: ...
 
 
-def rk4_step(accel: Accel, q: list[Any], qd: list[Any], dt: float) -> tuple[list[Any], list[Any]]:
+def _axpy(x: Sequence[Any], a: float, y: Sequence[Any]) -> list[Any]:
+    """x + a y, component by component."""
+    return [xi + a * yi for xi, yi in zip(x, y)]
+
+
+def _rk4_sum(x: Sequence[Any], s: float, a: Sequence[Any], b: Sequence[Any], c: Sequence[Any],
+             d: Sequence[Any]) -> list[Any]:
+    """x + s (a + 2 b + 2 c + d), component by component."""
+    return [xi + s * (ai + 2.0 * bi + 2.0 * ci + di) for xi, ai, bi, ci, di in zip(x, a, b, c, d)]
+
+
+def rk4_step(accel: Accel, q: Sequence[Any], qd: Sequence[Any], dt: float,
+             *args: Any) -> tuple[list[Any], list[Any]]:
     """Classic fourth-order Runge-Kutta step of the second-order system."""
     h = 0.5 * dt
-    a1 = accel(q, qd)
-    q2 = [x + h * v for x, v in zip(q, qd)]
-    v2 = [v + h * a for v, a in zip(qd, a1)]
-    a2 = accel(q2, v2)
-    q3 = [x + h * v for x, v in zip(q, v2)]
-    v3 = [v + h * a for v, a in zip(qd, a2)]
-    a3 = accel(q3, v3)
-    q4 = [x + dt * v for x, v in zip(q, v3)]
-    v4 = [v + dt * a for v, a in zip(qd, a3)]
-    a4 = accel(q4, v4)
+    a1 = accel(q, qd, *args)
+    v2 = _axpy(qd, h, a1)
+    a2 = accel(_axpy(q, h, qd), v2, *args)
+    v3 = _axpy(qd, h, a2)
+    a3 = accel(_axpy(q, h, v2), v3, *args)
+    v4 = _axpy(qd, dt, a3)
+    a4 = accel(_axpy(q, dt, v3), v4, *args)
     s = dt / 6.0
-    q_next = [x + s * (va + 2.0 * vb + 2.0 * vc + vd)
-              for x, va, vb, vc, vd in zip(q, qd, v2, v3, v4)]
-    qd_next = [v + s * (aa + 2.0 * ab + 2.0 * ac + ad)
-               for v, aa, ab, ac, ad in zip(qd, a1, a2, a3, a4)]
-    return q_next, qd_next
+    return _rk4_sum(q, s, qd, v2, v3, v4), _rk4_sum(qd, s, a1, a2, a3, a4)
 
 
-def semi_implicit_euler_step(accel: Accel, q: list[Any], qd: list[Any],
-                             dt: float) -> tuple[list[Any], list[Any]]:
+def semi_implicit_euler_step(accel: Accel, q: Sequence[Any], qd: Sequence[Any], dt: float,
+                             *args: Any) -> tuple[list[Any], list[Any]]:
     """Symplectic Euler: first order, one evaluation; for comparison only."""
-    a = accel(q, qd)
-    qd_next = [v + dt * x for v, x in zip(qd, a)]
-    return [x + dt * v for x, v in zip(q, qd_next)], qd_next
+    qd_next = _axpy(qd, dt, accel(q, qd, *args))
+    return _axpy(q, dt, qd_next), qd_next
 
 
 INTEGRATORS: dict[str, Integrator] = {"rk4": rk4_step, "semi_implicit_euler": semi_implicit_euler_step}

@@ -6,11 +6,12 @@ the robot does lives here, so that offline experiments run the very same code.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
+from . import compiled
 from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, accelerations, force_coefficients
 from .integrators import INTEGRATORS, Integrator
@@ -63,6 +64,7 @@ class Plant:
             raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         self.params = params
         self.dt = float(dt)
+        self.integrator = integrator
         self._step: Integrator = INTEGRATORS[integrator]
         self.disturbance = disturbance
         self.q0 = [float(x) for x in q0]
@@ -100,28 +102,50 @@ class Plant:
         """Integrate ``duration`` seconds (a whole number of dt) with forces u held.
 
         u: six actuator forces [N], already checked. Raises PlantFault, leaving the last
-        good state in place, if the state leaves the physical range.
+        good state in place, if the state leaves the physical range. Compiled
+        (``compiled``) where available, with the same floats as the numpy path.
         """
         if self.fault:
             raise PlantFault(self.fault)
         n = max(1, round(duration / self.dt))
-        c = self.params._coeffs
         ext = None if tau_ext is None else [float(x) for x in tau_ext]
-        q, qd = self.q, self.qd
         base = [float(x) for x in u]
+        fast = compiled.kernels()
+        if fast is not None and self.disturbance is None:
+            # All n steps in one compiled call; it stops before a state out of range.
+            done, q, qd, q_next, qd_next = fast.advance(self.integrator, self.q, self.qd, base,
+                                                        self.params._carray, ext, self.dt, n)
+            if done:
+                self._accept(list(q), list(qd), base, done)
+            if done < n:
+                self._reject(list(q_next), list(qd_next))
+            return
+        c = self.params._coeffs
+        q, qd = self.q, self.qd
         for _ in range(n):
             applied = base if self.disturbance is None else self.disturbance.apply(self.t, base)
-            q_new, qd_new = self._step(lambda a, b: accelerations(a, b, applied, c, ext), q, qd, self.dt)
+            if fast is not None:
+                _, _, _, q_new, qd_new = fast.advance(self.integrator, q, qd, applied,
+                                                      self.params._carray, ext, self.dt, 1)
+                q_new, qd_new = list(q_new), list(qd_new)
+            else:
+                q_new, qd_new = self._step(accelerations, q, qd, self.dt, applied, c, ext)
             if not all(math.isfinite(x) for x in q_new + qd_new) or min(q_new[:3]) <= 0.0:
-                self.fault = (f"state left the physical range at t={self.t + self.dt:.4f} s: "
-                              f"q={q_new} qd={qd_new}")
-                raise PlantFault(self.fault)
+                self._reject(q_new, qd_new)
             q, qd = q_new, qd_new
-            self.q, self.qd = q, qd
-            self.steps += 1
-            # Time from the step count, so that it never drifts by rounding.
-            self.t = self.steps * self.dt
-            self.applied = applied
+            self._accept(q, qd, applied, 1)
+
+    def _accept(self, q: list[float], qd: list[float], applied: list[float], steps: int) -> None:
+        self.q, self.qd = q, qd
+        self.steps += steps
+        # Time from the step count, so that it never drifts by rounding.
+        self.t = self.steps * self.dt
+        self.applied = applied
+
+    def _reject(self, q_new: list[float], qd_new: list[float]) -> None:
+        self.fault = (f"state left the physical range at t={self.t + self.dt:.4f} s: "
+                      f"q={q_new} qd={qd_new}")
+        raise PlantFault(self.fault)
 
     def generalized_forces(self) -> np.ndarray:
         """Fcoeff(q) @ applied forces: the efforts published in JointState, (6,)."""
