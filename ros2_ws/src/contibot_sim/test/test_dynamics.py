@@ -3,14 +3,33 @@ import math
 
 import numpy as np
 import pytest
-
-from contibot_sim.dynamics import (ContinuumParams, accelerations, batch_coeffs, bias_forces,
-                                   energy, force_coefficients, forward_dynamics, mass_matrix,
-                                   positions, rest_state)
-from contibot_sim.integrators import rk4_step
+from contibot_sim.dynamics import (
+    ContinuumParams,
+    accelerations,
+    batch_coeffs,
+    bias_forces,
+    energy,
+    force_coefficients,
+    forward_dynamics,
+    mass_matrix,
+    positions,
+    rest_state,
+)
+from contibot_sim.plant import Plant
 
 P = ContinuumParams()
 RNG = np.random.default_rng(7)
+
+
+@pytest.fixture(params=["compiled", "numpy"])
+def path(request):
+    """Run a test on the compiled path (numba) and on the numpy path."""
+    from contibot_sim import compiled
+    if request.param == "compiled" and compiled.kernels() is None:
+        pytest.skip(f"numba unavailable: {compiled.unavailable}")
+    previous = compiled.use_compiled(request.param == "compiled")
+    yield request.param
+    compiled.use_compiled(previous)
 
 
 def random_state(rng=RNG):
@@ -121,7 +140,7 @@ def test_force_coefficients_printed_and_invertible():
     np.testing.assert_allclose(F @ np.linalg.solve(F, tau), tau)
 
 
-def test_forward_dynamics_satisfies_equation_of_motion():
+def test_forward_dynamics_satisfies_equation_of_motion(path):
     q, qd = random_state()
     u, ext = RNG.normal(size=6), RNG.normal(size=6)
     qdd = forward_dynamics(q, qd, u, P, tau_ext=ext)
@@ -130,19 +149,17 @@ def test_forward_dynamics_satisfies_equation_of_motion():
 
 
 def simulate_energy(params, seconds=10.0, dt=1e-3):
+    """T + P every 0.1 s of an RK4 plant with no input (the path chosen by ``path``)."""
     q, qd = random_state(np.random.default_rng(3))
-    q, qd = q.tolist(), (0.3 * qd).tolist()
-    c = params._coeffs
-    energies = [energy(q, qd, params)]
-    every = int(round(0.1 / dt))
-    for k in range(int(round(seconds / dt))):
-        q, qd = rk4_step(lambda a, b: accelerations(a, b, None, c), q, qd, dt)
-        if k % every == every - 1:
-            energies.append(energy(q, qd, params))
+    plant = Plant(params, q, 0.3 * qd, dt=dt)
+    energies = [energy(plant.q, plant.qd, params)]
+    for _ in range(round(seconds / 0.1)):
+        plant.advance([0.0] * 6, 0.1)
+        energies.append(energy(plant.q, plant.qd, params))
     return np.array(energies)
 
 
-def test_energy_conserved_without_damping_or_input():
+def test_energy_conserved_without_damping_or_input(path):
     """No damping, no input: T + P is conserved up to RK4's truncation error.
 
     The theta3 mode (stiffness (l/2)^2 (k13 + k23) on inertia I3 alone) rings at
@@ -161,13 +178,13 @@ def test_energy_conserved_without_damping_or_input():
     assert drift[2.5e-4] < 1e-6, drift
 
 
-def test_energy_never_rises_with_damping():
+def test_energy_never_rises_with_damping(path):
     e = simulate_energy(P, seconds=3.0)
     assert np.all(np.diff(e) <= 1e-9 * abs(e[0]))
     assert e[-1] < e[0]
 
 
-def test_rest_state_is_equilibrium():
+def test_rest_state_is_equilibrium(path):
     np.testing.assert_allclose(forward_dynamics(rest_state(P), np.zeros(6), np.zeros(6), P), 0, atol=1e-9)
 
 
@@ -183,7 +200,7 @@ def test_batched_accelerations_match_single():
         np.testing.assert_allclose(batched[i], forward_dynamics(q, qd, us[i], pi), rtol=1e-12, atol=1e-12)
 
 
-def test_agrees_with_sympy_derivation_of_the_lagrangian():
+def test_agrees_with_sympy_derivation_of_the_lagrangian(path):
     # Independent derivation: sympy applies Lagrange's equations to T, P and R alone.
     from contibot_sim.symbolic import SymbolicDynamics
     rng = np.random.default_rng(11)
