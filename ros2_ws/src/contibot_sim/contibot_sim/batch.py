@@ -78,7 +78,7 @@ class BatchPlant:
             q, qd = self._advance_rk4(q, qd, cols, n)
         else:
             for _ in range(n):
-                q, qd = self._step(accelerations, q, qd, self.dt, cols, c)
+                q, qd = self._step(accelerations, q, qd, self.dt, cols, c, None)
         self._q[:] = np.array(q).T
         self._qd[:] = np.array(qd).T
 

@@ -84,6 +84,10 @@ def _plus_t(x, y):
     return (x[0] + y[0], x[1] + y[1], x[2] + y[2], x[3] + y[3], x[4] + y[4], x[5] + y[5])
 
 
+def _plus_none(x, y):
+    return x
+
+
 def _axpy_t(x, a, y):
     return (x[0] + a * y[0], x[1] + a * y[1], x[2] + a * y[2], x[3] + a * y[3],
             x[4] + a * y[4], x[5] + a * y[5])
@@ -114,10 +118,10 @@ def _forward_dynamics(q, qd, u, c, tau_ext):
     return _accel(q, qd, u, c, tau_ext)
 
 
-def _step(method, x, v, dt, u, c, tau_ext):
+def _step(method, accel, x, v, dt, u, c, tau_ext):
     if method == 0:
-        return integrators.rk4_step(_accel, x, v, dt, u, c, tau_ext)
-    return integrators.semi_implicit_euler_step(_accel, x, v, dt, u, c, tau_ext)
+        return integrators.rk4_step(accel, x, v, dt, u, c, tau_ext)
+    return integrators.semi_implicit_euler_step(accel, x, v, dt, u, c, tau_ext)
 
 
 def _advance(method, q, qd, u, c, tau_ext, dt, n):
@@ -128,7 +132,7 @@ def _advance(method, q, qd, u, c, tau_ext, dt, n):
     cc = to_fixed_tuple(c, 32)
     x, v = q, qd
     for k in range(n):
-        xn, vn = _step(method, x, v, dt, u, cc, tau_ext)
+        xn, vn = _step(method, _accel, x, v, dt, u, cc, tau_ext)
         if not _in_range(xn, vn):
             return k, x, v, xn, vn
         x, v = xn, vn
@@ -143,10 +147,129 @@ def _batch_advance(method, Q, QD, U, C, dt, n):
         u = to_fixed_tuple(U[i], 6)
         c = to_fixed_tuple(C[i], 32)
         for _ in range(n):
-            x, v = _step(method, x, v, dt, u, c, None)
+            x, v = _step(method, _accel, x, v, dt, u, c, None)
         for j in range(6):
             Q[i, j] = x[j]
             QD[i, j] = v[j]
+
+
+# -- many plants on SIMD lanes ---------------------------------------------------------
+#
+# The plants of a block of LANES step together, stage by stage of the integrator: each
+# stage is one loop over the plants of straight arithmetic (the model inlined), which
+# LLVM turns into SIMD instructions four plants wide; sin and cos stay libm calls, one
+# per plant, as on the single plant, so that the floats are the same. The stages are
+# those of ``rk4_step`` (and ``semi_implicit_euler_step``), with its helpers, in the
+# same order of operations; the tests check plant by plant that the result is the
+# single-plant run's, bit for bit. One scratch array S holds a block's rows of LANES
+# (a constant), so that LLVM sees that no row overlaps another.
+
+LANES = 128
+_RQ, _RV, _RU, _RC = 0, 6, 12, 18             # rows of S: q, qd, u, c (32)
+_RIN, _ROUT = 50, 62                          # a stage's input (v, a) and output (v, a)
+_RSV, _RSA = 74, 92                           # the stages' velocities v2..v4, accelerations a1..a4
+_ROWS = 116
+
+
+def _row6(S, row, i):
+    k = row * LANES + i
+    return (S[k], S[k + LANES], S[k + 2 * LANES], S[k + 3 * LANES], S[k + 4 * LANES], S[k + 5 * LANES])
+
+
+def _row8(S, row, i):
+    return _row6(S, row, i) + (S[(row + 6) * LANES + i], S[(row + 7) * LANES + i])
+
+
+def _store6(S, row, i, x):
+    k = row * LANES + i
+    S[k] = x[0]
+    S[k + LANES] = x[1]
+    S[k + 2 * LANES] = x[2]
+    S[k + 3 * LANES] = x[3]
+    S[k + 4 * LANES] = x[4]
+    S[k + 5 * LANES] = x[5]
+
+
+def _copy_rows(S, src, dst, rows):
+    S[dst * LANES:(dst + rows) * LANES] = S[src * LANES:(src + rows) * LANES]
+
+
+def _lanes_stage(S, first, h):
+    """A stage for every plant of a block: the acceleration at (q + h v, qd + h a) for
+    (v, a) in the input rows, or at (q, qd) for the first; its velocity and acceleration
+    to the output rows. Every row a constant: LLVM sees them apart, and vectorizes."""
+    for i in range(LANES):
+        q = _row6(S, _RQ, i)
+        qd = _row6(S, _RV, i)
+        if not first:
+            q = integrators._axpy(q, h, _row6(S, _RIN, i))
+            qd = integrators._axpy(qd, h, _row6(S, _RIN + 6, i))
+        c = _row8(S, _RC, i) + _row8(S, _RC + 8, i) + _row8(S, _RC + 16, i) + _row8(S, _RC + 24, i)
+        _store6(S, _ROUT, i, qd)
+        _store6(S, _ROUT + 6, i, dynamics._accelerations(q, qd, _row6(S, _RU, i), c, None, math.sin, math.cos))
+
+
+def _lanes_rk4_step(S, dt):
+    """``rk4_step`` for every plant of a block, stage by stage."""
+    h = 0.5 * dt
+    # stage k (0..3) starts from the previous one's velocity and acceleration:
+    # (qd, a1), (v2, a2), (v3, a3) for k = 1, 2, 3, with steps h, h, dt
+    for k, step in enumerate((0.0, h, h, dt)):
+        if k:
+            _copy_rows(S, _RSV + 6 * (k - 2) if k > 1 else _RV, _RIN, 6)
+            _copy_rows(S, _RSA + 6 * (k - 1), _RIN + 6, 6)
+        _lanes_stage(S, k == 0, step)
+        if k:
+            _copy_rows(S, _ROUT, _RSV + 6 * (k - 1), 6)      # v2, v3, v4
+        _copy_rows(S, _ROUT + 6, _RSA + 6 * k, 6)            # a1..a4
+    s = dt / 6.0
+    v2, v3, v4 = _RSV, _RSV + 6, _RSV + 12
+    a1, a2, a3, a4 = _RSA, _RSA + 6, _RSA + 12, _RSA + 18
+    for i in range(LANES):
+        q, qd = _row6(S, _RQ, i), _row6(S, _RV, i)
+        _store6(S, _RQ, i, integrators._rk4_sum(q, s, qd, _row6(S, v2, i), _row6(S, v3, i),
+                                                _row6(S, v4, i)))
+        _store6(S, _RV, i, integrators._rk4_sum(qd, s, _row6(S, a1, i), _row6(S, a2, i),
+                                                _row6(S, a3, i), _row6(S, a4, i)))
+
+
+def _lanes_euler_step(S, dt):
+    """``semi_implicit_euler_step`` for every plant of a block."""
+    _lanes_stage(S, True, 0.0)
+    for i in range(LANES):
+        qd = integrators._axpy(_row6(S, _RV, i), dt, _row6(S, _ROUT + 6, i))
+        _store6(S, _RQ, i, integrators._axpy(_row6(S, _RQ, i), dt, qd))
+        _store6(S, _RV, i, qd)
+
+
+def _lanes_block(method, Q, QD, U, C, dt, n, b):
+    """n steps of block b of LANES plants, in place (the last block filled up with
+    copies of the last plant, which are computed and dropped)."""
+    N = Q.shape[0]
+    S = np.zeros(_ROWS * LANES)
+    for i in range(LANES):
+        p = min(b * LANES + i, N - 1)
+        for j in range(6):
+            S[(_RQ + j) * LANES + i] = Q[p, j]
+            S[(_RV + j) * LANES + i] = QD[p, j]
+            S[(_RU + j) * LANES + i] = U[p, j]
+        for j in range(32):
+            S[(_RC + j) * LANES + i] = C[p, j]
+    for _ in range(n):
+        if method == 0:
+            _lanes_rk4_step(S, dt)
+        else:
+            _lanes_euler_step(S, dt)
+    for i in range(min(LANES, N - b * LANES)):
+        for j in range(6):
+            Q[b * LANES + i, j] = S[(_RQ + j) * LANES + i]
+            QD[b * LANES + i, j] = S[(_RV + j) * LANES + i]
+
+
+def _batch_advance_lanes(method, Q, QD, U, C, dt, n):
+    """``_batch_advance`` by blocks of LANES plants, the blocks spread over the cores."""
+    for b in prange((Q.shape[0] + LANES - 1) // LANES):
+        _lanes_block(method, Q, QD, U, C, dt, n, b)
 
 
 class Kernels:
@@ -158,6 +281,7 @@ class Kernels:
         self._fd_entry: dict[bool, Any] = {}
         self._advance = _cached(jit(**opts)(_advance))
         self._batch = _cached(jit(parallel=True, **opts)(_batch_advance))
+        self._batch_lanes = _cached(jit(parallel=True, **opts)(_batch_advance_lanes))
 
     def forward_dynamics(self, q, qd, u, c: np.ndarray, tau_ext=None) -> np.ndarray:
         """``dynamics.forward_dynamics`` (c: ``ContinuumParams._carray``).
@@ -192,7 +316,8 @@ class Kernels:
     def batch_advance(self, integrator: str, Q: np.ndarray, QD: np.ndarray, U: np.ndarray,
                       C: np.ndarray, dt: float, n: int) -> None:
         """n steps of N plants in place (all arrays C-contiguous float64, (N, 6) / (N, 32))."""
-        self._batch(INTEGRATOR_NAMES.index(integrator), Q, QD, U, C, float(dt), int(n))
+        run = self._batch_lanes if Q.shape[0] >= LANES else self._batch
+        run(INTEGRATOR_NAMES.index(integrator), Q, QD, U, C, float(dt), int(n))
 
 
 def _six(x) -> tuple:
@@ -251,13 +376,23 @@ def _build() -> Kernels | None:
             _tried = True
             return None
         prange, to_fixed_tuple = numba.prange, fixed
-        for func in (dynamics._kernel, dynamics._solve, dynamics._accelerations,
-                     integrators.rk4_step, integrators.semi_implicit_euler_step,
-                     _accel, _in_range, _step):
+        # The model inlined at numba's IR level (LLVM does not inline across numba's
+        # functions): one straight run of arithmetic, which the lanes run as SIMD.
+        # Inlining the integrators' four evaluations as well multiplies the compile
+        # time (minutes), for little: they call ``_accel``, compiled once.
+        for func in (dynamics._kernel, dynamics._kernel_trig, dynamics._solve, dynamics._accelerations,
+                     _in_range, _row6, _row8, _store6, _copy_rows):
+            register_jitable(inline="always")(func)
+        for func in (integrators.rk4_step, integrators.semi_implicit_euler_step, _accel, _step,
+                     _lanes_stage, _lanes_rk4_step, _lanes_euler_step, _lanes_block):
             register_jitable(func)
-        for func, twin in ((dynamics._plus, _plus_t), (integrators._axpy, _axpy_t),
+        for func, twin in ((integrators._axpy, _axpy_t),
                            (integrators._rk4_sum, _rk4_sum_t)):
-            overload(func, strict=False)(lambda *args, _twin=twin: _twin)
+            overload(func, strict=False, inline="always")(lambda *args, _twin=twin: _twin)
+        # Inlined code is typed before numba prunes its ``is None`` branches: the twin of
+        # ``x + tau_ext`` for tau_ext None is x.
+        overload(dynamics._plus, strict=False, inline="always")(
+            lambda x, y: _plus_none if isinstance(y, numba.types.NoneType) else _plus_t)
         _built = Kernels(numba.njit)
         _tried = True
         _active = _built if _wanted else None

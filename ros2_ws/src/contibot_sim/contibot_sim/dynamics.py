@@ -176,16 +176,19 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
     The same function, compiled by numba, is the compiled path's kernel
     (``compiled``): tuples rather than lists so that it allocates nothing there.
     """
+    t1 = q[3]
+    a12 = t1 + q[4]
+    return _kernel_trig(q, qd, u, c, sin(t1), cos(t1), sin(a12), cos(a12))
+
+
+def _kernel_trig(q, qd, u, c, sa1, ca1, sa12, ca12):
+    """``_kernel`` given sin and cos of theta1 and of theta1 + theta2: arithmetic only
+    (the compiled batch computes the four for many plants first, then this on SIMD lanes)."""
     s1, s2, s3, t1, t2, t3 = q
     v1, v2, v3, w1, w2, w3 = qd
     _m1, m2, m3, _i1, _i2, i3, k11, k12, k13, k21, k22, k23, \
         c11, c12, c13, c21, c22, c23, s01, s02, s03, _l, _g, \
         hl, m23, mtot, i23, i123, gy2, gy3, gy23, gtot = c
-    sa1 = sin(t1)
-    ca1 = cos(t1)
-    a12 = t1 + t2
-    sa12 = sin(a12)
-    ca12 = cos(a12)
 
     # Jacobian columns (x, y) of p2 and p3; p1 only moves with s1: (0, 1).
     #   p2: ds1 (0, 1), ds2 (sa1, ca1), dth1 (s2 ca1, -s2 sa1)
