@@ -501,4 +501,4 @@ def actuator_forces(q, tau, l: float) -> np.ndarray:
 
 # The compiled twins of the functions above (numba), used where available; imported last
 # because ``compiled`` compiles this module's own functions.
-from . import compiled as _compiled
+from . import compiled as _compiled  # noqa: E402

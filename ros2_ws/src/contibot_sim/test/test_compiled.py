@@ -6,6 +6,7 @@ import textwrap
 
 import numpy as np
 import pytest
+
 from contibot_sim import compiled
 from contibot_sim.batch import BatchPlant
 from contibot_sim.disturbance import BandLimitedNoise

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+
 from contibot_sim.dynamics import (
     ContinuumParams,
     accelerations,
