@@ -27,10 +27,11 @@ SECTIONS = ("dynamics", "offline", "batched", "realtime", "lockstep", "recorder"
 ROBOT_COUNTS = (1, 2, 4, 8)
 RECORDER_SECONDS = 60.0
 TARGETS = {
-    "forward_dynamics_us": ("<=", 20.0),
+    "forward_dynamics_us": ("<=", 1.5),
     "symbolic_ratio": (">=", 14.0),
-    "offline_realtime_factor": (">=", 20.0),
-    "batched_us_per_plant_step_N1000": ("<=", 1.0),
+    "offline_realtime_factor": (">=", 500.0),
+    "batched_us_per_plant_step_N1000": ("<=", 0.1),
+    "batched_us_per_plant_step_N10000": ("<=", 0.05),
     "realtime_1000Hz_late_pct": ("<", 1.0),
     "lockstep_steps_per_s": (">=", 1000.0),
     "recorder_max_lossless_rate": (">=", 20000.0),
@@ -44,59 +45,18 @@ def best_us(fn, number: int, repeat: int = 7) -> float:
 
 
 def bench_dynamics(out: dict) -> None:
-    from contibot_sim.dynamics import ContinuumParams, accelerations, forward_dynamics, rest_state
-    from contibot_sim.symbolic import SymbolicDynamics
-    p = ContinuumParams()
-    rng = np.random.default_rng(3)
-    q = [float(x) for x in rest_state(p) + rng.uniform(-0.1, 0.1, 6)]
-    qd = [float(x) for x in rng.uniform(-1, 1, 6)]
-    u = [float(x) for x in rng.uniform(-5, 5, 6)]
-    t0 = time.perf_counter()
-    sym = SymbolicDynamics(p)
-    derive_s = time.perf_counter() - t0
-    out["forward_dynamics_us"] = best_us(lambda: forward_dynamics(q, qd, u, p), 5000)
-    out["accelerations_hot_path_us"] = best_us(lambda: accelerations(q, qd, u, p._coeffs), 5000)
-    out["symbolic_lambdify_us"] = best_us(lambda: sym.forward_dynamics(q, qd, u), 1000)
-    out["symbolic_ratio"] = out["symbolic_lambdify_us"] / out["forward_dynamics_us"]
-    out["symbolic_derivation_s"] = derive_s
-    diff = np.abs(sym.forward_dynamics(q, qd, u) - forward_dynamics(q, qd, u, p)).max()
-    out["symbolic_max_abs_difference"] = float(diff)
+    from bench_kernels import bench_dynamics as run
+    run(out)
 
 
 def bench_offline(out: dict) -> None:
-    from contibot_control.closed_loop import simulate
-    from contibot_control.laws import build, defaults
-    from contibot_control.reference import Reference
-    from contibot_sim.dynamics import ContinuumParams, rest_state
-    from contibot_sim.plant import Plant
-    p = ContinuumParams()
-    plant = Plant(p, rest_state(p) + np.array([0, 0, 0, 0.3, -0.2, 0.1]), [0.0] * 6, dt=1e-3)
-    u = [2.0, 1.0, 1.5, 0.5, 0.3, 0.2]
-    sim = 10.0
-    t0 = time.perf_counter()
-    plant.advance(u, sim)
-    wall = time.perf_counter() - t0
-    out["offline_realtime_factor"] = sim / wall
-    out["offline_us_per_step"] = wall / plant.steps * 1e6
-    t0 = time.perf_counter()
-    simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=4.0)
-    out["offline_closed_loop_pd_fsmc_realtime_factor"] = 4.0 / (time.perf_counter() - t0)
+    from bench_kernels import bench_offline as run
+    run(out)
 
 
 def bench_batched(out: dict) -> None:
-    from contibot_sim.batch import BatchPlant
-    from contibot_sim.dynamics import ContinuumParams, rest_state
-    rng = np.random.default_rng(5)
-    base = ContinuumParams()
-    for n in (1, 10, 100, 1000, 10000):
-        params = [base.scaled(*rng.uniform(0.8, 1.2, 2)) for _ in range(n)]
-        plant = BatchPlant(params, rest_state(base), np.zeros(6))
-        u = rng.uniform(-2, 2, (n, 6))
-        steps = max(20, 20000 // n)
-        t0 = time.perf_counter()
-        plant.advance(u, steps * plant.dt)
-        wall = time.perf_counter() - t0
-        out[f"batched_us_per_plant_step_N{n}"] = wall / (steps * n) * 1e6
+    from bench_kernels import bench_batched as run
+    run(out)
 
 
 class Graph:

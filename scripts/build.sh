@@ -15,4 +15,6 @@ echo "build.sh: colcon build"
 colcon --log-base log build --event-handlers console_direct- --parallel-workers 2 \
   --cmake-args -DPython3_EXECUTABLE="$(command -v python)" -DBUILD_TESTING=OFF \
   "$@"
+# Compile the numba kernels into their cache now, not at a node's first start.
+( . "$root/scripts/env.sh" && python -m contibot_sim.compiled --warm )
 echo "$want" > "$stamp"

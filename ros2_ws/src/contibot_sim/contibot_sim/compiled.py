@@ -30,6 +30,7 @@ import math
 import os
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
@@ -397,3 +398,43 @@ def _build() -> Kernels | None:
         _tried = True
         _active = _built if _wanted else None
         return _active
+
+
+def warm() -> float:
+    """Compile every kernel for the argument types the project passes (or load it from
+    the cache); returns the seconds it took. Run by ``scripts/build.sh``, so that no
+    node pays the compilation (tens of seconds) at its first start after a change."""
+    t0 = time.perf_counter()
+    fast = kernels()
+    if fast is None:
+        return 0.0
+    c = dynamics.ContinuumParams()
+    q = [float(x) for x in dynamics.rest_state(c)]
+    zero = [0.0] * 6
+    for ext in (None, zero):
+        fast.forward_dynamics(q, zero, zero, c._carray, ext)
+        for name in INTEGRATOR_NAMES:
+            fast.advance(name, q, zero, zero, c._carray, ext, 1e-3, 1)
+    for n in (1, LANES):                          # the per-plant and the lanes kernels
+        Q, QD, U = np.tile(q, (n, 1)), np.zeros((n, 6)), np.zeros((n, 6))
+        for name in INTEGRATOR_NAMES:
+            fast.batch_advance(name, Q, QD, U, np.tile(c._carray, (n, 1)), 1e-3, 1)
+    return time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(description="Compile the numba kernels into their cache (or say why not).")
+    ap.add_argument("--warm", action="store_true", help="compile every kernel now")
+    args = ap.parse_args(argv)
+    if args.warm:
+        seconds = warm()
+        state = f"ready in {seconds:.1f} s" if enabled() else f"off ({unavailable or ENV_DISABLE + ' set'})"
+        print(f"contibot: compiled kernels {state}")
+    else:
+        print(f"contibot: compiled kernels {'available' if enabled() else 'off'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
