@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contibot_common.stamps import seconds
+from contibot_common.stamps import seconds as stamp_seconds
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -163,7 +163,7 @@ def bench_player(out: dict) -> None:
         call(graph.probe, Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: len(got) >= n, 30, "the played messages")
         recv = np.array([t for t, _ in got])
-        sent = np.array([seconds(m.header.stamp) for _, m in got])
+        sent = np.array([stamp_seconds(m.header.stamp) for _, m in got])
         # Arrival time against recorded time, both from the first message; the constant
         # transport delay (the median) taken out.
         drift = (recv - recv[0]) - (sent - sent[0])
@@ -188,7 +188,7 @@ def bench_player(out: dict) -> None:
         call(graph.probe, Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: player.poll() is not None, 30, "the rate-4 player to finish")
         wait_for(lambda: len(fast) >= n, 5, "the rate-4 messages")
-        sent = [seconds(m.header.stamp) for _, m in fast]
+        sent = [stamp_seconds(m.header.stamp) for _, m in fast]
         out["player_rate4_span_s"] = fast[-1][0] - fast[0][0]
         out["player_rate4_span_error_pct"] = 100 * (out["player_rate4_span_s"] / ((sent[-1] - sent[0]) / 4) - 1)
     finally:

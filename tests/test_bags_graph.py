@@ -18,7 +18,7 @@ from std_srvs.srv import Trigger
 from contibot_bag.bag import BagWriter, bag_files, iter_records, type_hash
 from contibot_bag.player_node import message_class
 from contibot_common.conversions import joint_state_msg, stamp_key
-from contibot_common.stamps import seconds
+from contibot_common.stamps import seconds as stamp_seconds
 from contibot_msgs.msg import ActuatorForces, Reference
 from graph import wait_for
 
@@ -268,7 +268,7 @@ def test_player_publishes_clock(procs, probe, tmp_path):
     player, got = play(procs, probe, {"bag": str(bag), "clock_rate": 100.0})
     assert player.wait(60) == 0, procs.log(player)
     wait_for(lambda: len(got) >= 450, 10, "the played messages")
-    times = [seconds(m.clock) for _, m in clock]
+    times = [stamp_seconds(m.clock) for _, m in clock]
     assert len(times) >= 10, f"{len(times)} /clock messages in a 1 s playback at 100 Hz"
     assert all(b >= a for a, b in zip(times, times[1:])), "bag time went back"
     assert 5.0 <= times[0] and times[-1] <= 5.998, (times[0], times[-1])   # within the bag's time

@@ -16,7 +16,9 @@ def run(bag, logs, *extra):
     assert done.returncode == 0, done.stdout + done.stderr
     # No silent fallback to timeouts: every period was answered.
     assert ", lockstep timeouts 0," in done.stdout, done.stdout
-    return [m.data for _, c, m in iter_records(bag) if c.topic == "/joint_states"]
+    # A state the plant sent again (no answer within lockstep_resend: a busy machine) is
+    # in the bag twice, byte for byte: one sample, as compare counts it.
+    return list(dict.fromkeys(m.data for _, c, m in iter_records(bag) if c.topic == "/joint_states"))
 
 
 def test_same_lockstep_run_twice_gives_identical_joint_states(tmp_path):

@@ -85,7 +85,7 @@ from harness import (  # noqa: E402
     wait_for,
 )
 
-from contibot_common.stamps import seconds  # noqa: E402
+from contibot_common.stamps import seconds as stamp_seconds  # noqa: E402
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 # Realtime at 200 Hz answers one period late (two at p99): SMC and CTC hold with that
@@ -712,7 +712,7 @@ class KillCampaign:
         # (A fallback between the two others may happen, see spurious fallbacks below; a
         # switch to the controller while it is dead may not.)
         to_dead = [m for m in self.switches_since(t_kill) if m.active == law
-                   and seconds(m.header.stamp) < self.sim_time_at(t_spawn)]
+                   and stamp_seconds(m.header.stamp) < self.sim_time_at(t_spawn)]
         switches = [f"{m.previous}->{m.active} ({m.reason})" for m in self.switches_since(t_kill)]
         self.add(subject, "never made active while it was dead", not to_dead,
                  f"switches since the kill: {switches or 'none'}")
@@ -732,7 +732,7 @@ class KillCampaign:
             switch = [m for m in self.switches_since(t_kill) if m.reason == "fallback"][0]
             self.add(subject, "fallback announced on controller_switch", switch.active == FALLBACK,
                      f"{switch.previous} -> {switch.active} ({switch.reason}) at "
-                     f"t={seconds(switch.header.stamp):.3f} s")
+                     f"t={stamp_seconds(switch.header.stamp):.3f} s")
         except WaitTimeout as exc:
             self.add(subject, "fallback announced on controller_switch", False, str(exc))
         time.sleep(max(0.0, self.s.outage - (time.monotonic() - t_kill)))
@@ -976,7 +976,7 @@ class KillCampaign:
             step = [name for t, name in self.windows if t <= r]
             step = step[-1] if step else "start-up"
             if not any(c in step for c in causes):
-                spurious.append(f"{step} at t={seconds(m.header.stamp):.3f} s")
+                spurious.append(f"{step} at t={stamp_seconds(m.header.stamp):.3f} s")
         self.add("all steps", "fallbacks no fault explains (answers late, not missing)", None,
                  f"{len(spurious)}: {spurious or 'none'}")
 

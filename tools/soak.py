@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from contibot_common.stamps import seconds
+from contibot_common.stamps import seconds as stamp_seconds
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from harness import (  # noqa: E402
@@ -286,7 +286,7 @@ def summary(soak: Soak, stopped: dict) -> tuple[str, list[str]]:
     for _, d, _, _ in soak.switches.items:
         m = decode(d, ControllerSwitch)
         if m.reason == "fallback":
-            t = seconds(m.header.stamp)
+            t = stamp_seconds(m.header.stamp)
             fallbacks.append(f"{m.previous}->{m.active} at t={t:.1f} s")
     loop = table([
         ["wall time", f"{last['t']:.0f} s"],

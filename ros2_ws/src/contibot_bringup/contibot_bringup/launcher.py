@@ -28,7 +28,7 @@ from pathlib import Path
 
 import yaml
 
-from contibot_common.stamps import seconds
+from contibot_common.stamps import seconds as stamp_seconds
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 PACKAGES = ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup", "contibot_viz")
@@ -326,7 +326,7 @@ class Supervisor:
 
     def _on_switch(self, ns: str, msg) -> None:
         if msg.previous:
-            t = seconds(msg.header.stamp)
+            t = stamp_seconds(msg.header.stamp)
             where = f"{ns}: " if ns else ""
             self.switches.append(f"{where}t={t:.3f} s {msg.previous} -> {msg.active} ({msg.reason}), "
                                  f"outputs {msg.force_gap:.3f} N apart, largest step {msg.force_jump:.3f} N")
@@ -393,7 +393,7 @@ class Supervisor:
         subs = []
         for topic, kind in topics.items():
             def on(msg, t=topic):
-                seen[t] = seconds(msg.header.stamp)
+                seen[t] = stamp_seconds(msg.header.stamp)
             subs.append(self.node.create_subscription(kind, topic, on, 10))
         end = time.monotonic() + seconds
         while time.monotonic() < end:

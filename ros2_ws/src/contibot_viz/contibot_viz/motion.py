@@ -17,7 +17,7 @@ import numpy as np
 
 from contibot_bag.bag import BagError, bag_file, bag_layout, iter_records, one_line, read_messages
 from contibot_common.joints import JOINT_NAMES
-from contibot_common.stamps import seconds
+from contibot_common.stamps import seconds as stamp_seconds
 
 __all__ = ["Motion", "load_motion"]
 
@@ -64,7 +64,7 @@ def _topics(path: Path) -> set[str]:
 
 
 def _stamp(msg) -> float:
-    return seconds(msg.header.stamp)
+    return stamp_seconds(msg.header.stamp)
 
 
 def _positions(msg) -> list[float] | None:
