@@ -77,11 +77,26 @@ launch() {  # launch LOG ARGS...: start launch.sh in the background
   setsid "$root/scripts/launch.sh" --exit-with-parent "$@" > "$log" 2>&1 &
   launch_pid=$!
 }
-wait_launch() {  # wait_launch LOG WHAT
+wait_launch() {  # wait_launch LOG WHAT [faults-ok]
   local rc=0
   wait "$launch_pid" || rc=$?
   launch_pid=""
-  [ "$rc" = 0 ] || failed_run "$1" "$2"
+  [ "$rc" = 0 ] && return 0
+  # A controller that drives the arm out of its physical range is a result, not a broken
+  # experiment: the plant stops, the recorder closes the bag up to there, and the report
+  # shows the fault. Any other failure stops run.sh.
+  if [ "${3:-}" = faults-ok ] && only_plant_faults "$1"; then
+    echo "run.sh: $2: the plant faulted (the controller diverged); its bag covers the run up to the fault"
+    return 0
+  fi
+  failed_run "$1" "$2"
+}
+only_plant_faults() {  # only_plant_faults LOG: every failure of the launch is a plant fault
+  local result
+  result="$(sed -n 's/^  result: FAILED: //p' "$1")"
+  [ -n "$result" ] || return 1
+  awk -v r="$result" 'BEGIN { n = split(r, f, "; "); for (i = 1; i <= n; i++)
+    if (f[i] !~ /^([A-Za-z0-9_\/]+\/)?plant fault at t=/) exit 1; exit 0 }'
 }
 
 out="$root/results/$(date +%Y%m%d-%H%M%S)"
@@ -96,7 +111,7 @@ for dist in 0.0 0.4; do
     echo "run.sh: [$n/6] $law, disturbance $dist, $sim s of robot time (lockstep)"
     launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" \
       --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}"
-    wait_launch "$out/logs-${n}.txt" "run $law/$dist"
+    wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
     printf 'controller: %s\ndisturbance: %s\nmode: lockstep\nsim_duration: %s\n' "$law" "$dist" "$sim" > "$bag/run.yaml"
     runs+=("$bag")
   done

@@ -8,13 +8,13 @@
   <license>Apache-2.0</license>
 
   <exec_depend>contibot_bag</exec_depend>
+  <exec_depend>contibot_common</exec_depend>
   <exec_depend>contibot_sim</exec_depend>
   <exec_depend>contibot_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
-  <test_depend>contibot_common</test_depend>
   <test_depend>contibot_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
 

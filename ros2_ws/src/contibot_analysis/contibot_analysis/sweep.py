@@ -100,9 +100,9 @@ def chunk_metrics(law_name: str, params: list[ContinuumParams], duration: float,
         row = {"controller": law_name, "seed": seeds[i], "diverged": bool(diverged), "joints": {}}
         if not diverged:
             for j, name in enumerate(JOINT_NAMES):
-                m = joint_metrics(run["t"], q[:, j], run["ref"][:, j], run["u"][:, i, :],
-                                  center[j], amplitude[j], 2.0, 2.0)
-                row["joints"][name] = {"overshoot_pct": m["overshoot_pct"], "rms_error": m["rms_error"]}
+                m = joint_metrics(run["t"], q[:, j], run["ref"][:, j], center[j], amplitude[j], 2.0, 2.0)
+                row["joints"][name] = {"overshoot_pct": m["overshoot_startup_pct"],
+                                       "rms_error": m["rms_error"]}
         rows.append(row)
     return rows
 

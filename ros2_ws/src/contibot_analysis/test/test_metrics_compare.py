@@ -1,94 +1,102 @@
-"""Metrics against answers worked out by hand; the comparison end to end; bad bags."""
+"""The comparison end to end on bags written as the recorder writes them; bad bags."""
 import json
-import math
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from contibot_analysis.compare import main as compare_main
+from contibot_bag.bag import BagWriter
+from contibot_common.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
+from contibot_msgs.msg import ControllerSwitch
+from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams, rest_state
 from rclpy.serialization import serialize_message
 
-from contibot_msgs.msg import ControllerSwitch
-from contibot_bag.bag import BagWriter
-from contibot_analysis.compare import main as compare_main
-from contibot_common.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
-from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams, rest_state
-from contibot_analysis.metrics import joint_metrics, overshoot_pct, settling_time
-
-A, C, T = 0.2, 0.1, 2.0          # amplitude, centre, period of the test sine
-t = np.arange(0.0, 4.0005, 0.001)   # through t = 4 s: two whole half periods after 2 s
-ref = C + A * np.sin(2 * np.pi * t / T)
+AMP = np.array([0.02] * 3 + [0.2] * 3)
 
 
-def test_constant_offset_by_hand():
-    q = ref + 0.1 * A                       # 10 % of the amplitude above the reference
-    u = np.where(np.arange(len(t)) % 2, -1.0, 1.0)   # alternates: |du| = 2 every sample
-    m = joint_metrics(t, q, ref, u, C, A, T, start=2.0)
-    assert m["overshoot_pct"] == pytest.approx(10.0, abs=1e-6)
-    assert m["rms_error"] == pytest.approx(0.1 * A)
-    assert m["max_abs_error"] == pytest.approx(0.1 * A)
-    assert m["iae"] == pytest.approx(0.1 * A * (t[-1] - 2.0), rel=1e-9)
-    assert m["effort"] == pytest.approx(1.0)
-    assert m["chattering"] == pytest.approx(2.0 * (len(t) - 1) / (t[-1] - t[0]))
+def write_run(folder, controller, offset, disturbance=0.0, amp=AMP, namespaces=("",), forces=None):
+    """A bag as the recorder writes it: q = reference + offset (per joint), known forces.
 
-
-def test_lagging_and_undershooting_responses_have_no_overshoot():
-    lagging = C + A * np.sin(2 * np.pi * (t - 0.1) / T)
-    assert overshoot_pct(t, lagging, ref, C, A, T, 2.0) == pytest.approx(0.0, abs=1e-9)
-    assert overshoot_pct(t, C + 0.8 * (ref - C), ref, C, A, T, 2.0) == 0.0
-    # 5 % beyond the negative peaks only: counted on that side as well.
-    dip = ref - 0.05 * A * (ref < C)
-    assert overshoot_pct(t, dip, ref, C, A, T, 2.0) == pytest.approx(5.0, abs=1e-6)
-
-
-def test_settling_time_by_hand():
-    e = A * np.exp(-t)
-    # |e| <= 5 % of A from t = ln 20 on
-    assert settling_time(t, e, 0.05 * A) == pytest.approx(math.log(20.0), abs=1e-3)
-    assert settling_time(t, np.full_like(t, A), 0.05 * A) == math.inf
-
-
-def write_run(folder, controller, offset, disturbance=0.0):
-    """A bag as the recorder writes it: q = reference + offset (per joint), known forces."""
+    The reference is c + amp cos(pi t) (0.5 Hz, starting at its maximum), with its
+    acceleration; every namespace gets the same run."""
     writer = BagWriter(folder)
-    for topic, kind in (("/joint_states", "sensor_msgs/msg/JointState"), ("/reference", "contibot_msgs/msg/Reference"),
-                        ("/actuator_forces", "contibot_msgs/msg/ActuatorForces"),
-                        ("/controller_switch", "contibot_msgs/msg/ControllerSwitch")):
-        writer.add_topic(topic, kind, "")
+    for ns in namespaces:
+        for topic, kind in (("/joint_states", "sensor_msgs/msg/JointState"),
+                            ("/reference", "contibot_msgs/msg/Reference"),
+                            ("/actuator_forces", "contibot_msgs/msg/ActuatorForces"),
+                            ("/controller_switch", "contibot_msgs/msg/ControllerSwitch")):
+            writer.add_topic(ns + topic, kind, "")
     center = rest_state(ContinuumParams())
-    amp = np.array([0.02] * 3 + [0.2] * 3)
     switch = ControllerSwitch(active=controller, previous="", reason="startup")
-    writer.write("/controller_switch", serialize_message(switch), 1, 1)
-    for k in range(0, 2000):                      # 4 s at 500 Hz
+    for ns in namespaces:
+        writer.write(ns + "/controller_switch", serialize_message(switch), 1, 1)
+    u = [1.0] * 6 if forces is None else list(forces)
+    for k in range(2000):                      # 4 s at 500 Hz
         tk = k * 0.002
-        r = center + amp * np.sin(np.pi * tk)
-        ns = int(round(tk * 1e9)) + 10
-        writer.write("/joint_states", serialize_message(joint_state_msg(tk, r + offset * amp, [0.0] * 6, [0.0] * 6)), ns, ns)
-        writer.write("/reference", serialize_message(reference_msg(tk, r, [0.0] * 6, [0.0] * 6)), ns, ns)
-        writer.write("/actuator_forces", serialize_message(forces_msg([1.0] * 6, time_to_msg(tk))), ns, ns)
+        r = center + amp * np.cos(np.pi * tk)
+        acc = -np.pi ** 2 * amp * np.cos(np.pi * tk)
+        ns_time = int(round(tk * 1e9)) + 10
+        for ns in namespaces:
+            writer.write(ns + "/joint_states", serialize_message(
+                joint_state_msg(tk, r + offset * amp, [0.0] * 6, [0.0] * 6)), ns_time, ns_time)
+            writer.write(ns + "/reference", serialize_message(reference_msg(tk, r, [0.0] * 6, acc)),
+                         ns_time, ns_time)
+            writer.write(ns + "/actuator_forces", serialize_message(forces_msg(u, time_to_msg(tk))),
+                         ns_time, ns_time)
     writer.close()
     (folder / "run.yaml").write_text(f"controller: {controller}\ndisturbance: {disturbance}\n")
 
 
 def test_comparison_end_to_end(tmp_path):
     write_run(tmp_path / "a", "pd", 0.1)
-    write_run(tmp_path / "b", "pd_fsmc", 0.02)
+    write_run(tmp_path / "b", "pd_fsmc", 0.02, forces=[1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     out = tmp_path / "out"
     assert compare_main(["--out", str(out), str(tmp_path / "a"), str(tmp_path / "b")]) == 0
-    rows = json.loads((out / "metrics.json").read_text())
-    assert len(rows) == 12
-    for row in rows:
-        assert {"controller", "disturbance", "joint", "overshoot_pct", "rms_error", "max_abs_error",
-                "chattering"} <= set(row)
-        offset = 0.1 if row["controller"] == "pd" else 0.02
-        amp = 0.02 if row["joint"].startswith("s") else 0.2
-        assert row["rms_error"] == pytest.approx(offset * amp, rel=1e-6)
-        assert row["overshoot_pct"] == pytest.approx(100 * offset, abs=0.5)
-        assert row["chattering"] == 0.0
+    cases = json.loads((out / "metrics.json").read_text())
+    assert [c["controller"] for c in cases] == ["pd", "pd_fsmc"]
+    for case in cases:
+        offset = 0.1 if case["controller"] == "pd" else 0.02
+        assert case["fit"]["frequency"] == pytest.approx(0.5, rel=1e-9)
+        np.testing.assert_allclose(case["fit"]["amplitude"], AMP, rtol=1e-9)
+        assert len(case["joints"]) == 6 and len(case["actuators"]) == 6
+        for row in case["joints"]:
+            amp = 0.02 if row["joint"].startswith("s") else 0.2
+            assert row["rms_error"] == pytest.approx(offset * amp, rel=1e-6)
+            assert row["rms_error_pct"] == pytest.approx(100 * offset, rel=1e-6)
+            assert row["overshoot_startup_pct"] == pytest.approx(100 * offset, rel=1e-6)
+            # W = [2, 4) holds one whole half period, around the minimum at t = 3, where a
+            # response offset upwards stays inside: no steady overshoot.
+            assert row["overshoot_steady_pct"] == pytest.approx(0.0, abs=1e-9)
+        assert case["summary"]["window"] == pytest.approx([2.0, 3.998])
+    # Forces per actuator, each from its own column (F11 F21 F12 F22 F13 F23), none repeated.
+    assert [r["effort"] for r in cases[1]["actuators"]] == pytest.approx([1, 2, 3, 4, 5, 6])
+    assert all(r["chattering_tv"] == 0.0 for r in cases[1]["actuators"])
     text = (out / "report.md").read_text()
-    for section in ("## Paper vs contibot", "## Findings", "## Definitions", "fig6_no_disturbance.png"):
+    for section in ("## Claims of the paper", "## Runs: analysed window", "## Definitions",
+                    "fig6_no_disturbance.png", "start-up overshoot"):
         assert section in text
     assert (out / "fig6_no_disturbance.png").stat().st_size > 1000
+
+
+def test_amplitude_comes_from_the_run_not_from_code_defaults(tmp_path):
+    amp = np.array([0.01, 0.03, 0.02, 0.1, 0.05, 0.3])
+    write_run(tmp_path / "a", "pd", 0.1, amp=amp)
+    assert compare_main(["--out", str(tmp_path / "out"), str(tmp_path / "a")]) == 0
+    case = json.loads((tmp_path / "out" / "metrics.json").read_text())[0]
+    np.testing.assert_allclose(case["fit"]["amplitude"], amp, rtol=1e-9)
+    assert case["summary"]["rms_error_pct"] == pytest.approx(10.0, rel=1e-6)
+    assert case["summary"]["overshoot_startup_pct"] == pytest.approx(10.0, rel=1e-6)
+
+
+def test_one_run_per_robot_namespace(tmp_path):
+    write_run(tmp_path / "k", "pd", 0.05, namespaces=("/robot1", "/robot2"))
+    assert compare_main(["--out", str(tmp_path / "out"), str(tmp_path / "k")]) == 0
+    cases = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert [c["namespace"] for c in cases] == ["/robot1", "/robot2"]
+    for case in cases:   # each robot's samples once: not both robots' messages mixed
+        assert case["span"] == pytest.approx([0.0, 3.998])
+        assert case["summary"]["rms_error_pct"] == pytest.approx(5.0, rel=1e-6)
 
 
 def run_cli(*args):
@@ -130,5 +138,7 @@ def test_half_written_bag_still_yields_its_data(tmp_path):
     done = run_cli("--out", tmp_path / "out", tmp_path / "cut")
     assert done.returncode == 0, done.stderr
     rows = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert rows and rows[0]["rms_error"] == pytest.approx(0.1 * 0.02, rel=1e-6)
-    assert JOINT_NAMES[0] == rows[0]["joint"]
+    assert rows and rows[0]["joints"][0]["rms_error"] == pytest.approx(0.1 * 0.02, rel=1e-6)
+    assert JOINT_NAMES[0] == rows[0]["joints"][0]["joint"]
+    assert not rows[0]["complete"]       # no metadata.yaml: the report says which part it covers
+    assert "recovered bag" in (tmp_path / "out" / "report.md").read_text()

@@ -5,6 +5,8 @@ Publishing the sample for exactly the state's time keeps controllers determinist
 """
 from __future__ import annotations
 
+import math
+
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -14,7 +16,7 @@ from contibot_common.ros_params import ParameterSet, Spec
 from contibot_msgs.msg import Reference as ReferenceMsg
 from contibot_sim.dynamics import ContinuumParams, rest_state
 
-from .reference import DEFAULT_AMPLITUDE, Reference
+from .reference import DEFAULT_AMPLITUDE, DEFAULT_PHASE, Reference
 
 SPECS = [
     Spec("kind", "sine", "trajectory shape", choices=("sine", "step", "constant")),
@@ -23,6 +25,8 @@ SPECS = [
     Spec("center", rest_state(ContinuumParams()).tolist(), "centre / constant value "
          "(default: the default robot's rest state)", -2.0, 2.0, length=6),
     Spec("step_time", 0.0, "time of the step [s]", 0.0, 1e6),
+    Spec("phase", DEFAULT_PHASE, "sine phase at t = 0 [rad] (default pi/2: the reference starts "
+         "at its maximum, a step away from the robot at rest)", -2.0 * math.pi, 2.0 * math.pi),
 ]
 
 
@@ -36,7 +40,8 @@ class ReferenceNode(Node):
 
     @staticmethod
     def _make(v: dict) -> Reference:
-        return Reference(v["kind"], v["amplitude"], v["frequency"], v["center"], v["step_time"])
+        return Reference(v["kind"], v["amplitude"], v["frequency"], v["center"], v["step_time"],
+                         v["phase"])
 
     def _on_change(self, changes: dict) -> str:
         try:

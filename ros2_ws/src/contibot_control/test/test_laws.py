@@ -59,7 +59,7 @@ def test_pd_fsmc_tracks_better_than_pd(disturbance, mass_error):
 @pytest.mark.parametrize("mass_error", [0.0, 0.2])
 def test_smc_reaches_and_stays_in_its_boundary_layer(mass_error):
     values = {**defaults("smc"), "mass_error": mass_error}
-    trace = simulate(build("smc", values), Reference(), duration=3.0)
+    trace = simulate(build("smc", values), Reference(phase=0.0), duration=3.0)
     S = np.abs(trace.surface)
     phi = np.asarray(values["phi"])
     assert np.all(S[0] > phi)                        # starts outside the layer

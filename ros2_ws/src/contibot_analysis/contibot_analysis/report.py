@@ -1,0 +1,135 @@
+"""report.md: the paper's claims, the runs, every metric, the calibration, the figures."""
+from __future__ import annotations
+
+import yaml
+
+from .claims import PAPER, claims, spread
+from .metrics import DEFINITIONS
+
+
+def _status(case: dict) -> str:
+    s = case.get("status") or {}
+    if not s:
+        return "no plant status recorded"
+    parts = [f"{k.replace('_', ' ')} {s[k]}" for k in ("late_cycles", "refused_commands", "clamped_commands",
+                                                       "command_timeouts", "lockstep_timeouts") if k in s]
+    return f"{s.get('mode', '?')}, fault {s.get('fault') or 'none'}, " + ", ".join(parts)
+
+
+def runs_section(cases: list[dict]) -> list[str]:
+    lines = ["## Runs: analysed window and plant status", "",
+             "| run | controller | disturbance | seed | samples cover [s] | analysed window [s] | "
+             "reference fit (f, max residual) | plant status (last) |", "|---|---|---|---|---|---|---|---|"]
+    for c in cases:
+        span = f"{c['span'][0]:.3f} to {c['span'][1]:.3f}"
+        expected = c["info"].get("sim_duration")
+        if not c["complete"]:
+            span += " (recovered bag: no metadata.yaml; only this part of the run)"
+        elif expected and c["span"][1] < float(expected) - 0.01:
+            span += f" (the run was to last {float(expected):g} s)"
+        w = c["summary"]["window"]
+        lines.append(f"| {c['label']} | {c['controller']} | {c['disturbance']:g} {c['mode']} | "
+                     f"{c['seed'] if c['seed'] is not None else '-'} | {span} | {w[0]:.3f} to {w[1]:.3f} | "
+                     f"{c['fit']['frequency']:.4g} Hz, {c['fit']['residual']:.1e} | {_status(c)} |")
+    return lines
+
+
+def headline(cases: list[dict]) -> list[str]:
+    lines = ["## The recorded runs, mean over the six coordinates (percentages of each amplitude)", "",
+             "| controller | disturbance | paper overshoot % | start-up overshoot % (worst coordinate) | "
+             "steady overshoot % | RMS error % | peak reach | phase lag ms | HF force N | force TV N/s | "
+             "effort N |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in sorted(cases, key=lambda c: (c["disturbance"], c["controller"])):
+        s = c["summary"]
+        paper = PAPER.get((c["controller"], c["disturbance"] > 0))
+        flag = " **diverged**" if s["diverged"] else ""
+        lines.append(f"| {c['controller']}{flag} | {c['disturbance']:g} {c['mode']} | "
+                     f"{'' if paper is None else f'{paper:g}'} | {s['overshoot_startup_pct']:.2f} "
+                     f"({s['overshoot_startup_worst_pct']:.2f}) | {s['overshoot_steady_pct']:.2f} | "
+                     f"{s['rms_error_pct']:.2f} | {s['peak_reach']:.3f} | {1e3 * s['phase_lag_s']:.1f} | "
+                     f"{s['chattering_hf']:.3g} | {s['chattering_tv']:.4g} | {s['effort']:.3g} |")
+    return lines
+
+
+def seeds_section(all_cases: list[dict], level: float) -> list[str]:
+    seeds = sorted({c["seed"] for c in all_cases if c["disturbance"] == level and c["seed"] is not None})
+    lines = [f"## Every seed at disturbance {level:g}: mean [min, max] over {len(seeds)} seeds", "",
+             f"Seeds {', '.join(str(int(s)) for s in seeds)}: the recorded (graph) run for the first, the "
+             "offline loop (the same code as the lockstep graph, checked below) for the others.", "",
+             "| controller | start-up overshoot % | steady overshoot % | RMS error % | noise-induced error % | "
+             "HF force N | diverged |", "|---|---|---|---|---|---|---|"]
+    for law in ("pd", "smc", "pd_fsmc"):
+        mine = [c["summary"] for c in all_cases if c["controller"] == law and c["disturbance"] == level
+                and not c.get("model_error")]
+        if not mine:
+            continue
+        ok = [s for s in mine if not s["diverged"]]
+        lines.append(f"| {law} | " + " | ".join(spread([s[k] for s in ok if k in s]) for k in (
+            "overshoot_startup_pct", "overshoot_steady_pct", "rms_error_pct", "fluctuation_pct",
+            "chattering_hf")) + f" | {len(mine) - len(ok)} of {len(mine)} |")
+    return lines
+
+
+def details(cases: list[dict]) -> list[str]:
+    lines = ["## Every metric, per coordinate", "",
+             "| controller | dist. | joint | start-up os % | steady os % | reach | lag ms | RMS % | RMS | "
+             "max abs | IAE | settling s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in cases:
+        for r in c["joints"]:
+            lines.append(f"| {c['controller']} | {c['disturbance']:g} | {r['joint']} | "
+                         f"{r['overshoot_startup_pct']:.2f} | {r['overshoot_steady_pct']:.2f} | "
+                         f"{r['peak_reach']:.3f} | {1e3 * r['phase_lag_s']:.1f} | {r['rms_error_pct']:.2f} | "
+                         f"{r['rms_error']:.3g} | {r['max_abs_error']:.3g} | {r['iae']:.3g} | "
+                         f"{r['settling_time']:.3g} |")
+    lines += ["", "## Forces, per actuator", "",
+              "| controller | dist. | actuator | effort N | HF force N | total variation N/s |", "|---|---|---|---|---|---|"]
+    for c in cases:
+        for r in c["actuators"]:
+            lines.append(f"| {c['controller']} | {c['disturbance']:g} | {r['actuator']} | {r['effort']:.3g} | "
+                         f"{r['chattering_hf']:.3g} | {r['chattering_tv']:.4g} |")
+    return lines
+
+
+def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] | None) -> list[str]:
+    lines = ["## Claims of the paper", "",
+             "| claim | our figure | verdict | reason |", "|---|---|---|---|"]
+    for c in claims(all_cases, level, model_cases):
+        lines.append(f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.reason} |")
+    return lines
+
+
+def report(cases: list[dict], figs: list[str], params: dict, offline: dict | None = None,
+           calibration: dict | None = None, switch_notes: list[str] | None = None) -> str:
+    lines = ["# contibot: the paper's comparison, reproduced", "",
+             "Generated by `scripts/compare.sh` from recorded MCAP bags"
+             + (" and the offline study" if offline else "") + "; nothing here is typed in.", ""]
+    disturbed = sorted({c["disturbance"] for c in cases if c["disturbance"] > 0})
+    level = disturbed[0] if disturbed else 0.0
+    modes = sorted({c["mode"] for c in cases if c["disturbance"] > 0})
+    if modes:
+        lines += [f"Disturbance mode: **{', '.join(modes)}** (level {', '.join(f'{d:g}' for d in disturbed)})"
+                  + (f": {offline['disturbance_text']}" if offline and offline.get("disturbance_text") else "."), ""]
+    all_cases = list(cases) + [c for c in (offline or {}).get("cases", [])
+                               if not any(c["controller"] == g["controller"] and c["disturbance"] == g["disturbance"]
+                                          and c["seed"] == g["seed"] for g in cases)]
+    model_cases = (offline or {}).get("model_error")
+    lines += claims_section(all_cases, level, model_cases) + [""]
+    lines += headline(cases) + [""]
+    if offline:
+        lines += seeds_section(all_cases, level) + [""]
+        lines += offline.get("report_lines", []) + [""]
+    lines += runs_section(cases) + [""]
+    if calibration:
+        lines += ["## Calibration (scripts/calibrate.sh)", ""] + calibration.get("report_lines", []) + [""]
+    if switch_notes:
+        lines += ["## Runtime switching", "", "Switched through the SetParameters service while the arm "
+                  "moved (figure `switch_demo.png`):", *switch_notes, ""]
+    lines += details(cases) + [""]
+    lines += ["## Definitions", "", *[f"- {d}" for d in DEFINITIONS], ""]
+    lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figs]
+    if offline:
+        lines += [f"![{f}]({f})" for f in offline.get("figures", [])]
+    if params:
+        lines += ["", "## Parameters used", "", "```yaml", yaml.safe_dump(params, sort_keys=False).rstrip(), "```"]
+    return "\n".join(lines) + "\n"
+
