@@ -4,24 +4,33 @@
 # white noise, in lockstep mode (repeatable whatever the machine load), records every
 # run as an MCAP bag, then runs the arm once more and switches the controller while
 # it moves, and writes the comparison into results/<time>/.
-#   ./scripts/run.sh [--sim-duration SECONDS]   (default 6 s of robot time per run)
+#   ./scripts/run.sh [--sim-duration SECONDS] [--disturbance-mode additive|multiplicative]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 usage() {
   cat <<'USAGE'
-usage: run.sh [--sim-duration SECONDS]
-  --sim-duration SECONDS  robot time per run (default 6)
-  -h, --help              this text
+usage: run.sh [--sim-duration SECONDS] [--disturbance-mode MODE]
+  --sim-duration SECONDS   robot time per run (default 6)
+  --disturbance-mode MODE  additive (default: level x a fixed force per actuator, the same
+                           seeded sequence for every controller) or multiplicative
+                           (level x |force|, the project's first reading)
+  -h, --help               this text
 Runs the paper's experiment (PD, SMC, PD+FSMC, without and with 40 % noise, lockstep,
 recorded) and a runtime-switch run, then writes results/<time>/report.md.
 USAGE
 }
 sim=6
+mode=additive
 while [ $# -gt 0 ]; do
   case "$1" in
     --sim-duration)
       [ $# -ge 2 ] || { echo "run.sh: --sim-duration needs a number of seconds (see --help)" >&2; exit 2; }
       sim="$2"; shift 2;;
+    --disturbance-mode)
+      [ $# -ge 2 ] || { echo "run.sh: --disturbance-mode needs additive or multiplicative (see --help)" >&2; exit 2; }
+      mode="$2"; shift 2
+      case "$mode" in additive|multiplicative) ;; *)
+        echo "run.sh: --disturbance-mode must be additive or multiplicative, got '$mode'" >&2; exit 2;; esac;;
     -h|--help) usage; exit 0;;
     *) echo "run.sh: unknown argument '$1' (see --help)" >&2; exit 2;;
   esac
@@ -102,17 +111,22 @@ only_plant_faults() {  # only_plant_faults LOG: every failure of the launch is a
 out="$root/results/$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$out/bags" "$out/logs"
 echo "run.sh: results go to $out (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
+# What every node of every run starts with: the plant's disturbance mode.
+ros_params="$out/ros_params.yaml"
+printf '/**/plant:\n  ros__parameters:\n    disturbance_mode: %s\n' "$mode" > "$ros_params"
+seed=1
 runs=()
 n=0
 for dist in 0.0 0.4; do
   for law in pd smc pd_fsmc; do
     n=$((n + 1))
     bag="$out/bags/${law}_dist${dist}"
-    echo "run.sh: [$n/6] $law, disturbance $dist, $sim s of robot time (lockstep)"
-    launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" \
-      --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}"
+    echo "run.sh: [$n/6] $law, disturbance $dist ($mode, seed $seed), $sim s of robot time (lockstep)"
+    launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" --seed "$seed" \
+      --params-file "$ros_params" --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}"
     wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
-    printf 'controller: %s\ndisturbance: %s\nmode: lockstep\nsim_duration: %s\n' "$law" "$dist" "$sim" > "$bag/run.yaml"
+    printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\n' \
+      "$law" "$dist" "$mode" "$seed" "$sim" > "$bag/run.yaml"
     runs+=("$bag")
   done
 done
@@ -123,7 +137,7 @@ done
 echo "run.sh: [switch] lockstep, pd, switched to pd_fsmc 3 s after start (runtime switch), $sim s"
 demo="$out/bags/switch_demo"
 switch_log="$out/logs-switch.txt"
-launch "$switch_log" --mode lockstep --controller pd --sim-duration "$sim" --record "$demo" \
+launch "$switch_log" --mode lockstep --controller pd --params-file "$ros_params" --sim-duration "$sim" --record "$demo" \
   --logs "$out/logs/switch_demo"
 ready=false
 for _ in $(seq 1200); do   # the launch itself gives up after its --ready-timeout (60 s)
@@ -140,17 +154,23 @@ fi
 wait_launch "$switch_log" "the switch run"
 parameters_py="$(cat <<'PY'
 import sys, yaml
+from contibot_sim.disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
 from contibot_sim.dynamics import ContinuumParams
 from contibot_control import laws
+from contibot_control.reference import Reference
+mode = sys.argv[2]
+ref = Reference()
+noise = (f"band-limited white noise added to each force, level x sigma, sigma = {list(DEFAULT_SIGMA)} N "
+         f"({SIGMA_REFERENCE})" if mode == "additive" else "band-limited white noise, level x |u|")
 params = {"plant": ContinuumParams().as_dict(), "mode": "lockstep", "publish_rate_hz": 500,
-          "physics_dt_s": 0.001, "reference": {"kind": "sine", "frequency_hz": 0.5,
-          "amplitude": [0.02, 0.02, 0.02, 0.2, 0.2, 0.2]},
-          "disturbance": "band-limited white noise, level x |u|, held 0.01 s, seed 1",
+          "physics_dt_s": 0.001, "reference": {"kind": "sine", "frequency_hz": ref.frequency,
+          "amplitude": ref.amplitude.tolist(), "phase_rad": ref.phase},
+          "disturbance": {"mode": mode, "what": noise, "held_s": 0.01, "seed": 1},
           "controllers": {n: laws.defaults(n) for n in ("pd", "smc", "pd_fsmc")}}
 open(sys.argv[1], "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
 )"
-step python -c "$parameters_py" "$out/parameters.yaml"
+step python -c "$parameters_py" "$out/parameters.yaml" "$mode"
 step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" "${runs[@]}"
 # The arm's motion: the three controllers under the disturbance side by side, and the
 # switch run (GIFs, so that the report shows them wherever it is read).
@@ -174,4 +194,4 @@ The switch run (PD, switched to PD+FSMC while the arm moves):
 ![The switch run](animation_switch_demo.gif)
 MD
 echo "run.sh: results in $out (report.md, metrics.json, figures, animations, bags/)"
-sed -n "/## Paper vs contibot/,/## Every metric/p" "$out/report.md" | head -n 40
+sed -n "/^## Claims of the paper/,/^## The recorded runs/p" "$out/report.md" | sed '$d' | head -n 40

@@ -12,7 +12,7 @@ LocalCluster on 127.0.0.1: the same rows as the local pool, to the bit.
 
     python -m contibot_analysis.sweep --plants 200 --spread 0.2 --out results/sweep
 
-Writes ``sweep.json`` (per plant, controller and joint: overshoot %, RMS error),
+Writes ``sweep.json`` (per plant, controller and joint: start-up overshoot %, RMS error),
 ``summary.md`` and ``sweep.png``.
 """
 from __future__ import annotations
@@ -26,16 +26,16 @@ from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
-
-from contibot_sim.batch import BatchPlant
-from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams, rest_state
-from contibot_analysis.metrics import joint_metrics
-
 from contibot_control import laws
 from contibot_control.reference import Reference
+from contibot_sim.disturbance import BandLimitedNoise
+from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams
+
+from .batch_loop import simulate_batch
+from .evaluation import evaluate
+from .metrics import reference_fit
 
 LAWS = ("pd", "smc", "pd_fsmc")
-PERIOD = 0.002
 SAMPLE_TIME = 0.01
 
 
@@ -52,57 +52,30 @@ def draw_params(n: int, spread: float, seed: int) -> list[ContinuumParams]:
     return out
 
 
-def simulate_batch(law_name: str, params: list[ContinuumParams], duration: float,
-                   disturbance: float, seeds: list[int]) -> dict:
-    """One batched closed loop; returns t (K,), q (K, N, 6), ref (K, 6), u (K, N, 6)."""
-    n = len(params)
-    plant = BatchPlant(params, np.array([rest_state(p) for p in params]), np.zeros(6))
-    law = laws.build(law_name, laws.defaults(law_name), batch=n)
-    law.reset()
-    reference = Reference()
-    rngs = [np.random.default_rng(s) for s in seeds]
-    noise = np.zeros((n, 6))
-    steps = int(round(duration / PERIOD))
-    per_draw = int(round(SAMPLE_TIME / PERIOD))
-    ts, qs, refs, us = [], [], [], []
-    for k in range(steps):
-        t = k * PERIOD
-        q, qd = plant.state()
-        ref = reference.sample(t)
-        out = law.update(t, PERIOD if k else 0.0, q, qd, ref)
-        u = out.u
-        if disturbance > 0:
-            if k % per_draw == 0:
-                noise = np.stack([r.standard_normal(6) for r in rngs])
-            u = u + disturbance * np.abs(u) * noise
-        if not np.all(np.isfinite(q)):
-            break
-        ts.append(t)
-        qs.append(q)
-        refs.append(ref.q)
-        us.append(out.u)
-        with np.errstate(all="ignore"):
-            plant.advance(u, PERIOD)
-    return {"t": np.array(ts), "q": np.array(qs), "ref": np.array(refs), "u": np.array(us)}
-
-
 def chunk_metrics(law_name: str, params: list[ContinuumParams], duration: float,
-                  disturbance: float, seeds: list[int]) -> list[dict]:
-    """Per-plant metrics of one chunk (runs in a worker process)."""
-    run = simulate_batch(law_name, params, duration, disturbance, seeds)
-    amplitude = np.asarray(Reference().amplitude)
-    center = np.asarray(Reference().center)
+                  disturbance: float, seeds: list[int], mode: str = "additive",
+                  values: dict | None = None) -> list[dict]:
+    """Per-plant metrics of one chunk (runs in a worker process). values: the law's
+    parameters (default: its defaults, the calibrated values)."""
+    n = len(params)
+    law = laws.build(law_name, values or laws.defaults(law_name), batch=n)
+    reference = Reference()
+    noises = [BandLimitedNoise(disturbance, SAMPLE_TIME, s, mode) if disturbance > 0 else None for s in seeds]
+    run = simulate_batch(law, params, reference, duration, noises)
+    fit = reference_fit(run["t"], run["ref"], frequency=reference.frequency)
     rows = []
-    for i in range(len(params)):
+    for i in range(n):
         q = run["q"][:, i, :]
-        diverged = len(run["t"]) < int(round(duration / PERIOD)) or not np.all(np.isfinite(q)) \
-            or np.any(q[:, :3] <= 0.0)
-        row = {"controller": law_name, "seed": seeds[i], "diverged": bool(diverged), "joints": {}}
+        ev = evaluate(run["t"], q, run["ref"], run["u"][:, i, :], fit,
+                      fault="" if np.isinf(run["fault_time"][i]) else f"left the physical range at "
+                      f"t={run['fault_time'][i]:.3f} s")
+        diverged = ev["summary"]["diverged"]
+        row = {"controller": law_name, "seed": seeds[i], "diverged": bool(diverged), "joints": {},
+               "summary": {k: ev["summary"][k] for k in ("overshoot_startup_pct", "rms_error_pct")}}
         if not diverged:
-            for j, name in enumerate(JOINT_NAMES):
-                m = joint_metrics(run["t"], q[:, j], run["ref"][:, j], center[j], amplitude[j], 2.0, 2.0)
-                row["joints"][name] = {"overshoot_pct": m["overshoot_startup_pct"],
-                                       "rms_error": m["rms_error"]}
+            for r in ev["joints"]:
+                row["joints"][r["joint"]] = {"overshoot_pct": r["overshoot_startup_pct"],
+                                             "rms_error": r["rms_error"], "rms_error_pct": r["rms_error_pct"]}
         rows.append(row)
     return rows
 
@@ -119,11 +92,12 @@ def make_executor(dask: str | None, workers: int) -> Executor:
 
 def summarize(rows: list[dict], args) -> str:
     lines = [f"# Robustness sweep: {args.plants} plants, masses and springs within "
-             f"+/-{args.spread * 100:.0f} % (seed {args.seed}), disturbance {args.disturbance}",
+             f"+/-{args.spread * 100:.0f} % (seed {args.seed}), disturbance {args.disturbance} "
+             f"({args.disturbance_mode})",
              "",
-             "Each plant is drawn independently; every controller keeps the nominal model. "
-             "Overshoot and RMS error as defined in the comparison report (after the first "
-             "reference period). Figures: median / 90th percentile / worst over the plants.",
+             "Each plant is drawn independently; every controller keeps the nominal model and its "
+             "default (calibrated) gains. Start-up overshoot and RMS error as defined in the comparison "
+             "report. Figures: median / 90th percentile / worst over the plants that did not diverge.",
              "", "| controller | diverged | joint | overshoot % (med / p90 / max) | RMS error (med / p90 / max) |",
              "|---|---|---|---|---|"]
     for law in LAWS:
@@ -154,12 +128,16 @@ def plot(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(2, 3, figsize=(12, 6), constrained_layout=True)
+    counts = {law: (sum(r["diverged"] for r in rows if r["controller"] == law),
+                    sum(1 for r in rows if r["controller"] == law)) for law in LAWS}
+    ticks = [f"{law}\n{counts[law][0]}/{counts[law][1]} diverged" for law in LAWS]
     for ax, name in zip(axes.flat, JOINT_NAMES):
-        data = [[r["joints"][name]["rms_error"] for r in rows if r["controller"] == law and not r["diverged"]]
+        data = [[r["joints"][name]["rms_error_pct"] for r in rows if r["controller"] == law and not r["diverged"]]
                 for law in LAWS]
-        ax.boxplot([d if d else [np.nan] for d in data], tick_labels=list(LAWS))
+        ax.boxplot([d if d else [np.nan] for d in data], tick_labels=ticks)
         ax.set_yscale("log")
-        ax.set_title(f"{name}: RMS error")
+        ax.set_ylabel("RMS error / amplitude [%]")
+        ax.set_title(f"{name}: RMS error (plants that did not diverge)", fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -171,6 +149,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run (default 4)")
     ap.add_argument("--disturbance", type=float, default=0.0, help="noise level, e.g. 0.4 (default 0)")
+    ap.add_argument("--disturbance-mode", choices=("additive", "multiplicative"), default="additive",
+                    help="noise mode (contibot_sim.disturbance; default additive)")
     ap.add_argument("--chunk", type=int, default=40, help="plants per batched simulation (default 40)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: every core)")
     ap.add_argument("--dask", help="address of a Dask scheduler to run the chunks on instead")
@@ -191,7 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict] = []
     t0 = time.perf_counter()
     with make_executor(args.dask, args.workers) as pool:
-        futures = [pool.submit(chunk_metrics, law, p, args.duration, args.disturbance, s) for law, p, s in jobs]
+        futures = [pool.submit(chunk_metrics, law, p, args.duration, args.disturbance, s, args.disturbance_mode)
+                   for law, p, s in jobs]
         for done, future in enumerate(as_completed(futures), 1):
             rows.extend(future.result())
             print(f"sweep: {done}/{len(jobs)} chunks ({time.perf_counter() - t0:.1f} s)", flush=True)
@@ -200,6 +181,7 @@ def main(argv: list[str] | None = None) -> int:
     rows.sort(key=lambda r: (LAWS.index(r["controller"]), r["seed"]))
     (args.out / "sweep.json").write_text(json.dumps({"plants": args.plants, "spread": args.spread,
                                                       "seed": args.seed, "disturbance": args.disturbance,
+                                                      "disturbance_mode": args.disturbance_mode,
                                                       "duration": args.duration, "wall_s": wall,
                                                       "rows": rows}, indent=1))
     summary = summarize(rows, args)

@@ -7,14 +7,14 @@ and recorded lockstep runs agree, clamp included.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
 from contibot_sim.command_gate import CommandGate
-from contibot_sim.disturbance import BandLimitedNoise
+from contibot_sim.disturbance import DEFAULT_SIGMA, BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state
-from contibot_sim.plant import Plant
+from contibot_sim.plant import Plant, PlantFault
 
 from .law import ControlLaw
 from .reference import Reference
@@ -28,25 +28,34 @@ class Trace:
     ref: np.ndarray      # (K, 6) desired positions
     u: np.ndarray        # (K, 6) commanded actuator forces
     surface: np.ndarray  # (K, 6)
+    fault: str = ""      # why the plant stopped early ("" when it ran to the end)
 
 
 def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, period: float = 0.002,
              plant_params: ContinuumParams | None = None, disturbance: float = 0.0,
              seed: int = 1, dt: float = 0.001, delay_periods: int = 0,
-             max_force: float = 200.0, command_timeout: float = 0.1) -> Trace:
+             max_force: float = 200.0, command_timeout: float = 0.1,
+             disturbance_mode: str = "additive", sigma: Sequence[float] = DEFAULT_SIGMA,
+             noise: BandLimitedNoise | None = None, stop_on_fault: bool = False) -> Trace:
     """Run law against a plant starting at rest for ``duration`` seconds.
 
     delay_periods: how many periods late the forces are applied (0 = lockstep; realtime
     over DDS answers within a period, so its forces act one period late: 1).
     max_force, command_timeout: the plant node's parameters of the same names (defaults
-    equal). ``u`` in the trace is what the law commanded, before the gate.
+    equal). disturbance, seed, disturbance_mode, sigma: the plant node's disturbance_level,
+    disturbance_seed, disturbance_mode, disturbance_sigma (``contibot_sim.disturbance``);
+    ``noise`` replaces them with a noise object of the caller's. ``u`` in the trace is what
+    the law commanded, before the gate. A plant fault raises PlantFault, or with
+    ``stop_on_fault`` ends the trace there (``Trace.fault`` says why).
     """
     params = plant_params or ContinuumParams()
-    noise = BandLimitedNoise(disturbance, seed=seed) if disturbance > 0 else None
+    if noise is None and disturbance > 0:
+        noise = BandLimitedNoise(disturbance, seed=seed, mode=disturbance_mode, sigma=sigma)
     plant = Plant(params, rest_state(params), [0.0] * 6, dt=dt, disturbance=noise)
     law.reset()
     n = int(round(duration / period))
     rows = []
+    fault = ""
     gate = CommandGate(max_force, command_timeout, first_answer_wins=True)
     pending: list[tuple[int, np.ndarray]] = []
     for k in range(n):
@@ -59,6 +68,12 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
         if len(pending) > delay_periods:
             key, u = pending.pop(0)
             gate.receive(key, u, plant.t)
-        plant.advance(gate.forces(plant.t)[0], period)
+        try:
+            plant.advance(gate.forces(plant.t)[0], period)
+        except PlantFault as exc:
+            if not stop_on_fault:
+                raise
+            fault = str(exc)
+            break
     t, q, qd, r, u, s = zip(*rows)
-    return Trace(np.array(t), np.array(q), np.array(qd), np.array(r), np.array(u), np.array(s))
+    return Trace(np.array(t), np.array(q), np.array(qd), np.array(r), np.array(u), np.array(s), fault)

@@ -30,10 +30,11 @@ class FuzzyBank:
 
     Parameters
     ----------
-    span : (n,) half-width of each input's universe (> 0)
+    span : (n,) half-width of each input's universe (> 0); with ``batch``, (B, n) gives
+        each bank its own
     n_rules : M >= 2
     shape : membership function shape
-    gamma : (n,) adaptation gains (>= 0)
+    gamma : (n,) adaptation gains (>= 0); with ``batch``, also (B, n)
     theta_max : (n,) bound of each consequent (> 0)
     batch : None, or B for B independent banks (inputs (B, n))
     """
@@ -41,17 +42,21 @@ class FuzzyBank:
     def __init__(self, span: np.ndarray, n_rules: int = 7, shape: Shape | str = Shape.GAUSSIAN,
                  gamma: np.ndarray | float = 0.0, theta_max: np.ndarray | float = np.inf,
                  batch: int | None = None) -> None:
-        span = np.asarray(span, dtype=float).reshape(-1)
+        span = np.asarray(span, dtype=float)
+        if span.ndim != 2 or batch is None:
+            span = span.reshape(-1)
         if n_rules < 2:
             raise ValueError(f"n_rules must be >= 2, got {n_rules}")
         if np.any(~np.isfinite(span)) or np.any(span <= 0):
             raise ValueError(f"span must be finite and > 0, got {span.tolist()}")
         self.shape = Shape(shape)
-        self.n = span.size
+        self.n = span.shape[-1]
         unit = np.linspace(-1.0, 1.0, n_rules)
-        self.centers = span[:, None] * unit[None, :]          # (n, M)
-        self.spacing = span * 2.0 / (n_rules - 1)              # (n,)
-        self.gamma = np.broadcast_to(np.asarray(gamma, dtype=float), (self.n,)).copy()
+        self.centers = span[..., None] * unit                  # (n, M), or (B, n, M)
+        self.spacing = span * 2.0 / (n_rules - 1)              # (n,), or (B, n)
+        gamma = np.asarray(gamma, dtype=float)
+        self.gamma = (gamma.copy() if gamma.ndim == 2 and batch is not None
+                      else np.broadcast_to(gamma, (self.n,)).copy())
         self.theta_max = np.broadcast_to(np.asarray(theta_max, dtype=float), (self.n,)).copy()
         self.theta = np.zeros((self.n, n_rules) if batch is None else (batch, self.n, n_rules))
 
@@ -60,7 +65,7 @@ class FuzzyBank:
 
     def memberships(self, x: np.ndarray) -> np.ndarray:
         """mu_m(x_j): (..., n, M), each in [0, 1]."""
-        d = (np.asarray(x, dtype=float)[..., None] - self.centers) / self.spacing[:, None]
+        d = (np.asarray(x, dtype=float)[..., None] - self.centers) / self.spacing[..., None]
         if self.shape is Shape.GAUSSIAN:
             return np.exp(-0.5 * d * d)
         mu = np.clip(1.0 - np.abs(d), 0.0, 1.0)

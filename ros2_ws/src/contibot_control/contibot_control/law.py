@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
 import numpy as np
-
 from contibot_sim.dynamics import ContinuumParams, actuator_forces
 
 ZERO = np.zeros(6)
@@ -66,13 +65,23 @@ def errors(q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> tuple[np.ndar
     return ref.q - q, ref.qd - qd
 
 
-def positive(name: str, values, length: int = 6, allow_zero: bool = False) -> np.ndarray:
-    """Validate a gain vector: finite, > 0 (or >= 0), of the right length."""
-    arr = np.asarray(values, dtype=float).reshape(-1)
-    if arr.size == 1:
-        arr = np.full(length, float(arr[0]))
-    if arr.size != length:
-        raise ValueError(f"{name} needs {length} values, got {arr.size}")
+def positive(name: str, values, length: int = 6, allow_zero: bool = False,
+             rows: int | None = None) -> np.ndarray:
+    """Validate a gain vector: finite, > 0 (or >= 0), of the right length.
+
+    rows: for a batched law (N states at once), also accept one vector per state,
+    (rows, length), so that the N plants of a batch may run with different gains.
+    """
+    arr = np.asarray(values, dtype=float)
+    if rows is not None and arr.ndim == 2 and arr.shape[0] > 1:
+        if arr.shape != (rows, length):
+            raise ValueError(f"{name} needs {length} values or ({rows}, {length}), got shape {arr.shape}")
+    else:
+        arr = arr.reshape(-1)
+        if arr.size == 1:
+            arr = np.full(length, float(arr[0]))
+        if arr.size != length:
+            raise ValueError(f"{name} needs {length} values, got {arr.size}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     if np.any(arr < 0) or (not allow_zero and np.any(arr == 0)):

@@ -20,7 +20,6 @@ outside the dead zone (no windup) and converges in finite time inside it.
 from __future__ import annotations
 
 import numpy as np
-
 from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .fuzzy import FuzzyBank, Shape
@@ -40,16 +39,18 @@ class PDFSMCLaw:
                  theta_max=DEFAULT_THETA_MAX, k=5.0, phi=0.5, k1=2.0, k2=20.0,
                  dead_zone=0.05, model: ContinuumParams | None = None,
                  batch: int | None = None) -> None:
+        # batch: N states at once; lambda, gamma and span may then be (N, 6), one row per
+        # plant (a batched calibration or sensitivity study), the other gains are shared.
         self.kp = positive("kp", kp)
         self.kv = positive("kv", kv, allow_zero=True)
-        self.lam = positive("lambda", lam)
+        self.lam = positive("lambda", lam, rows=batch)
         self.k = positive("k", k, allow_zero=True)
         self.phi = positive("phi", phi)
         self.k1 = positive("k1", k1, allow_zero=True)
         self.k2 = positive("k2", k2, allow_zero=True)
         self.dead_zone = positive("dead_zone", dead_zone, allow_zero=True)
-        self.fuzzy = FuzzyBank(positive("span", span), n_rules, Shape(shape),
-                               positive("gamma", gamma, allow_zero=True),
+        self.fuzzy = FuzzyBank(positive("span", span, rows=batch), n_rules, Shape(shape),
+                               positive("gamma", gamma, allow_zero=True, rows=batch),
                                positive("theta_max", theta_max), batch=batch)
         self.model = model or ContinuumParams()
         self.v = np.zeros(6 if batch is None else (batch, 6))   # super-twisting integrals

@@ -1,17 +1,16 @@
 """Control laws and the fuzzy engine, offline (no DDS)."""
 import numpy as np
 import pytest
-
 from contibot_control.closed_loop import simulate
-from contibot_control.laws import build, defaults
 from contibot_control.ctc import CTCLaw
 from contibot_control.fuzzy import FuzzyBank
+from contibot_control.laws import build, defaults
 from contibot_control.nominal import nominal_model
 from contibot_control.pd import PDLaw
 from contibot_control.pd_fsmc import PDFSMCLaw
 from contibot_control.reference import Reference
 from contibot_control.smc import SMCLaw
-from contibot_sim.dynamics import ContinuumParams
+from contibot_sim.disturbance import BandLimitedNoise
 
 
 def test_fuzzy_firing_by_hand():
@@ -41,10 +40,18 @@ def rms(trace):
 
 
 def test_ctc_with_exact_model_decays_exponentially():
-    ref = Reference(kind="constant")
-    ctc = CTCLaw()
-    tr = simulate(ctc, Reference(), duration=3.0)
-    assert np.all(rms(tr) < np.array([0.02] * 3 + [0.2] * 3) * 0.1)
+    """A step of A from rest: with the exact model, e'' + kv e' + kp e = 0 (kp = 400,
+    kv = 40: a double pole at -20/s), so e(t) = A (1 + 20 t) exp(-20 t). The forces are
+    held over each 2 ms period, which the fastest coordinates (s3, theta3: springs on
+    the smallest masses) feel: they follow the law less closely, but decay as well."""
+    amp = np.array([0.02] * 3 + [0.2] * 3)
+    tr = simulate(CTCLaw(), Reference(kind="step", amplitude=amp), duration=0.6)
+    e = tr.ref - tr.q
+    slow = [0, 1, 3, 4]
+    for t in (0.05, 0.1, 0.2):
+        k = round(t / 0.002)
+        np.testing.assert_allclose(e[k, slow], (amp * (1 + 20 * t) * np.exp(-20 * t))[slow], rtol=0.05)
+    assert np.all(np.abs(e[round(0.5 / 0.002)]) < 0.02 * amp)
 
 
 @pytest.mark.parametrize("disturbance", [0.0, 0.4])
@@ -76,7 +83,6 @@ def test_batched_laws_match_single_laws(name):
     ref_gen = Reference()
     single = [build(name, defaults(name)) for _ in range(n)]
     batched = build(name, defaults(name), batch=n)
-    base = ContinuumParams()
     for step in range(5):   # a few steps, so that adaptive states are compared too
         t = 0.1 + 0.002 * step
         q = np.array([ref_gen.sample(t).q for _ in range(n)]) + rng.normal(0, 0.02, (n, 6))
@@ -87,4 +93,32 @@ def test_batched_laws_match_single_laws(name):
             one = law.update(t, 0.002, q[i], qd[i], ref)
             np.testing.assert_allclose(out.u[i], one.u, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(out.tau[i], one.tau, rtol=1e-12, atol=1e-12)
-    assert base.l == 0.1
+
+
+class Recording(BandLimitedNoise):
+    """The plant's noise, keeping every disturbance force it adds."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.log = []
+
+    def apply(self, t, u):
+        out = super().apply(t, u)
+        self.log.append(np.subtract(out, u))
+        return out
+
+
+@pytest.mark.parametrize("mode", ["additive", "multiplicative"])
+def test_every_controller_gets_the_same_additive_disturbance(mode):
+    """Additive: the same seed gives the same disturbance whatever the controller does;
+    multiplicative: each controller gets its own."""
+    logs = []
+    for name in ("pd", "smc", "pd_fsmc"):
+        noise = Recording(0.4, seed=3, mode=mode)
+        simulate(build(name, defaults(name)), Reference(), duration=0.5, noise=noise)
+        logs.append(np.array(noise.log))
+    if mode == "additive":
+        for other in logs[1:]:   # (u + d) - u: equal to d up to rounding of u's size
+            np.testing.assert_allclose(logs[0], other, rtol=0, atol=1e-12)
+    else:
+        assert not np.allclose(logs[0], logs[2])

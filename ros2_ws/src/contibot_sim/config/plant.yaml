@@ -7,4 +7,6 @@
     max_force: 200.0
     command_timeout: 0.1
     disturbance_level: 0.0
+    disturbance_mode: additive
+    disturbance_sigma: [3.771, 3.668, 1.466, 1.429, 7.217, 3.361]
     disturbance_seed: 1

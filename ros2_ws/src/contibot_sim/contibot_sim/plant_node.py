@@ -27,13 +27,14 @@ from contibot_common.ros_params import ParameterSet, Spec
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
 from .command_gate import CommandGate
-from .disturbance import BandLimitedNoise
+from .disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE, BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
 from .plant import Plant, PlantFault
 
 DEFAULT = ContinuumParams()
 PHYSICAL = ("mass", "inertia", "k1", "k2", "c1", "c2", "s0", "l", "g")
-DISTURBANCE = ("disturbance_level", "disturbance_sample_time", "disturbance_seed")
+DISTURBANCE = ("disturbance_level", "disturbance_sample_time", "disturbance_seed", "disturbance_mode",
+               "disturbance_sigma")
 
 SPECS = [
     Spec("mode", "realtime", "realtime: paced by the wall clock; lockstep: one period per "
@@ -65,6 +66,10 @@ SPECS = [
     Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
     Spec("disturbance_level", 0.0, "band-limited white noise on the forces, relative to the "
          "input (0.4 = the paper's 40 %)", 0.0, 10.0),
+    Spec("disturbance_mode", "additive", "additive: level x disturbance_sigma, one sequence for "
+         "every controller; multiplicative: level x |force|", choices=("additive", "multiplicative")),
+    Spec("disturbance_sigma", list(DEFAULT_SIGMA), "additive mode: noise standard deviation per "
+         f"actuator at level 1 ({SIGMA_REFERENCE}) [N]", 0.0, 1e6, open_lo=True, length=6),
     Spec("disturbance_sample_time", 0.01, "noise sample hold time [s]", 0.0, 1.0, open_lo=True),
     Spec("disturbance_seed", 1, "noise seed", 0, 2**31 - 1),
     Spec("initial_offset", [0.0] * 6, "initial position relative to the gravity rest state "
@@ -147,7 +152,7 @@ class PlantNode(Node):
         if v["disturbance_level"] == 0.0:
             return None
         return BandLimitedNoise(v["disturbance_level"], v["disturbance_sample_time"],
-                                v["disturbance_seed"])
+                                v["disturbance_seed"], v["disturbance_mode"], v["disturbance_sigma"])
 
     def _on_change(self, changes: dict) -> str:
         merged = {**self.params.values, **changes}
