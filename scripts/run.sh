@@ -111,9 +111,20 @@ only_plant_faults() {  # only_plant_faults LOG: every failure of the launch is a
 out="$root/results/$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$out/bags" "$out/logs"
 echo "run.sh: results go to $out (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
-# What every node of every run starts with: the plant's disturbance mode.
+# What every node of every run starts with: the calibrated gains and disturbance reference
+# (scripts/calibrate.sh writes them), the plant's disturbance mode.
+calibrated="$root/ros2_ws/src/contibot_control/config/calibrated.yaml"
+[ -f "$calibrated" ] || { echo "run.sh: $calibrated is missing: run ./scripts/calibrate.sh" >&2; exit 1; }
 ros_params="$out/ros_params.yaml"
-printf '/**/plant:\n  ros__parameters:\n    disturbance_mode: %s\n' "$mode" > "$ros_params"
+params_hash="$(python - "$calibrated" "$ros_params" "$mode" <<'PY'
+import sys, yaml
+from contibot_analysis.calibrate import params_hash
+params = yaml.safe_load(open(sys.argv[1]))
+print(params_hash(params))
+params["/**/plant"]["ros__parameters"]["disturbance_mode"] = sys.argv[3]
+open(sys.argv[2], "w").write(yaml.safe_dump(params, sort_keys=False, default_flow_style=None))
+PY
+)"
 seed=1
 runs=()
 n=0
@@ -125,8 +136,8 @@ for dist in 0.0 0.4; do
     launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" --seed "$seed" \
       --params-file "$ros_params" --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}"
     wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
-    printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\n' \
-      "$law" "$dist" "$mode" "$seed" "$sim" > "$bag/run.yaml"
+    printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\nparameters_hash: %s\n' \
+      "$law" "$dist" "$mode" "$seed" "$sim" "$params_hash" > "$bag/run.yaml"
     runs+=("$bag")
   done
 done
@@ -166,12 +177,14 @@ params = {"plant": ContinuumParams().as_dict(), "mode": "lockstep", "publish_rat
           "physics_dt_s": 0.001, "reference": {"kind": "sine", "frequency_hz": ref.frequency,
           "amplitude": ref.amplitude.tolist(), "phase_rad": ref.phase},
           "disturbance": {"mode": mode, "what": noise, "held_s": 0.01, "seed": 1},
+          "calibration": "ros2_ws/src/contibot_control/config/calibrated.yaml (scripts/calibrate.sh)",
           "controllers": {n: laws.defaults(n) for n in ("pd", "smc", "pd_fsmc")}}
 open(sys.argv[1], "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
 )"
 step python -c "$parameters_py" "$out/parameters.yaml" "$mode"
-step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" "${runs[@]}"
+step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" \
+  --calibration "${calibrated%/*}/calibration.yaml" "${runs[@]}"
 # The arm's motion: the three controllers under the disturbance side by side, and the
 # switch run (GIFs, so that the report shows them wherever it is read).
 echo "run.sh: animations"

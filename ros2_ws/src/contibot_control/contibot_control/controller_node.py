@@ -22,6 +22,16 @@ import time
 from collections import OrderedDict
 
 import numpy as np
+from contibot_common.conversions import (
+    forces_msg,
+    joint_state_arrays,
+    reference_arrays,
+    stamp_key,
+    time_from_msg,
+)
+from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
+from contibot_common.ros_params import ParameterSet
+from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -34,6 +44,7 @@ from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
 
 from . import laws
 from .law import ReferenceSample
+from .smc import boundary_layer_ratio
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -66,6 +77,7 @@ class ControllerNode(Node):
         # no manager in the graph a controller counts as active.
         self.active = True
         self._first_active_msg = True
+        self._period = 0.0        # the control period seen (dt between states) [s]
         self.create_subscription(String, "active_controller", self._on_active, LATCHED)
         self.get_logger().info(f"{law_name} controller ready")
 
@@ -90,7 +102,22 @@ class ControllerNode(Node):
         laws.carry_state(self.law, new)
         new.adapting = self.active
         self.law = new
+        self._check_layer()
         return ""
+
+    def _check_layer(self) -> None:
+        """Warn when a boundary layer is thinner than one control period's switching step
+        (K T / phi > 1: the sampled layer chatters by itself; docs/model.md section 2)."""
+        k, phi = getattr(self.law, "k", None), getattr(self.law, "phi", None)
+        if k is None or phi is None or self._period <= 0.0:
+            return
+        ratio = boundary_layer_ratio(k, phi, self._period)
+        if np.max(ratio) > 1.0:
+            worst = int(np.argmax(ratio))
+            self.get_logger().warn(
+                f"K T / phi = {ratio[worst]:.3g} > 1 on coordinate {worst} (k {float(k[worst]):g}, phi "
+                f"{float(phi[worst]):g}, control period T = {self._period:g} s): the boundary layer is "
+                f"thinner than one period's switching step and chatters; set phi >= k T")
 
     @staticmethod
     def _remember(box: OrderedDict, key: int, msg) -> None:
@@ -165,6 +192,9 @@ class ControllerNode(Node):
         t = time_from_msg(state.header.stamp)
         dt = 0.0 if self._last_t is None else t - self._last_t
         self._last_t = t
+        if dt > 0.0 and abs(dt - self._period) > 1e-9:
+            self._period = dt        # a new control period: check the layer once for it
+            self._check_layer()
         start = time.perf_counter()
         try:
             # (overflow in the law shows as a non-finite output, checked below)

@@ -75,8 +75,18 @@ class FuzzyBank:
         return mu
 
     def firing(self, x: np.ndarray) -> np.ndarray:
-        """Normalised firing strengths zeta(x): (n, M), rows summing to 1."""
-        mu = self.memberships(x)
+        """Normalised firing strengths zeta(x): (n, M), rows summing to 1.
+
+        Gaussian sets are normalised relative to the strongest one (exp(-d^2/2 + max d^2/2)):
+        the same values, but an input far beyond the universe, where every exp(-d^2/2)
+        underflows to 0, fires the nearest (outer) rule instead of giving 0/0.
+        """
+        if self.shape is Shape.GAUSSIAN:
+            d = (np.asarray(x, dtype=float)[..., None] - self.centers) / self.spacing[..., None]
+            log_mu = -0.5 * d * d
+            mu = np.exp(log_mu - log_mu.max(axis=-1, keepdims=True))
+        else:
+            mu = self.memberships(x)
         return mu / mu.sum(axis=-1, keepdims=True)
 
     def output(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,7 +1,8 @@
 """The laws by name, with their ROS parameters: one table for nodes, scripts and tests."""
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from contibot_common.params import Spec
 
@@ -9,8 +10,9 @@ from .ctc import CTCLaw
 from .law import ControlLaw
 from .nominal import nominal_model
 from .pd import DEFAULT_KP, DEFAULT_KV, PDLaw
-from .pd_fsmc import DEFAULT_GAMMA, DEFAULT_SPAN, DEFAULT_THETA_MAX, PDFSMCLaw
-from .smc import SMCLaw
+from .pd_fsmc import DEFAULT_GAMMA, DEFAULT_LAMBDA, DEFAULT_SPAN, DEFAULT_THETA_MAX, PDFSMCLaw
+from .smc import DEFAULT_K, DEFAULT_PHI, SMCLaw
+from .smc import DEFAULT_LAMBDA as SMC_LAMBDA
 
 LAW_NAMES = ("pd", "smc", "pd_fsmc", "ctc")
 
@@ -30,12 +32,13 @@ SPECS: dict[str, list[Spec]] = {
            _gain("kv", DEFAULT_KV, "derivative gains [N s/m | N m s/rad]", allow_zero=True)],
     "ctc": [_gain("kp", [400.0] * 6, "error stiffness [1/s^2]"),
             _gain("kv", [40.0] * 6, "error damping [1/s]")] + MODEL_SPECS,
-    "smc": [_gain("lambda", [20.0] * 6, "sliding surface slope [1/s]"),
-            _gain("k", [20.0] * 6, "switching gain, acceleration units [m/s^2 | rad/s^2]", True),
-            _gain("phi", [0.05] * 6, "boundary layer width (> 0; small = sign function)")] + MODEL_SPECS,
+    "smc": [_gain("lambda", SMC_LAMBDA, "sliding surface slope [1/s]"),
+            _gain("k", DEFAULT_K, "switching gain, acceleration units [m/s^2 | rad/s^2]", True),
+            _gain("phi", DEFAULT_PHI, "boundary layer width (> 0; small = sign function; keep "
+                  "phi >= k T, T the control period, or the controller warns)")] + MODEL_SPECS,
     "pd_fsmc": [_gain("kp", DEFAULT_KP, "PD part: proportional gains"),
                 _gain("kv", DEFAULT_KV, "PD part: derivative gains", allow_zero=True),
-                _gain("lambda", [20.0] * 6, "sliding surface slope [1/s]"),
+                _gain("lambda", DEFAULT_LAMBDA, "sliding surface slope [1/s]"),
                 _gain("gamma", DEFAULT_GAMMA, "fuzzy adaptation gains", allow_zero=True),
                 _gain("span", DEFAULT_SPAN, "fuzzy input universe half-width (in S)"),
                 _gain("theta_max", DEFAULT_THETA_MAX, "bound of the fuzzy consequents [N | N m]"),

@@ -6,15 +6,16 @@ Only the geometry (actuator spacing l) is used, to map tau to actuator forces.
 from __future__ import annotations
 
 import numpy as np
-
 from contibot_sim.dynamics import ContinuumParams
 
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
 
-# Per coordinate s1 s2 s3 theta1 theta2 theta3; the angle gains follow the inertias,
-# which span three orders of magnitude (theta3 is driven on I3 = m3 l^2 / 12 alone).
-DEFAULT_KP = [3000.0, 3000.0, 3000.0, 30.0, 10.0, 3.0]
-DEFAULT_KV = [30.0, 30.0, 20.0, 1.0, 0.2, 0.02]
+# Per coordinate s1 s2 s3 theta1 theta2 theta3, calibrated (scripts/calibrate.sh,
+# config/calibrated.yaml; a test keeps them equal) so that every coordinate's start-up
+# overshoot is the paper's 7.8 %; the angle gains follow the inertias, which span three
+# orders of magnitude (theta3 is driven on I3 = m3 l^2 / 12 alone).
+DEFAULT_KP = [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051]
+DEFAULT_KV = [46.0873, 6.52239, 3.78409, 1.24954, 0.204101, 0.00386003]
 
 
 class PDLaw:

@@ -26,15 +26,17 @@ from .fuzzy import FuzzyBank, Shape
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
 from .pd import DEFAULT_KP, DEFAULT_KV
 
-DEFAULT_GAMMA = [9000.0, 9000.0, 9000.0, 90.0, 30.0, 9.0]
-DEFAULT_SPAN = [4.0, 4.0, 4.0, 40.0, 40.0, 40.0]
+# Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal).
+DEFAULT_LAMBDA = [28.28] * 6
+DEFAULT_GAMMA = [127260.0, 127260.0, 127260.0, 1272.6, 424.2, 127.26]
+DEFAULT_SPAN = [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
 DEFAULT_THETA_MAX = [100.0, 100.0, 100.0, 10.0, 5.0, 2.0]
 
 
 class PDFSMCLaw:
     name = "pd_fsmc"
 
-    def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, lam=20.0, gamma=DEFAULT_GAMMA,
+    def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, lam=DEFAULT_LAMBDA, gamma=DEFAULT_GAMMA,
                  span=DEFAULT_SPAN, n_rules: int = 5, shape: str = "gaussian",
                  theta_max=DEFAULT_THETA_MAX, k=5.0, phi=0.5, k1=2.0, k2=20.0,
                  dead_zone=0.05, model: ContinuumParams | None = None,

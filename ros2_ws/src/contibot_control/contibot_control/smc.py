@@ -15,21 +15,34 @@ the reaching condition S S' <= -eta |S| holds with eta = K - |model error|.
 from __future__ import annotations
 
 import numpy as np
-
 from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+
+# Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal): K from
+# the disturbance and model-error bounds, phi = 2 K T (K T / phi = 0.5 at T = 2 ms).
+DEFAULT_LAMBDA = [28.28] * 6
+DEFAULT_K = [22.53, 18.53, 94.88, 39.19, 71.77, 4943.0]
+DEFAULT_PHI = [0.09012, 0.07412, 0.3795, 0.1568, 0.2871, 19.77]
 
 
 def sat(x: np.ndarray) -> np.ndarray:
     return np.clip(x, -1.0, 1.0)
 
 
+def boundary_layer_ratio(k, phi, period: float) -> np.ndarray:
+    """K T / phi per coordinate. Inside the layer the switching term is a gain K / phi on S;
+    sampled every T it overshoots the surface (the discrete layer chatters by itself) once
+    K T / phi > 1, so a gain set should keep every ratio <= 1 (phi >= K T)."""
+    return np.asarray(k, dtype=float) * period / np.asarray(phi, dtype=float)
+
+
 class SMCLaw:
     name = "smc"
     adapting = True   # no adaptive state: nothing to freeze in standby
 
-    def __init__(self, lam=20.0, k=20.0, phi=0.05, model: ContinuumParams | None = None) -> None:
+    def __init__(self, lam=DEFAULT_LAMBDA, k=DEFAULT_K, phi=DEFAULT_PHI,
+                 model: ContinuumParams | None = None) -> None:
         self.lam = positive("lambda", lam)
         self.k = positive("k", k, allow_zero=True)
         self.phi = positive("phi", phi)

@@ -9,7 +9,7 @@ from contibot_control.nominal import nominal_model
 from contibot_control.pd import PDLaw
 from contibot_control.pd_fsmc import PDFSMCLaw
 from contibot_control.reference import Reference
-from contibot_control.smc import SMCLaw
+from contibot_control.smc import SMCLaw, boundary_layer_ratio
 from contibot_sim.disturbance import BandLimitedNoise
 
 
@@ -66,13 +66,24 @@ def test_pd_fsmc_tracks_better_than_pd(disturbance, mass_error):
 @pytest.mark.parametrize("mass_error", [0.0, 0.2])
 def test_smc_reaches_and_stays_in_its_boundary_layer(mass_error):
     values = {**defaults("smc"), "mass_error": mass_error}
-    trace = simulate(build("smc", values), Reference(phase=0.0), duration=3.0)
+    trace = simulate(build("smc", values), Reference(), duration=3.0)
     S = np.abs(trace.surface)
     phi = np.asarray(values["phi"])
-    assert np.all(S[0] > phi)                        # starts outside the layer
-    reached = trace.t >= 0.1
-    # Within 0.1 s every coordinate is inside the boundary layer |S| < phi, and stays.
+    outside = S[0] > phi                              # S(0) = lambda A where the step is
+    assert outside.sum() >= 3, (S[0], phi)
+    # Reaching: |S|' <= -(K - model error), so |S| reaches phi by |S(0)| / K (with some
+    # room for the model error) and stays inside the layer from then on.
+    t_reach = 1.5 * np.max(S[0] / np.asarray(values["k"]))
+    assert 0.05 < t_reach < 0.5
+    reached = trace.t >= t_reach
     assert np.all(S[reached] < phi), S[reached].max(axis=0)
+
+
+def test_boundary_layer_ratio_by_hand():
+    ratio = boundary_layer_ratio([10.0, 100.0], [0.04, 0.1], 0.002)
+    np.testing.assert_allclose(ratio, [0.5, 2.0])     # K T / phi
+    smc = defaults("smc")
+    assert np.all(boundary_layer_ratio(smc["k"], smc["phi"], 0.002) <= 1.0)
 
 
 @pytest.mark.parametrize("name", ["pd", "smc", "pd_fsmc", "ctc"])
@@ -122,3 +133,13 @@ def test_every_controller_gets_the_same_additive_disturbance(mode):
             np.testing.assert_allclose(logs[0], other, rtol=0, atol=1e-12)
     else:
         assert not np.allclose(logs[0], logs[2])
+
+
+def test_fuzzy_firing_far_beyond_the_universe_fires_the_outer_rule():
+    """exp(-d^2/2) underflows to 0 for every set 1e4 spans away: the outer rule fires, no 0/0."""
+    bank = FuzzyBank(np.array([1e-3, 1e-3]), n_rules=5, shape="gaussian")
+    zeta = bank.firing(np.array([50.0, -50.0]))
+    np.testing.assert_allclose(zeta, [[0, 0, 0, 0, 1], [1, 0, 0, 0, 0]], atol=1e-300)
+    near = bank.firing(np.array([2e-4, 0.0]))
+    mu = np.exp(-0.5 * ((2e-4 - np.linspace(-1e-3, 1e-3, 5)) / 5e-4) ** 2)
+    np.testing.assert_allclose(near[0], mu / mu.sum(), rtol=1e-12)

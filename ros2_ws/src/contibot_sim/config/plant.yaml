@@ -8,5 +8,5 @@
     command_timeout: 0.1
     disturbance_level: 0.0
     disturbance_mode: additive
-    disturbance_sigma: [3.771, 3.668, 1.466, 1.429, 7.217, 3.361]
+    disturbance_sigma: [4.3467, 4.2487, 0.5304, 1.2562, 9.2149, 3.194]   # = calibrated.yaml (contibot_control)
     disturbance_seed: 1

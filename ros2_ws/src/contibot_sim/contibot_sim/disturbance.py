@@ -26,7 +26,7 @@ import numpy as np
 # (written by scripts/calibrate.sh into the controllers' parameters file; this default
 # and config/plant.yaml hold the same values, a test checks it).
 SIGMA_REFERENCE = "RMS of the calibrated PD's undisturbed force per actuator (analysed window)"
-DEFAULT_SIGMA = (3.771, 3.668, 1.466, 1.429, 7.217, 3.361)
+DEFAULT_SIGMA = (4.3467, 4.2487, 0.5304, 1.2562, 9.2149, 3.194)
 
 
 class Mode(str, Enum):

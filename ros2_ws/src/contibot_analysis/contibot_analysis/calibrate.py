@@ -1,0 +1,374 @@
+"""Calibration of what the paper leaves unspecified (docs/model.md section 3), offline.
+
+    python -m contibot_analysis.calibrate --out DIR [--check]     (scripts/calibrate.sh)
+
+The paper prints no gains. A reproduction calibrates them against the paper's own
+baseline and states how; every step is a documented, deterministic search on the
+undisturbed plant (none looks at a disturbed run):
+
+1. **PD** (``pd_search``): every coordinate's start-up overshoot (the robot at rest, the
+   reference starting at its maximum) equal to the paper's 7.8 %. Stiffness first: from
+   the inertia-scaled start kp0, a coordinate whose overshoot with kv = 0 does not exceed
+   the target by 2 % gets kp x 1.25 until it does (the least stiffness that can show the
+   target); then kv by a joint bisection in [0, 8 kv0] and Newton steps on the six
+   overshoots (finite-difference Jacobian) until each is within 0.05 % of the target.
+   Margins (``pd_margins``): the one-period map of the real integrator, linearised at
+   the rest state, closed by the PD law; the loop must keep a gain margin >= 2 at the
+   control period and stay stable with one period of delay (the realtime graph).
+2. **Disturbance reference** (``sigma_reference``): sigma_j, the additive noise's force per
+   actuator at level 1, is the RMS of the calibrated PD's undisturbed force over the
+   analysed window.
+3. **PD+FSMC** (``fsmc_search``), with that same PD part: the fuzzy span of each
+   coordinate is the range of S = e' + lambda e seen over the whole run under the PD
+   and sliding parts alone (gamma = 0: the range the compensator has to work on), so that
+   the rules partition it; lambda and a scale g of the inertia-scaled adaptation gains
+   are searched on a log grid and then a finer one around the best, for the least mean
+   IAE / (|A| t_end) over the whole undisturbed run among the settings that do not
+   chatter (force content above the cut-off below 1 % of the RMS force) and overshoot
+   no more than their PD part.
+4. **SMC** (``smc_gains``): the same surface slope lambda; the switching gain (an
+   acceleration, SMC premultiplies it by D^) per coordinate is margin x (3-sigma bound of
+   the disturbance, |D^-1 Fcoeff (level sigma n)|, plus the acceleration error of the
+   equivalent control with masses, springs and dampers off by +/- model_error, both
+   maxima along the reference), and the boundary layer phi = K T / 0.5, so K T / phi =
+   0.5 <= 1 (the discrete boundary layer does not chatter by itself).
+
+Writes ``calibrated.yaml`` (a ROS parameters file: the controllers' gains and the plant's
+disturbance reference; scripts/run.sh passes it to every node) and ``calibration.yaml``
+(what was searched, the objective, every candidate's figures, the result, report lines).
+``--check`` recomputes and compares with the files in --out (exit 1 when they differ).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from contibot_control import laws
+from contibot_control.closed_loop import simulate
+from contibot_control.pd import PDLaw
+from contibot_control.reference import Reference
+from contibot_sim.dynamics import ContinuumParams, bias_forces, force_coefficients, mass_matrix, rest_state
+from contibot_sim.plant import Plant
+
+from .batch_loop import simulate_batch
+from .metrics import high_frequency_rms, startup_overshoot_pct
+
+KP0 = (3000.0, 3000.0, 3000.0, 30.0, 10.0, 3.0)       # inertia-scaled start (N/m, N m/rad)
+KV0 = (30.0, 30.0, 20.0, 1.0, 0.2, 0.02)
+GAMMA0 = (9000.0, 9000.0, 9000.0, 90.0, 30.0, 9.0)    # inertia-scaled adaptation gains
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the calibration aims at (the report prints these)."""
+
+    target_overshoot_pct: float = 7.8     # the paper's PD, without disturbance
+    tolerance_pct: float = 0.5
+    duration: float = 6.0                 # the experiment's run [s]
+    search_duration: float = 2.5          # PD search runs: the start-up peak is in the first 0.5 s
+    period: float = 0.002                 # control period T [s]
+    level: float = 0.4                    # the paper's disturbance level (for SMC's bound)
+    model_error: float = 0.2              # SMC's model-error bound: +/- 20 %
+    smc_margin: float = 1.2
+    layer_ratio: float = 0.5              # K T / phi
+    chatter_fraction: float = 0.01        # HF force / RMS force allowed for PD+FSMC
+    lambdas: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 40.0)
+    gamma_scales: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0, 100.0)
+
+
+def _overshoots(trace, ref: Reference) -> np.ndarray:
+    return np.array([startup_overshoot_pct(trace.q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)])
+
+
+def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict]:
+    """PD gains with every coordinate's start-up overshoot at the target (module docstring)."""
+    ref = Reference()
+    runs = 0
+
+    def ov(kp, kv, duration=s.search_duration):
+        nonlocal runs
+        runs += 1
+        return _overshoots(simulate(PDLaw(kp, kv), ref, duration=duration, period=s.period), ref)
+
+    kp, target = np.array(KP0), s.target_overshoot_pct
+    for _ in range(30):
+        o = ov(kp, np.zeros(6))
+        low = o <= target + 2.0
+        if not low.any():
+            break
+        kp[low] *= 1.25
+    else:
+        raise RuntimeError(f"PD search: no stiffness up to {kp.tolist()} shows {target} % overshoot with kv = 0")
+    lo, hi = np.zeros(6), 8.0 * np.array(KV0)
+    for _ in range(12):
+        kv = 0.5 * (lo + hi)
+        above = ov(kp, kv) > target
+        lo, hi = np.where(above, kv, lo), np.where(above, hi, kv)
+    kv = 0.5 * (lo + hi)
+    o = ov(kp, kv)
+    for newton in range(8):
+        if np.all(np.abs(o - target) < 0.05):
+            break
+        jac = np.zeros((6, 6))
+        for j in range(6):
+            h = 0.05 * kv[j] if kv[j] > 0 else 1e-4 * KV0[j]
+            k = kv.copy()
+            k[j] += h
+            jac[:, j] = (ov(kp, k) - o) / h
+        kv = np.clip(kv + np.linalg.solve(jac, target - o), 0.5 * kv, 2.0 * kv)
+        o = ov(kp, kv)
+    kp, kv = _round(kp), _round(kv)
+    final = ov(kp, kv, s.duration)
+    if np.any(np.abs(final - target) > s.tolerance_pct):
+        raise RuntimeError(f"PD search: start-up overshoots {final.round(2).tolist()} % miss {target} +/- "
+                           f"{s.tolerance_pct} % over the full {s.duration} s run")
+    log.append(f"PD: {runs} offline runs; kp {kp.tolist()}, kv {kv.tolist()}; start-up overshoot per "
+               f"coordinate {final.round(2).tolist()} % (mean {final.mean():.2f} %)")
+    return kp, kv, {"runs": runs, "newton_steps": newton, "overshoot_pct": final.tolist()}
+
+
+def _round(x: np.ndarray, digits: int = 6) -> np.ndarray:
+    return np.array([float(f"{v:.{digits}g}") for v in x])
+
+
+def _one_period(p: ContinuumParams, x: np.ndarray, u: np.ndarray, period: float) -> np.ndarray:
+    plant = Plant(p, x[:6], x[6:], dt=0.001)
+    plant.advance(list(u), period)
+    return np.array(plant.q + plant.qd)
+
+
+def pd_margins(kp, kv, period: float = 0.002) -> dict:
+    """Spectral radius of the PD loop linearised at rest, its gain margins (lockstep, and
+    with one period of delay), from the real integrator's one-period map."""
+    p = ContinuumParams()
+    x0 = np.concatenate([rest_state(p), np.zeros(6)])
+    phi, gam = np.zeros((12, 12)), np.zeros((12, 6))
+    zero = np.zeros(6)
+    for j in range(12):
+        dx = np.zeros(12)
+        dx[j] = 1e-6
+        phi[:, j] = (_one_period(p, x0 + dx, zero, period) - _one_period(p, x0 - dx, zero, period)) / 2e-6
+    for j in range(6):
+        du = np.zeros(6)
+        du[j] = 1e-4
+        gam[:, j] = (_one_period(p, x0, du, period) - _one_period(p, x0, -du, period)) / 2e-4
+    fc = force_coefficients(x0[:6], p)
+
+    def radius(g: float, delay: bool) -> float:
+        gain = np.linalg.solve(fc, np.hstack([np.diag(g * np.asarray(kp)), np.diag(g * np.asarray(kv))]))
+        m = (np.block([[phi, gam], [-gain, np.zeros((6, 6))]]) if delay else phi - gam @ gain)
+        return float(max(abs(np.linalg.eigvals(m))))
+
+    def margin(delay: bool) -> float:
+        lo, hi = 0.0, 1.0
+        while radius(hi, delay) < 1.0 and hi < 64:
+            lo, hi = hi, 2 * hi
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if radius(mid, delay) < 1.0 else (lo, mid)
+        return lo
+    return {"radius": radius(1.0, False), "radius_delayed": radius(1.0, True),
+            "gain_margin": margin(False), "gain_margin_delayed": margin(True)}
+
+
+def sigma_reference(kp, kv, s: Settings) -> list[float]:
+    """RMS of the calibrated PD's undisturbed force per actuator over the analysed window [N]."""
+    ref = Reference()
+    trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=s.period)
+    w = trace.t >= trace.t[0] + 1.0 / ref.frequency - 1e-9
+    return [round(float(x), 4) for x in np.sqrt(np.mean(trace.u[w] ** 2, axis=0))]
+
+
+def smc_gains(sigma, lam, s: Settings) -> tuple[list[float], list[float], dict]:
+    """Switching gain per coordinate from the disturbance and model-error bounds, and phi."""
+    p, ref = ContinuumParams(), Reference()
+    noise = s.level * np.asarray(sigma)
+    dist, model = np.zeros(6), np.zeros(6)
+    for t in np.arange(0.0, 1.0 / ref.frequency, 0.01):
+        r = ref.sample(t)
+        d = mass_matrix(r.q, p)
+        m = np.linalg.solve(d, force_coefficients(r.q, p))
+        dist = np.maximum(dist, 3.0 * np.sqrt((m ** 2) @ noise ** 2))
+        b = bias_forces(r.q, r.qd, p)
+        for fm, fk, fc in itertools.product((1 - s.model_error, 1 + s.model_error), repeat=3):
+            ph = p.scaled(fm, fk, fc)
+            err = np.linalg.solve(d, (mass_matrix(r.q, ph) - d) @ r.qdd + bias_forces(r.q, r.qd, ph) - b)
+            model = np.maximum(model, np.abs(err))
+    k = _round(s.smc_margin * (dist + model), 4)
+    phi = _round(k * s.period / s.layer_ratio, 4)
+    return k.tolist(), phi.tolist(), {"disturbance_bound": dist.tolist(), "model_error_bound": model.tolist(),
+                                      "lambda": list(lam)}
+
+
+def _fsmc_grid(kp, kv, lams, gammas, s: Settings) -> list[dict]:
+    """Every (lambda, g) of the grid in two batched runs: spans, then the candidates."""
+    ref = Reference()
+    grid = list(itertools.product(lams, gammas))
+    n = len(grid)
+    base = {**laws.defaults("pd_fsmc"), "kp": list(kp), "kv": list(kv)}
+    lam = np.array([[a] * 6 for a, _ in grid])
+    gam = np.array([g * np.array(GAMMA0) for _, g in grid])
+    plants = [ContinuumParams()] * n
+    bare = simulate_batch(laws.build("pd_fsmc", {**base, "lambda": lam, "gamma": 0 * gam,
+                                                 "span": np.ones((n, 6))}, batch=n), plants, ref, s.duration)
+    e0 = bare["ref"][:, None, :] - bare["q"]
+    span = np.max(np.abs(np.gradient(e0, bare["t"], axis=0) + lam[None] * e0), axis=0)
+    span = np.array([_round(row, 4) for row in span])
+    run = simulate_batch(laws.build("pd_fsmc", {**base, "lambda": lam, "gamma": gam, "span": span}, batch=n),
+                         plants, ref, s.duration)
+    t = run["t"]
+    w = t >= t[0] + 1.0 / ref.frequency - 1e-9        # the analysed window
+    e = run["ref"][:, None, :] - run["q"]
+    amp = np.abs(ref.amplitude)
+    out = []
+    for i, (a, g) in enumerate(grid):
+        q = run["q"][:, i, :]
+        ok = bool(np.isinf(run["fault_time"][i]) and np.all(np.isfinite(q)))
+        iae = np.trapezoid(np.abs(e[:, i, :]), t, axis=0) / (amp * t[-1]) if ok else np.full(6, np.inf)
+        u = run["u"][w, i, :]
+        hf = float(np.mean([high_frequency_rms(u[:, k], s.period) for k in range(6)])) if ok else np.inf
+        effort = float(np.sqrt(np.mean(u ** 2))) if ok else np.inf
+        ov = float(np.mean([startup_overshoot_pct(q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)]))
+        rms = float(np.mean(np.sqrt(np.mean(e[w, i, :] ** 2, axis=0)) / amp * 100)) if ok else np.inf
+        out.append({"lambda": a, "gamma_scale": g, "span": span[i].tolist(), "objective_iae_pct": 100 * float(iae.mean()),
+                    "rms_error_pct": rms, "overshoot_startup_pct": ov, "hf_force": hf, "effort": effort,
+                    "stable": ok})
+    return out
+
+
+def fsmc_search(kp, kv, pd_overshoot: float, s: Settings, log: list[str]) -> tuple[dict, list[dict]]:
+    """lambda, adaptation gains and span of PD+FSMC (module docstring)."""
+    def admissible(c: dict) -> bool:
+        return c["stable"] and c["hf_force"] <= s.chatter_fraction * c["effort"] and \
+            c["overshoot_startup_pct"] <= pd_overshoot
+    coarse = _fsmc_grid(kp, kv, s.lambdas, s.gamma_scales, s)
+    ok = [c for c in coarse if admissible(c)]
+    if not ok:
+        raise RuntimeError("PD+FSMC search: no candidate of the coarse grid is stable without chattering")
+    best = min(ok, key=lambda c: c["objective_iae_pct"])
+    r = np.sqrt(2.0)
+    fine = _fsmc_grid(kp, kv, [_round(np.array([best["lambda"] * f]), 4)[0] for f in (1 / r, 1.0, r)],
+                      [_round(np.array([best["gamma_scale"] * f]), 4)[0] for f in (1 / r, 1.0, r)], s)
+    ok = [c for c in fine if admissible(c)] or [best]
+    best = min(ok, key=lambda c: c["objective_iae_pct"])
+    gamma = _round(best["gamma_scale"] * np.array(GAMMA0), 6).tolist()
+    log.append(f"PD+FSMC: {len(coarse) + len(fine)} candidates in 4 batched runs; lambda {best['lambda']:g}, "
+               f"gamma {best['gamma_scale']:g} x {list(GAMMA0)}, span {best['span']}; objective "
+               f"{best['objective_iae_pct']:.3f} %, RMS error {best['rms_error_pct']:.2f} %, start-up "
+               f"overshoot {best['overshoot_startup_pct']:.2f} % (undisturbed)")
+    return {"lambda": [best["lambda"]] * 6, "gamma": gamma, "span": best["span"]}, coarse + fine
+
+
+def calibrate(s: Settings) -> tuple[dict, dict]:
+    """(ROS parameters file content, calibration record)."""
+    t0 = time.monotonic()
+    log: list[str] = []
+    kp, kv, pd_record = pd_search(s, log)
+    margins = pd_margins(kp, kv, s.period)
+    if margins["gain_margin"] < 2.0 or margins["radius_delayed"] >= 1.0:
+        raise RuntimeError(f"PD gains without the required margins: {margins}")
+    sigma = sigma_reference(kp, kv, s)
+    fsmc, candidates = fsmc_search(kp, kv, float(np.mean(pd_record["overshoot_pct"])), s, log)
+    k, phi, smc_record = smc_gains(sigma, fsmc["lambda"], s)
+    log.append(f"SMC: lambda {fsmc['lambda'][0]:g} (PD+FSMC's surface), K {k} (acceleration units), "
+               f"phi {phi}: K T / phi = {s.layer_ratio}")
+    log.append(f"Disturbance reference sigma {sigma} N (RMS of the calibrated PD's undisturbed force)")
+    params = plain({
+        "/**/pd_controller": {"ros__parameters": {"kp": kp.tolist(), "kv": kv.tolist()}},
+        "/**/pd_fsmc_controller": {"ros__parameters": {"kp": kp.tolist(), "kv": kv.tolist(), **fsmc}},
+        "/**/smc_controller": {"ros__parameters": {"lambda": fsmc["lambda"], "k": k, "phi": phi}},
+        "/**/plant": {"ros__parameters": {"disturbance_mode": "additive", "disturbance_sigma": sigma}},
+    })
+    record = plain({"settings": asdict(s), "pd": {**pd_record, "margins": margins},
+              "pd_fsmc_candidates": candidates, "smc": smc_record, "sigma": sigma,
+              "seconds": round(time.monotonic() - t0, 1), "result_hash": params_hash(params), "log": log})
+    record["report_lines"] = report_lines(record, params)
+    return params, record
+
+
+def plain(x):
+    """numpy scalars and arrays inside x as Python floats and lists (for YAML)."""
+    if isinstance(x, dict):
+        return {k: plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [plain(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    return x
+
+
+def params_hash(params: dict) -> str:
+    """sha256 of the parameters as YAML (sorted keys): what a bag records as custom_data."""
+    return hashlib.sha256(yaml.safe_dump(params, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def report_lines(record: dict, params: dict) -> list[str]:
+    s, m = record["settings"], record["pd"]["margins"]
+    lines = ["What the paper does not print is calibrated offline, on the undisturbed plant only "
+             "(`contibot_analysis.calibrate`, module docstring for every step):", "",
+             *[f"- {line}" for line in record["log"]],
+             f"- PD loop linearised at rest: spectral radius {m['radius']:.4f} at T = {s['period']} s, gain "
+             f"margin {m['gain_margin']:.2f} (lockstep), {m['gain_margin_delayed']:.2f} with one period of delay "
+             f"(radius {m['radius_delayed']:.4f}).",
+             f"- SMC bounds (acceleration units): disturbance (3 sigma at level {s['level']}) "
+             f"{[round(x, 1) for x in record['smc']['disturbance_bound']]}, model error (+/-{100 * s['model_error']:.0f} %) "
+             f"{[round(x, 1) for x in record['smc']['model_error_bound']]}, margin {s['smc_margin']}.",
+             f"- Parameters hash {record['result_hash']}; the search took {record['seconds']} s.", "",
+             "PD+FSMC candidates (objective: mean IAE / (|A| t_end) over the undisturbed run; admissible: "
+             f"stable, HF force <= {100 * s['chatter_fraction']:g} % of the RMS force, start-up overshoot <= PD's):", "",
+             "| lambda | gamma scale | objective % | RMS error % | start-up overshoot % | HF force N | stable |",
+             "|---|---|---|---|---|---|---|"]
+    for c in record["pd_fsmc_candidates"]:
+        lines.append(f"| {c['lambda']:g} | {c['gamma_scale']:g} | {c['objective_iae_pct']:.3f} | "
+                     f"{c['rms_error_pct']:.2f} | {c['overshoot_startup_pct']:.2f} | {c['hf_force']:.3g} | "
+                     f"{'yes' if c['stable'] else 'no'} |")
+    return lines
+
+
+def write(out: Path, params: dict, record: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    head = ("# Generated by scripts/calibrate.sh (contibot_analysis.calibrate); do not edit by hand.\n"
+            f"# Parameters hash {record['result_hash']}. The search: calibration.yaml beside this file.\n")
+    (out / "calibrated.yaml").write_text(head + yaml.safe_dump(params, sort_keys=False, default_flow_style=None))
+    (out / "calibration.yaml").write_text(head + yaml.safe_dump(record, sort_keys=False, width=120,
+                                                                default_flow_style=None))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="Calibrate the gains the paper leaves unspecified (offline).")
+    ap.add_argument("--out", type=Path, required=True, help="folder of calibrated.yaml and calibration.yaml "
+                    "(scripts/calibrate.sh: the contibot_control package's config)")
+    ap.add_argument("--check", action="store_true", help="recompute and compare with the files in --out")
+    args = ap.parse_args(argv)
+    try:
+        params, record = calibrate(Settings())
+    except RuntimeError as exc:
+        print(f"calibrate: {exc}", file=sys.stderr)
+        return 1
+    if args.check:
+        path = args.out / "calibrated.yaml"
+        try:
+            stored = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError) as exc:
+            print(f"calibrate: cannot read {path}: {exc}", file=sys.stderr)
+            return 1
+        if stored != params:
+            print(f"calibrate: {path} differs from a new calibration (hash {params_hash(params)})", file=sys.stderr)
+            return 1
+        print(f"calibrate: {path} reproduced (hash {params_hash(params)})")
+        return 0
+    write(args.out, params, record)
+    print("\n".join(record["log"]))
+    print(f"calibrate: wrote {args.out}/calibrated.yaml and calibration.yaml in {record['seconds']} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
