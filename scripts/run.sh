@@ -42,7 +42,7 @@ fi
 # so that a signal to this script is handled at once: the step's group gets SIGTERM (a
 # launch then stops its nodes) before run.sh exits. --exit-with-parent makes a launch
 # stop even if this script is killed outright.
-child="" launch_pid=""
+child="" launch_pid="" study_pid=""
 stop_group() {  # stop_group PID: SIGTERM to its group, SIGKILL after 15 s
   local pid="$1"
   [ -n "$pid" ] || return 0
@@ -51,7 +51,9 @@ stop_group() {  # stop_group PID: SIGTERM to its group, SIGKILL after 15 s
   if kill -0 "$pid" 2>/dev/null; then kill -KILL -- "-$pid" 2>/dev/null || true; fi
   wait "$pid" 2>/dev/null || true
 }
-stop_all() { stop_group "$child"; child=""; stop_group "$launch_pid"; launch_pid=""; }
+stop_all() {
+  stop_group "$child"; child=""; stop_group "$launch_pid"; launch_pid=""; stop_group "$study_pid"; study_pid=""
+}
 on_signal() { echo "run.sh: $1: stopping" >&2; stop_all; exit "$2"; }
 trap 'on_signal SIGINT 130' INT
 trap 'on_signal SIGTERM 143' TERM
@@ -83,7 +85,8 @@ failed_run() {  # failed_run LOG WHAT
 }
 launch() {  # launch LOG ARGS...: start launch.sh in the background
   local log="$1"; shift
-  setsid "$root/scripts/launch.sh" --exit-with-parent "$@" > "$log" 2>&1 &
+  # (--ready-timeout: on a loaded two-core machine 24 processes may need more than 60 s.)
+  setsid "$root/scripts/launch.sh" --exit-with-parent --ready-timeout 180 "$@" > "$log" 2>&1 &
   launch_pid=$!
 }
 wait_launch() {  # wait_launch LOG WHAT [faults-ok]
@@ -125,6 +128,12 @@ params["/**/plant"]["ros__parameters"]["disturbance_mode"] = sys.argv[3]
 open(sys.argv[2], "w").write(yaml.safe_dump(params, sort_keys=False, default_flow_style=None))
 PY
 )"
+# The offline study (seeds 1..5 per disturbed case, sensitivity, model error, sweep) runs
+# beside the graph runs, at low priority: it needs no bags, and lockstep runs are exact
+# whatever the load.
+setsid nice -n 10 python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 1 \
+  > "$out/logs-study.txt" 2>&1 &
+study_pid=$!
 seed=1
 runs=()
 n=0
@@ -183,8 +192,17 @@ open(sys.argv[1], "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
 )"
 step python -c "$parameters_py" "$out/parameters.yaml" "$mode"
+echo "run.sh: waiting for the offline study (seeds, sensitivity, model error, sweep)"
+rc=0
+wait "$study_pid" || rc=$?
+study_pid=""
+if [ "$rc" != 0 ]; then
+  echo "run.sh: the offline study failed (exit $rc):" >&2
+  tail -n 5 "$out/logs-study.txt" >&2
+  exit 1
+fi
 step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" \
-  --calibration "${calibrated%/*}/calibration.yaml" "${runs[@]}"
+  --calibration "${calibrated%/*}/calibration.yaml" --offline "$out/study.json" "${runs[@]}"
 # The arm's motion: the three controllers under the disturbance side by side, and the
 # switch run (GIFs, so that the report shows them wherever it is read).
 echo "run.sh: animations"

@@ -74,12 +74,17 @@ def claims(cases: list[dict], level: float, model_cases: list[dict] | None = Non
     fs, pd, smc = by_seed(cases, "pd_fsmc", level), by_seed(cases, "pd", level), by_seed(cases, "smc", level)
     if fs and pd:
         frac, n, a, b = _compare(fs, pd, "overshoot_startup_pct")
+        near = (np.mean(a) <= 2 * PAPER[("pd_fsmc", True)] and
+                PAPER[("pd", True)] / 2 <= np.mean(b) <= 2 * PAPER[("pd", True)]) if n else False
+        v = _verdict(frac)
+        if v == "holds" and not near:
+            v = "partly"
+        pd_nominal = (pd0 or {}).get("overshoot_startup_pct", float("nan"))
         out.append(Claim(f"With the {100 * level:.0f} % disturbance PD+FSMC overshoots 1.3 %, PD 22 %",
-                         f"PD+FSMC {spread(a)} %, PD {spread(b)} % (mean [min, max] over {n} seeds)",
-                         _verdict(frac), f"PD+FSMC overshoots less than PD in {frac * n:.0f} of {n} seeds; "
-                         f"PD's own figure {'rises' if np.mean(b) > (pd0 or {}).get('overshoot_startup_pct', 0) else 'does not rise'} "
-                         f"from its undisturbed {(pd0 or {}).get('overshoot_startup_pct', float('nan')):.2f} % "
-                         f"(the paper: 7.8 to 22 %)."))
+                         f"PD+FSMC {spread(a)} %, PD {spread(b)} % (mean [min, max] over {n} seeds)", v,
+                         f"PD+FSMC overshoots less than PD in {frac * n:.0f} of {n} seeds; the figures are "
+                         f"{'within' if near else 'not within'} a factor 2 of the paper's (PD rises from its "
+                         f"undisturbed {pd_nominal:.2f} % to {np.mean(b):.2f} %, the paper's from 7.8 to 22 %)."))
         if all("fluctuation_pct" in s for s in list(fs.values()) + list(pd.values())):
             frac, n, a, b = _compare(fs, pd, "fluctuation_pct", 0.5)
             less, *_ = _compare(fs, pd, "fluctuation_pct")
@@ -97,40 +102,57 @@ def claims(cases: list[dict], level: float, model_cases: list[dict] | None = Non
                          f"Lower RMS error than PD in {frac * n:.0f} of {n} disturbed seeds"
                          + (" and without disturbance." if fs0 and pd0 and fs0["rms_error_pct"] <
                             pd0["rms_error_pct"] else ".")))
-    if smc0 and fs0:
-        quiet = fs0["chattering_hf"] < smc0["chattering_hf"]
-        frac, n, a, b = _compare(fs, smc, "chattering_hf") if fs and smc else (float("nan"), 0, [], [])
-        noisy = f"; disturbed PD+FSMC {spread(a, '{:.3g}')} N, SMC {spread(b, '{:.3g}')} N" if n else ""
-        if n:
-            v = "holds" if quiet and frac == 1 else "does not hold" if not quiet and frac == 0 else "partly"
-        else:
-            v = "holds" if quiet else "does not hold"
-        out.append(Claim("SMC chatters; the fuzzy compensator removes the chattering",
-                         f"high-frequency force (> cut-off) PD+FSMC {fs0['chattering_hf']:.3g} N, SMC "
-                         f"{smc0['chattering_hf']:.3g} N, PD {pd0['chattering_hf'] if pd0 else float('nan'):.3g} N "
-                         f"undisturbed{noisy}", v,
-                         f"{'Less' if quiet else 'More'} high-frequency force than SMC without disturbance"
-                         + (f", less in {frac * n:.0f} of {n} disturbed seeds." if n else ".")))
+    sign0 = nominal(cases, "smc_sign")
+    if fs0 and (sign0 or smc0):
+        out.append(_chattering(cases, level, fs0, sign0, smc0, pd0))
     if model_cases:
         out.append(_robustness(model_cases, cases))
     return out
 
 
+def _chattering(cases: list[dict], level: float, fs0: dict, sign0: dict | None, smc0: dict | None,
+                pd0: dict | None) -> Claim:
+    """SMC chatters (the sign-function law the paper means) and PD+FSMC does not."""
+    chatter = sign0 or smc0
+    name = "SMC (sign function)" if sign0 else "SMC"
+    fs, other = by_seed(cases, "pd_fsmc", level), by_seed(cases, "smc_sign" if sign0 else "smc", level)
+    frac, n, a, b = _compare(fs, other, "chattering_hf") if fs and other else (float("nan"), 0, [], [])
+    quiet = fs0["chattering_hf"] < chatter["chattering_hf"]
+    chatters = chatter["chattering_hf"] > 0.01 * chatter["effort"]
+    ours = (f"force above the cut-off without disturbance: {name} {chatter['chattering_hf']:.3g} N, PD+FSMC "
+            f"{fs0['chattering_hf']:.3g} N" + (f", SMC with its boundary layer {smc0['chattering_hf']:.3g} N"
+                                               if sign0 and smc0 else "")
+            + (f", PD {pd0['chattering_hf']:.3g} N" if pd0 else "")
+            + (f"; disturbed PD+FSMC {spread(a, '{:.3g}')} N, {name} {spread(b, '{:.3g}')} N" if n else ""))
+    if not chatters:
+        verdict, why = "does not hold", f"{name} does not chatter here."
+    else:
+        wins = [quiet] + ([frac == 1.0] if n else [])
+        verdict = "holds" if all(wins) else "partly" if any(wins) or (n and frac > 0) else "does not hold"
+        why = (f"{name} chatters; PD+FSMC has {'less' if quiet else 'more'} high-frequency force without "
+               "disturbance" + (f" and less in {frac * n:.0f} of {n} disturbed seeds" if n else "") + ".")
+        if sign0 and smc0 and smc0["chattering_hf"] < fs0["chattering_hf"]:
+            why += " A boundary layer phi >= K T alone removes SMC's chattering as well."
+    return Claim("SMC chatters; the fuzzy compensator removes the chattering", ours, verdict, why)
+
+
 def _robustness(model_cases: list[dict], cases: list[dict]) -> Claim:
-    """PD+FSMC under the model-error cases: stable everywhere and better than PD?"""
+    """PD+FSMC under the model-error cases: stable everywhere and better than PD (which
+    uses no model: its run of the same length, disturbance and seed is the baseline)?"""
     mine = [c for c in model_cases if c["controller"] == "pd_fsmc"]
-    pd = {(c["model_error_label"], c["disturbance"], c.get("seed")): c["summary"]
-          for c in model_cases if c["controller"] == "pd"}
+    pd = {(c["disturbance"], c.get("seed")): c["summary"] for c in model_cases if c["controller"] == "pd"}
     stable = [c for c in mine if not c["summary"]["diverged"]]
-    better = [c for c in stable if (k := (c["model_error_label"], c["disturbance"], c.get("seed"))) in pd
+    better = [c for c in stable if (k := (c["disturbance"], c.get("seed"))) in pd
               and c["summary"]["rms_error_pct"] < pd[k]["rms_error_pct"]]
     worst = max(stable, key=lambda c: c["summary"]["rms_error_pct"]) if stable else None
-    ours = (f"{len(stable)} of {len(mine)} model-error runs stable, {len(better)} better than PD; worst RMS "
+    labels = sorted({c["model_error_label"] for c in mine})
+    ours = (f"{len(stable)} of {len(mine)} runs stable ({len(labels)} model errors from -50 % to +100 %, "
+            f"undisturbed and disturbed), {len(better)} with less RMS error than PD; worst "
             f"{worst['summary']['rms_error_pct']:.2f} % ({worst['model_error_label']}, disturbance "
             f"{worst['disturbance']:g})" if worst else f"0 of {len(mine)} stable")
     v = ("holds" if len(stable) == len(mine) and len(better) == len(mine) else
          "does not hold" if not stable else "partly")
-    return Claim("PD+FSMC is robust to model uncertainty (controllers' model off by +/-20 %)", ours, v,
+    return Claim("PD+FSMC is robust to model uncertainty (the controllers' model off by +/-20 % and more)", ours, v,
                  "Stable under every model error and better than PD in each." if v == "holds" else
                  f"{len(mine) - len(stable)} run(s) diverged, {len(stable) - len(better)} stable run(s) "
                  "no better than PD.")

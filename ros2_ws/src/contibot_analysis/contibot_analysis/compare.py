@@ -55,11 +55,25 @@ def case_of(run: Run, runs: list[Run], period: float | None) -> dict:
     return {"label": run.label, "path": run.path, "namespace": run.namespace,
             "controller": run.controller, "disturbance": run.disturbance,
             "mode": str(run.info.get("disturbance_mode", "multiplicative" if run.disturbance else "none")),
-            "seed": run.info.get("seed"), "info": run.info, "status": run.status,
+            "seed": run.info.get("seed") if run.disturbance > 0 else None, "info": run.info, "status": run.status,
             "complete": run.complete, "span": [float(run.t[0]), float(run.t[-1])],
             "fit": {"center": fit.center.tolist(), "amplitude": fit.amplitude.tolist(),
                     "phase": fit.phase.tolist(), "frequency": fit.frequency, "residual": fit.residual},
             **ev}
+
+
+def lockstep_check(cases: list[dict], runs: list[Run], traces_file: Path) -> None:
+    """Offline loop against each recorded run of the same controller and seed: max |dq|."""
+    if not traces_file.exists():
+        return
+    with np.load(traces_file) as traces:
+        stored = {k: traces[k] for k in traces.files}
+    for case, run in zip(cases, runs):
+        key = f"{case['controller']}/{0 if case['disturbance'] == 0 else int(case['seed'] or 0)}"
+        if key in stored:
+            n = min(len(run.q), len(stored[key]))
+            case["offline_max_dq"] = float(np.max(np.abs(run.q[:n] - stored[key][:n])))
+            case["offline_samples"] = n
 
 
 def plot_runs(cases: list[dict], runs: list[Run], out: Path) -> list[str]:
@@ -120,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
         params = read_yaml(Path(args.params), "--params") if args.params else {}
         offline = json.loads(Path(args.offline).read_text()) if args.offline else None
+        if args.offline:
+            lockstep_check(cases, runs, Path(args.offline).with_name("study_traces.npz"))
         calibration = read_yaml(Path(args.calibration), "--calibration") if args.calibration else None
         figs = plot_runs(cases, runs, out)
         switch_notes: list[str] = []

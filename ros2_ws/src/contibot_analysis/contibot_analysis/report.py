@@ -19,7 +19,8 @@ def _status(case: dict) -> str:
 def runs_section(cases: list[dict]) -> list[str]:
     lines = ["## Runs: analysed window and plant status", "",
              "| run | controller | disturbance | seed | samples cover [s] | analysed window [s] | "
-             "reference fit (f, max residual) | plant status (last) |", "|---|---|---|---|---|---|---|---|"]
+             "reference fit (f, max residual) | offline loop: max abs q difference | plant status (last) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         span = f"{c['span'][0]:.3f} to {c['span'][1]:.3f}"
         expected = c["info"].get("sim_duration")
@@ -30,7 +31,9 @@ def runs_section(cases: list[dict]) -> list[str]:
         w = c["summary"]["window"]
         lines.append(f"| {c['label']} | {c['controller']} | {c['disturbance']:g} {c['mode']} | "
                      f"{c['seed'] if c['seed'] is not None else '-'} | {span} | {w[0]:.3f} to {w[1]:.3f} | "
-                     f"{c['fit']['frequency']:.4g} Hz, {c['fit']['residual']:.1e} | {_status(c)} |")
+                     f"{c['fit']['frequency']:.4g} Hz, {c['fit']['residual']:.1e} | "
+                     + (f"{c['offline_max_dq']:.1e} over {c['offline_samples']} states"
+                        if "offline_max_dq" in c else "-") + f" | {_status(c)} |")
     return lines
 
 
@@ -55,10 +58,12 @@ def seeds_section(all_cases: list[dict], level: float) -> list[str]:
     seeds = sorted({c["seed"] for c in all_cases if c["disturbance"] == level and c["seed"] is not None})
     lines = [f"## Every seed at disturbance {level:g}: mean [min, max] over {len(seeds)} seeds", "",
              f"Seeds {', '.join(str(int(s)) for s in seeds)}: the recorded (graph) run for the first, the "
-             "offline loop (the same code as the lockstep graph, checked below) for the others.", "",
+             "offline loop (the same code as the lockstep graph: the runs table below gives the largest "
+             "difference from each bag) for the others. smc_sign: SMC with the sign function (phi = K T / 10), "
+             "offline only.", "",
              "| controller | start-up overshoot % | steady overshoot % | RMS error % | noise-induced error % | "
              "HF force N | diverged |", "|---|---|---|---|---|---|---|"]
-    for law in ("pd", "smc", "pd_fsmc"):
+    for law in ("pd", "smc", "smc_sign", "pd_fsmc"):
         mine = [c["summary"] for c in all_cases if c["controller"] == law and c["disturbance"] == level
                 and not c.get("model_error")]
         if not mine:
