@@ -142,8 +142,12 @@ for dist in 0.0 0.4; do
     n=$((n + 1))
     bag="$out/bags/${law}_dist${dist}"
     echo "run.sh: [$n/6] $law, disturbance $dist ($mode, seed $seed), $sim s of robot time (lockstep)"
+    # The bag explains itself: what the run was started with goes into its metadata.yaml.
     launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" --seed "$seed" \
-      --params-file "$ros_params" --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}"
+      --params-file "$ros_params" --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}" \
+      --custom-data "controller=$law" --custom-data "disturbance_level=$dist" \
+      --custom-data "disturbance_mode=$mode" --custom-data "seed=$seed" --custom-data "mode=lockstep" \
+      --custom-data "sim_duration=$sim" --custom-data "parameters_hash=$params_hash"
     wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
     printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\nparameters_hash: %s\n' \
       "$law" "$dist" "$mode" "$seed" "$sim" "$params_hash" > "$bag/run.yaml"

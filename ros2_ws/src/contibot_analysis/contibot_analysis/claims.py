@@ -70,8 +70,9 @@ def claims(cases: list[dict], level: float, model_cases: list[dict] | None = Non
                          f"PD+FSMC {a:.2f} %, PD {b:.2f} % (start-up, mean of the coordinates)", v,
                          "PD's gains are calibrated to the paper's 7.8 %; PD+FSMC keeps that PD part and "
                          + ("stays within 0.5 % of the reference's extremes." if a <= 0.5 else
-                            f"{'still' if a < b else 'but'} overshoots {a:.2f} %.")))
-    fs, pd, smc = by_seed(cases, "pd_fsmc", level), by_seed(cases, "pd", level), by_seed(cases, "smc", level)
+                            f"{'still' if a < b else 'but'} overshoots {a:.2f} % (worst coordinate "
+                            f"{fs0['overshoot_startup_worst_pct']:.2f} %).")))
+    fs, pd = by_seed(cases, "pd_fsmc", level), by_seed(cases, "pd", level)
     if fs and pd:
         frac, n, a, b = _compare(fs, pd, "overshoot_startup_pct")
         near = (np.mean(a) <= 2 * PAPER[("pd_fsmc", True)] and

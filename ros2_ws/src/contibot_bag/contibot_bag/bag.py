@@ -141,6 +141,7 @@ class BagWriter:
     max_bag_size: int = 0
     max_bag_duration: float = 0.0
     topics: dict[str, TopicStats] = field(default_factory=dict)
+    custom_data: dict[str, str] | None = None   # metadata.yaml custom_data (ros2 bag record --custom-data)
 
     def __post_init__(self) -> None:
         self.folder = Path(self.folder)
@@ -251,7 +252,7 @@ class BagWriter:
                        "starting_time": {"nanoseconds_since_epoch": f.start or 0},
                        "duration": {"nanoseconds": (f.end or 0) - (f.start or 0)},
                        "message_count": f.count} for f in self.files],
-            "custom_data": None, "ros_distro": "jazzy"}}
+            "custom_data": dict(self.custom_data) if self.custom_data else None, "ros_distro": "jazzy"}}
 
     def close(self) -> None:
         if self._closed:
@@ -259,6 +260,30 @@ class BagWriter:
         self._closed = True
         text = self._finish_file()
         (self.folder / "metadata.yaml").write_text(text)
+
+
+def parse_custom_data(text: str) -> dict[str, str]:
+    """A ``custom_data`` mapping from JSON or YAML text ('' gives {}); numbers and booleans
+    become strings, as ``ros2 bag record --custom-data key=value`` stores them. Raises
+    BagError naming what is wrong."""
+    if not text.strip():
+        return {}
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise BagError(f"custom_data is not JSON or YAML ({one_line(exc)})") from None
+    if not isinstance(value, dict):
+        raise BagError(f"custom_data must be a mapping of strings (key: value), got {type(value).__name__}")
+    out = {}
+    for key, item in value.items():
+        if not isinstance(key, str) or not key:
+            raise BagError(f"custom_data keys must be non-empty strings, got {key!r}")
+        if isinstance(item, bool):
+            item = "true" if item else "false"
+        if not isinstance(item, (str, int, float)):
+            raise BagError(f"custom_data[{key!r}] must be a string or a number, got {type(item).__name__}")
+        out[key] = str(item)
+    return out
 
 
 def _file_index(path: Path) -> tuple[int, str]:

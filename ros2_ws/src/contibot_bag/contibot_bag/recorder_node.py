@@ -24,7 +24,7 @@ from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import spin
 from contibot_common.ros_params import ParameterSet, Spec
 
-from .bag import BagError, BagWriter
+from .bag import BagError, BagWriter, parse_custom_data
 from .writer_thread import InlineBagWriter, ThreadedBagWriter
 
 IGNORED = {"/rosout", "/parameter_events"}
@@ -48,6 +48,8 @@ SPECS = [
     Spec("writer_thread", True, "write on a thread of its own (false: on the receiving thread, "
          "the old recorder, kept as the bench's baseline)", runtime=False),
     Spec("discovery_period", 0.2, "how often new topics are looked for [s]", 0.01, 10.0, runtime=False),
+    Spec("custom_data", "", "JSON or YAML mapping of strings written into metadata.yaml's custom_data "
+         "(what the run was started with, as ros2 bag record --custom-data does)", runtime=False),
 ]
 
 
@@ -86,8 +88,10 @@ class Recorder(Node):
         super().__init__("recorder")
         self.params = ParameterSet(self, SPECS)
         v = self.params.values
+        custom = parse_custom_data(v["custom_data"])     # before the bag folder is made
         self.bag = BagWriter(Path(v["output"]), compression=v["compression"], chunk_size=v["chunk_size"],
-                             max_bag_size=v["max_bag_size"], max_bag_duration=v["max_bag_duration"])
+                             max_bag_size=v["max_bag_size"], max_bag_duration=v["max_bag_duration"],
+                             custom_data=custom or None)
         self.writer = (ThreadedBagWriter(self.bag, v["max_queue_bytes"], on_error=self._write_failed)
                        if v["writer_thread"] else InlineBagWriter(self.bag, on_error=self._write_failed))
         self._take_batch = v["take_batch"]

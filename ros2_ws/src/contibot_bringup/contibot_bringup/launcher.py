@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import json
 import math
 import os
 import re
@@ -93,6 +94,13 @@ def _namespace(text: str) -> str:
     return ns
 
 
+def _custom_item(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"must be KEY=VALUE with a non-empty key, got {text!r}")
+    return key, value
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):   # one line, exit 2
         self.exit(2, f"launch.sh: {message} (see --help)\n")
@@ -129,6 +137,9 @@ def parser() -> argparse.ArgumentParser:
                    help="each robot's nodes in one process and one executor (a component container)")
     p.add_argument("--params-file", type=Path, help="ROS parameters YAML passed to every node")
     p.add_argument("--record", type=Path, metavar="DIR", help="also run the recorder, into DIR")
+    p.add_argument("--custom-data", type=_custom_item, action="append", default=[], metavar="KEY=VALUE",
+                   help="with --record: written into the bag's metadata.yaml custom_data (repeatable), "
+                   "as ros2 bag record --custom-data does")
     p.add_argument("--logs", type=Path, metavar="DIR", help="node logs (default: a new temporary folder)")
     p.add_argument("--ready-timeout", type=_number(float, 0, 3600, "seconds > 0", True), default=60.0,
                    help="how long the graph may take to come up (default 60 s)")
@@ -146,6 +157,8 @@ def check_args(args: argparse.Namespace) -> None:
         p.error(f"--params-file {str(args.params_file)!r} is not a readable file")
     if args.record is not None and args.record.exists() and (not args.record.is_dir() or any(args.record.iterdir())):
         p.error(f"--record {str(args.record)!r} exists and is not an empty folder")
+    if args.custom_data and args.record is None:
+        p.error("--custom-data needs --record (it goes into the bag's metadata.yaml)")
 
 
 # -- processes ------------------------------------------------------------------------
@@ -478,6 +491,9 @@ class Launch:
             rec_params = {"output": str(a.record)}
             if a.namespace:
                 rec_params["namespace"] = f"/{a.namespace}"
+            if a.custom_data:
+                # JSON inside a YAML double-quoted scalar: the -p value stays one string.
+                rec_params["custom_data"] = json.dumps(json.dumps(dict(a.custom_data)))
             self.graph.start("contibot_bag", "recorder", "", "recorder", rec_params)
         clock = "false" if len(self.namespaces) > 1 else "true"
         end = f"{a.sim_duration:.6f}" if a.sim_duration else "0.0"
