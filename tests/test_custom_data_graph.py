@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 from contibot_bag.bag import read_metadata
-
 from graph import ROOT
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+
 from contibot_control.law import ControlLaw
 from contibot_control.reference import Reference
 from contibot_sim.batch import BatchPlant

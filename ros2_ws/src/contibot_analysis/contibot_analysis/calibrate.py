@@ -50,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
 from contibot_control import laws
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
@@ -237,7 +238,8 @@ def _fsmc_grid(kp, kv, lams, gammas, s: Settings) -> list[dict]:
         effort = float(np.sqrt(np.mean(u ** 2))) if ok else np.inf
         ov = float(np.mean([startup_overshoot_pct(q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)]))
         rms = float(np.mean(np.sqrt(np.mean(e[w, i, :] ** 2, axis=0)) / amp * 100)) if ok else np.inf
-        out.append({"lambda": a, "gamma_scale": g, "span": span[i].tolist(), "objective_iae_pct": 100 * float(iae.mean()),
+        out.append({"lambda": a, "gamma_scale": g, "span": span[i].tolist(),
+                    "objective_iae_pct": 100 * float(iae.mean()),
                     "rms_error_pct": rms, "overshoot_startup_pct": ov, "hf_force": hf, "effort": effort,
                     "stable": ok})
     return out
@@ -318,11 +320,13 @@ def report_lines(record: dict, params: dict) -> list[str]:
              f"margin {m['gain_margin']:.2f} (lockstep), {m['gain_margin_delayed']:.2f} with one period of delay "
              f"(radius {m['radius_delayed']:.4f}).",
              f"- SMC bounds (acceleration units): disturbance (3 sigma at level {s['level']}) "
-             f"{[round(x, 1) for x in record['smc']['disturbance_bound']]}, model error (+/-{100 * s['model_error']:.0f} %) "
+             f"{[round(x, 1) for x in record['smc']['disturbance_bound']]}, model error "
+             f"(+/-{100 * s['model_error']:.0f} %) "
              f"{[round(x, 1) for x in record['smc']['model_error_bound']]}, margin {s['smc_margin']}.",
              f"- Parameters hash {record['result_hash']}; the search took {record['seconds']} s.", "",
              "PD+FSMC candidates (objective: mean IAE / (|A| t_end) over the undisturbed run; admissible: "
-             f"stable, HF force <= {100 * s['chatter_fraction']:g} % of the RMS force, start-up overshoot <= PD's):", "",
+             f"stable, HF force <= {100 * s['chatter_fraction']:g} % of the RMS force, start-up overshoot "
+             "<= PD's):", "",
              "| lambda | gamma scale | objective % | RMS error % | start-up overshoot % | HF force N | stable |",
              "|---|---|---|---|---|---|---|"]
     for c in record["pd_fsmc_candidates"]:

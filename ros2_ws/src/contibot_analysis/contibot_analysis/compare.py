@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
 from contibot_bag.bag import BagError, one_line
 
 from . import figures

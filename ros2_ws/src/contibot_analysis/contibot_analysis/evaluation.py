@@ -9,6 +9,7 @@ period after the first sample (``metrics`` module docstring).
 from __future__ import annotations
 
 import numpy as np
+
 from contibot_common.joints import JOINT_NAMES
 
 from .metrics import ReferenceFit, fluctuation_pct, force_metrics, joint_metrics

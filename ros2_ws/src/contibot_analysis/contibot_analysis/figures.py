@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from contibot_common.joints import JOINT_NAMES
 
 from .evaluation import FORCE_NAMES

@@ -87,7 +87,8 @@ def details(cases: list[dict]) -> list[str]:
                          f"{r['rms_error']:.3g} | {r['max_abs_error']:.3g} | {r['iae']:.3g} | "
                          f"{r['settling_time']:.3g} |")
     lines += ["", "## Forces, per actuator", "",
-              "| controller | dist. | actuator | effort N | HF force N | total variation N/s |", "|---|---|---|---|---|---|"]
+              "| controller | dist. | actuator | effort N | HF force N | total variation N/s |",
+              "|---|---|---|---|---|---|"]
     for c in cases:
         for r in c["actuators"]:
             lines.append(f"| {c['controller']} | {c['disturbance']:g} | {r['actuator']} | {r['effort']:.3g} | "

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
 from contibot_bag.bag import BagError, bag_layout, one_line, read_messages
 from contibot_common.joints import JOINT_NAMES
 

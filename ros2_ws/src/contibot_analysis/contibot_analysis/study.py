@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+
 from contibot_control import laws
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference

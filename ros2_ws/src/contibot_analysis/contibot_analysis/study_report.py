@@ -78,7 +78,8 @@ def lambda_figure(study: dict, out: Path) -> tuple[str, list[str]]:
         g1 = [r for r in lam["rows"] if r["lambda"] == x and r["seed"] is not None]
         lines.append(f"| {x:g} | {_stats(g0, 'overshoot_startup_pct')[0]:.2f} / "
                      f"{_stats(g1, 'overshoot_startup_pct')[0]:.2f} | {_stats(g0, 'rms_error_pct')[0]:.2f} / "
-                     f"{_stats(g1, 'rms_error_pct')[0]:.2f} | {sum(r['diverged'] for r in g0 + g1)} of {len(g0 + g1)} |")
+                     f"{_stats(g1, 'rms_error_pct')[0]:.2f} | "
+                     f"{sum(r['diverged'] for r in g0 + g1)} of {len(g0 + g1)} |")
     return "sensitivity_lambda.png", lines
 
 

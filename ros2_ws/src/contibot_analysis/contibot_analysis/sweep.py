@@ -26,6 +26,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
+
 from contibot_control import laws
 from contibot_control.reference import Reference
 from contibot_sim.disturbance import BandLimitedNoise

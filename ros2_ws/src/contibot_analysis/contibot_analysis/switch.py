@@ -4,6 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from contibot_bag.bag import BagError, bag_file, one_line, read_messages
 from contibot_common.joints import JOINT_NAMES
 

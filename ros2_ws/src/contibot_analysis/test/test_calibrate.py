@@ -4,6 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+
 from contibot_analysis.calibrate import Settings, calibrate, pd_margins, smc_gains
 from contibot_analysis.metrics import startup_overshoot_pct
 from contibot_control import laws

@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+
 from contibot_analysis.evaluation import evaluate
 from contibot_analysis.metrics import (
     fluctuation_pct,

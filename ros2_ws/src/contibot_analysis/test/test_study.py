@@ -1,6 +1,7 @@
 """The offline study's pieces against the closed loop they run (no DDS)."""
 import numpy as np
 import pytest
+
 from contibot_analysis.study import gains, lambda_job, level_job, seeds_job
 from contibot_control.closed_loop import simulate
 from contibot_control.laws import build, defaults

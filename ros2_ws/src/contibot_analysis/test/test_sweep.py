@@ -1,5 +1,6 @@
 """The batched loop against the single closed loop it batches (no DDS)."""
 import numpy as np
+
 from contibot_analysis.batch_loop import simulate_batch
 from contibot_analysis.sweep import draw_params
 from contibot_control.closed_loop import simulate

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from contibot_sim.command_gate import CommandGate
 from contibot_sim.disturbance import DEFAULT_SIGMA, BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state

@@ -22,16 +22,6 @@ import time
 from collections import OrderedDict
 
 import numpy as np
-from contibot_common.conversions import (
-    forces_msg,
-    joint_state_arrays,
-    reference_arrays,
-    stamp_key,
-    time_from_msg,
-)
-from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
-from contibot_common.ros_params import ParameterSet
-from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState

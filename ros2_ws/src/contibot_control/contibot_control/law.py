@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple, Protocol
 
 import numpy as np
+
 from contibot_sim.dynamics import ContinuumParams, actuator_forces
 
 ZERO = np.zeros(6)

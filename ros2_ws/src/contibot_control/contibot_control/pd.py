@@ -6,6 +6,7 @@ Only the geometry (actuator spacing l) is used, to map tau to actuator forces.
 from __future__ import annotations
 
 import numpy as np
+
 from contibot_sim.dynamics import ContinuumParams
 
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators

@@ -20,6 +20,7 @@ outside the dead zone (no windup) and converges in finite time inside it.
 from __future__ import annotations
 
 import numpy as np
+
 from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .fuzzy import FuzzyBank, Shape

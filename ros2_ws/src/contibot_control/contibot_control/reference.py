@@ -12,6 +12,7 @@ import math
 from enum import Enum
 
 import numpy as np
+
 from contibot_sim.dynamics import ContinuumParams, rest_state
 
 from .law import ReferenceSample

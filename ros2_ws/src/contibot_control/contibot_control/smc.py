@@ -15,6 +15,7 @@ the reaching condition S S' <= -eta |S| holds with eta = K - |model error|.
 from __future__ import annotations
 
 import numpy as np
+
 from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators

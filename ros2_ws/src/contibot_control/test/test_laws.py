@@ -1,6 +1,7 @@
 """Control laws and the fuzzy engine, offline (no DDS)."""
 import numpy as np
 import pytest
+
 from contibot_control.closed_loop import simulate
 from contibot_control.ctc import CTCLaw
 from contibot_control.fuzzy import FuzzyBank

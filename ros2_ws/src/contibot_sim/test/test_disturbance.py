@@ -1,6 +1,7 @@
 """Band-limited white noise: the two modes, seeding, hold time (docs/model.md section 3)."""
 import numpy as np
 import pytest
+
 from contibot_sim.disturbance import DEFAULT_SIGMA, BandLimitedNoise
 
 
