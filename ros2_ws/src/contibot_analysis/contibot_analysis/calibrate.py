@@ -24,8 +24,11 @@ undisturbed plant (none looks at a disturbed run):
    the rules partition it; lambda and a scale g of the inertia-scaled adaptation gains
    are searched on a log grid and then a finer one around the best, for the least mean
    IAE / (|A| t_end) over the whole undisturbed run among the settings that do not
-   chatter (force content above the cut-off below 1 % of the RMS force) and overshoot
-   no more than their PD part.
+   chatter (force content above the cut-off below 1 % of the RMS force), overshoot no
+   more than their PD part, and keep the graph's runtime switch bumpless: taking over
+   from PD at t = 0.5, 1, 1.5 or 2 s (a standby until then, blended over 0.1 s as the
+   manager does), no relayed force steps by more than 20 N (10 % of the force limit) in
+   one period.
 4. **SMC** (``smc_gains``): the same surface slope lambda; the switching gain (an
    acceleration, SMC premultiplies it by D^) per coordinate is margin x (3-sigma bound of
    the disturbance, |D^-1 Fcoeff (level sigma n)|, plus the acceleration error of the
@@ -55,6 +58,7 @@ from contibot_control import laws
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
+from contibot_sim.batch import BatchPlant
 from contibot_sim.dynamics import ContinuumParams, bias_forces, force_coefficients, mass_matrix, rest_state
 from contibot_sim.plant import Plant
 
@@ -80,6 +84,9 @@ class Settings:
     smc_margin: float = 1.2
     layer_ratio: float = 0.5              # K T / phi
     chatter_fraction: float = 0.01        # HF force / RMS force allowed for PD+FSMC
+    switch_times: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)   # PD -> PD+FSMC, blended over blend_time
+    blend_time: float = 0.1
+    max_switch_step: float = 20.0         # largest relayed force step in the blend [N] (10 % of 200 N)
     lambdas: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 40.0)
     gamma_scales: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0, 100.0)
 
@@ -222,8 +229,9 @@ def _fsmc_grid(kp, kv, lams, gammas, s: Settings) -> list[dict]:
     e0 = bare["ref"][:, None, :] - bare["q"]
     span = np.max(np.abs(np.gradient(e0, bare["t"], axis=0) + lam[None] * e0), axis=0)
     span = np.array([_round(row, 4) for row in span])
-    run = simulate_batch(laws.build("pd_fsmc", {**base, "lambda": lam, "gamma": gam, "span": span}, batch=n),
-                         plants, ref, s.duration)
+    values = {**base, "lambda": lam, "gamma": gam, "span": span}
+    run = simulate_batch(laws.build("pd_fsmc", values, batch=n), plants, ref, s.duration)
+    jumps = switch_steps(kp, kv, values, n, s)
     t = run["t"]
     w = t >= t[0] + 1.0 / ref.frequency - 1e-9        # the analysed window
     e = run["ref"][:, None, :] - run["q"]
@@ -241,15 +249,50 @@ def _fsmc_grid(kp, kv, lams, gammas, s: Settings) -> list[dict]:
         out.append({"lambda": a, "gamma_scale": g, "span": span[i].tolist(),
                     "objective_iae_pct": 100 * float(iae.mean()),
                     "rms_error_pct": rms, "overshoot_startup_pct": ov, "hf_force": hf, "effort": effort,
-                    "stable": ok})
+                    "switch_step": float(jumps[i]), "stable": ok})
     return out
+
+
+def switch_steps(kp, kv, values: dict, n: int, s: Settings) -> np.ndarray:
+    """The graph's runtime switch (the manager, ``contibot_control.blend``), batched: PD
+    drives from rest, each candidate runs as a standby (adaptation frozen) and takes over
+    at each of ``switch_times``, blended over ``blend_time``. Returns each candidate's
+    largest step of the relayed forces between consecutive periods in any blend [N]."""
+    return np.max([_switch_steps(kp, kv, values, n, s, t) for t in s.switch_times], axis=0)
+
+
+def _switch_steps(kp, kv, values: dict, n: int, s: Settings, switch_time: float) -> np.ndarray:
+    ref = Reference()
+    plant = BatchPlant([ContinuumParams()] * n, np.tile(rest_state(ContinuumParams()), (n, 1)), np.zeros(6))
+    pd = laws.build("pd", {"kp": list(kp), "kv": list(kv)}, batch=n)
+    fsmc = laws.build("pd_fsmc", values, batch=n)
+    fsmc.reset()
+    fsmc.adapting = False
+    jump = np.zeros(n)
+    last = None
+    with np.errstate(all="ignore"):
+        for k in range(int(round((switch_time + 2 * s.blend_time) / s.period))):
+            t = k * s.period
+            q, qd = plant.state()
+            r = ref.sample(t)
+            dt = s.period if k else 0.0
+            if t >= switch_time - 1e-12:
+                fsmc.adapting = True
+            u_pd, u_fs = pd.update(t, dt, q, qd, r).u, fsmc.update(t, dt, q, qd, r).u
+            alpha = min(1.0, max(0.0, (t - switch_time + s.period) / s.blend_time))
+            u = (1.0 - alpha) * u_pd + alpha * u_fs
+            if last is not None and switch_time - 1e-12 <= t <= switch_time + s.blend_time + 1e-12:
+                jump = np.maximum(jump, np.max(np.abs(u - last), axis=1))
+            last = u
+            plant.advance(np.clip(u, -200.0, 200.0), s.period)
+    return np.where(np.isfinite(jump), jump, np.inf)
 
 
 def fsmc_search(kp, kv, pd_overshoot: float, s: Settings, log: list[str]) -> tuple[dict, list[dict]]:
     """lambda, adaptation gains and span of PD+FSMC (module docstring)."""
     def admissible(c: dict) -> bool:
         return c["stable"] and c["hf_force"] <= s.chatter_fraction * c["effort"] and \
-            c["overshoot_startup_pct"] <= pd_overshoot
+            c["overshoot_startup_pct"] <= pd_overshoot and c["switch_step"] <= s.max_switch_step
     coarse = _fsmc_grid(kp, kv, s.lambdas, s.gamma_scales, s)
     ok = [c for c in coarse if admissible(c)]
     if not ok:
@@ -326,13 +369,13 @@ def report_lines(record: dict, params: dict) -> list[str]:
              f"- Parameters hash {record['result_hash']}; the search took {record['seconds']} s.", "",
              "PD+FSMC candidates (objective: mean IAE / (|A| t_end) over the undisturbed run; admissible: "
              f"stable, HF force <= {100 * s['chatter_fraction']:g} % of the RMS force, start-up overshoot "
-             "<= PD's):", "",
-             "| lambda | gamma scale | objective % | RMS error % | start-up overshoot % | HF force N | stable |",
-             "|---|---|---|---|---|---|---|"]
+             f"<= PD's, the switch from PD steps the forces by <= {s['max_switch_step']:g} N):", "",
+             "| lambda | gamma scale | objective % | RMS error % | start-up overshoot % | HF force N | "
+             "switch step N | stable |", "|---|---|---|---|---|---|---|---|"]
     for c in record["pd_fsmc_candidates"]:
         lines.append(f"| {c['lambda']:g} | {c['gamma_scale']:g} | {c['objective_iae_pct']:.3f} | "
                      f"{c['rms_error_pct']:.2f} | {c['overshoot_startup_pct']:.2f} | {c['hf_force']:.3g} | "
-                     f"{'yes' if c['stable'] else 'no'} |")
+                     f"{c['switch_step']:.3g} | {'yes' if c['stable'] else 'no'} |")
     return lines
 
 

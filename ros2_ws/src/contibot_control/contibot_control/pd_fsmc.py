@@ -29,7 +29,7 @@ from .pd import DEFAULT_KP, DEFAULT_KV
 
 # Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal).
 DEFAULT_LAMBDA = [28.28] * 6
-DEFAULT_GAMMA = [127260.0, 127260.0, 127260.0, 1272.6, 424.2, 127.26]
+DEFAULT_GAMMA = [90000.0, 90000.0, 90000.0, 900.0, 300.0, 90.0]
 DEFAULT_SPAN = [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
 DEFAULT_THETA_MAX = [100.0, 100.0, 100.0, 10.0, 5.0, 2.0]
 
