@@ -4,24 +4,33 @@
 # white noise, in lockstep mode (repeatable whatever the machine load), records every
 # run as an MCAP bag, then runs the arm once more and switches the controller while
 # it moves, and writes the comparison into results/<time>/.
-#   ./scripts/run.sh [--sim-duration SECONDS]   (default 6 s of robot time per run)
+#   ./scripts/run.sh [--sim-duration SECONDS] [--disturbance-mode additive|multiplicative]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 usage() {
   cat <<'USAGE'
-usage: run.sh [--sim-duration SECONDS]
-  --sim-duration SECONDS  robot time per run (default 6)
-  -h, --help              this text
+usage: run.sh [--sim-duration SECONDS] [--disturbance-mode MODE]
+  --sim-duration SECONDS   robot time per run (default 6)
+  --disturbance-mode MODE  additive (default: level x a fixed force per actuator, the same
+                           seeded sequence for every controller) or multiplicative
+                           (level x |force|, the project's first reading)
+  -h, --help               this text
 Runs the paper's experiment (PD, SMC, PD+FSMC, without and with 40 % noise, lockstep,
 recorded) and a runtime-switch run, then writes results/<time>/report.md.
 USAGE
 }
 sim=6
+mode=additive
 while [ $# -gt 0 ]; do
   case "$1" in
     --sim-duration)
       [ $# -ge 2 ] || { echo "run.sh: --sim-duration needs a number of seconds (see --help)" >&2; exit 2; }
       sim="$2"; shift 2;;
+    --disturbance-mode)
+      [ $# -ge 2 ] || { echo "run.sh: --disturbance-mode needs additive or multiplicative (see --help)" >&2; exit 2; }
+      mode="$2"; shift 2
+      case "$mode" in additive|multiplicative) ;; *)
+        echo "run.sh: --disturbance-mode must be additive or multiplicative, got '$mode'" >&2; exit 2;; esac;;
     -h|--help) usage; exit 0;;
     *) echo "run.sh: unknown argument '$1' (see --help)" >&2; exit 2;;
   esac
@@ -33,7 +42,7 @@ fi
 # so that a signal to this script is handled at once: the step's group gets SIGTERM (a
 # launch then stops its nodes) before run.sh exits. --exit-with-parent makes a launch
 # stop even if this script is killed outright.
-child="" launch_pid=""
+child="" launch_pid="" study_pid=""
 stop_group() {  # stop_group PID: SIGTERM to its group, SIGKILL after 15 s
   local pid="$1"
   [ -n "$pid" ] || return 0
@@ -42,7 +51,9 @@ stop_group() {  # stop_group PID: SIGTERM to its group, SIGKILL after 15 s
   if kill -0 "$pid" 2>/dev/null; then kill -KILL -- "-$pid" 2>/dev/null || true; fi
   wait "$pid" 2>/dev/null || true
 }
-stop_all() { stop_group "$child"; child=""; stop_group "$launch_pid"; launch_pid=""; }
+stop_all() {
+  stop_group "$child"; child=""; stop_group "$launch_pid"; launch_pid=""; stop_group "$study_pid"; study_pid=""
+}
 on_signal() { echo "run.sh: $1: stopping" >&2; stop_all; exit "$2"; }
 trap 'on_signal SIGINT 130' INT
 trap 'on_signal SIGTERM 143' TERM
@@ -74,30 +85,72 @@ failed_run() {  # failed_run LOG WHAT
 }
 launch() {  # launch LOG ARGS...: start launch.sh in the background
   local log="$1"; shift
-  setsid "$root/scripts/launch.sh" --exit-with-parent "$@" > "$log" 2>&1 &
+  # (--ready-timeout: on a loaded two-core machine 24 processes may need more than 60 s.)
+  setsid "$root/scripts/launch.sh" --exit-with-parent --ready-timeout 180 "$@" > "$log" 2>&1 &
   launch_pid=$!
 }
-wait_launch() {  # wait_launch LOG WHAT
+wait_launch() {  # wait_launch LOG WHAT [faults-ok]
   local rc=0
   wait "$launch_pid" || rc=$?
   launch_pid=""
-  [ "$rc" = 0 ] || failed_run "$1" "$2"
+  [ "$rc" = 0 ] && return 0
+  # A controller that drives the arm out of its physical range is a result, not a broken
+  # experiment: the plant stops, the recorder closes the bag up to there, and the report
+  # shows the fault. Any other failure stops run.sh.
+  if [ "${3:-}" = faults-ok ] && only_plant_faults "$1"; then
+    echo "run.sh: $2: the plant faulted (the controller diverged); its bag covers the run up to the fault"
+    return 0
+  fi
+  failed_run "$1" "$2"
+}
+only_plant_faults() {  # only_plant_faults LOG: every failure of the launch is a plant fault
+  local result
+  result="$(sed -n 's/^  result: FAILED: //p' "$1")"
+  [ -n "$result" ] || return 1
+  awk -v r="$result" 'BEGIN { n = split(r, f, "; "); for (i = 1; i <= n; i++)
+    if (f[i] !~ /^([A-Za-z0-9_\/]+\/)?plant fault at t=/) exit 1; exit 0 }'
 }
 
 out="$root/results/$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$out/bags" "$out/logs"
 echo "run.sh: results go to $out (ROS_DOMAIN_ID=$ROS_DOMAIN_ID)"
+# What every node of every run starts with: the calibrated gains and disturbance reference
+# (scripts/calibrate.sh writes them), the plant's disturbance mode.
+calibrated="$root/ros2_ws/src/contibot_control/config/calibrated.yaml"
+[ -f "$calibrated" ] || { echo "run.sh: $calibrated is missing: run ./scripts/calibrate.sh" >&2; exit 1; }
+ros_params="$out/ros_params.yaml"
+params_hash="$(python - "$calibrated" "$ros_params" "$mode" <<'PY'
+import sys, yaml
+from contibot_analysis.calibrate import params_hash
+params = yaml.safe_load(open(sys.argv[1]))
+print(params_hash(params))
+params["/**/plant"]["ros__parameters"]["disturbance_mode"] = sys.argv[3]
+open(sys.argv[2], "w").write(yaml.safe_dump(params, sort_keys=False, default_flow_style=None))
+PY
+)"
+# The offline study (seeds 1..5 per disturbed case, sensitivity, model error, sweep) runs
+# beside the graph runs, at low priority: it needs no bags, and lockstep runs are exact
+# whatever the load.
+setsid nice -n 10 python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 2 \
+  > "$out/logs-study.txt" 2>&1 &
+study_pid=$!
+seed=1
 runs=()
 n=0
 for dist in 0.0 0.4; do
   for law in pd smc pd_fsmc; do
     n=$((n + 1))
     bag="$out/bags/${law}_dist${dist}"
-    echo "run.sh: [$n/6] $law, disturbance $dist, $sim s of robot time (lockstep)"
-    launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" \
-      --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}"
-    wait_launch "$out/logs-${n}.txt" "run $law/$dist"
-    printf 'controller: %s\ndisturbance: %s\nmode: lockstep\nsim_duration: %s\n' "$law" "$dist" "$sim" > "$bag/run.yaml"
+    echo "run.sh: [$n/6] $law, disturbance $dist ($mode, seed $seed), $sim s of robot time (lockstep)"
+    # The bag explains itself: what the run was started with goes into its metadata.yaml.
+    launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" --seed "$seed" \
+      --params-file "$ros_params" --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}" \
+      --custom-data "controller=$law" --custom-data "disturbance_level=$dist" \
+      --custom-data "disturbance_mode=$mode" --custom-data "seed=$seed" --custom-data "mode=lockstep" \
+      --custom-data "sim_duration=$sim" --custom-data "parameters_hash=$params_hash"
+    wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
+    printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\nparameters_hash: %s\n' \
+      "$law" "$dist" "$mode" "$seed" "$sim" "$params_hash" > "$bag/run.yaml"
     runs+=("$bag")
   done
 done
@@ -108,7 +161,7 @@ done
 echo "run.sh: [switch] lockstep, pd, switched to pd_fsmc 3 s after start (runtime switch), $sim s"
 demo="$out/bags/switch_demo"
 switch_log="$out/logs-switch.txt"
-launch "$switch_log" --mode lockstep --controller pd --sim-duration "$sim" --record "$demo" \
+launch "$switch_log" --mode lockstep --controller pd --params-file "$ros_params" --sim-duration "$sim" --record "$demo" \
   --logs "$out/logs/switch_demo"
 ready=false
 for _ in $(seq 1200); do   # the launch itself gives up after its --ready-timeout (60 s)
@@ -125,18 +178,35 @@ fi
 wait_launch "$switch_log" "the switch run"
 parameters_py="$(cat <<'PY'
 import sys, yaml
+from contibot_sim.disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
 from contibot_sim.dynamics import ContinuumParams
 from contibot_control import laws
+from contibot_control.reference import Reference
+mode = sys.argv[2]
+ref = Reference()
+noise = (f"band-limited white noise added to each force, level x sigma, sigma = {list(DEFAULT_SIGMA)} N "
+         f"({SIGMA_REFERENCE})" if mode == "additive" else "band-limited white noise, level x |u|")
 params = {"plant": ContinuumParams().as_dict(), "mode": "lockstep", "publish_rate_hz": 500,
-          "physics_dt_s": 0.001, "reference": {"kind": "sine", "frequency_hz": 0.5,
-          "amplitude": [0.02, 0.02, 0.02, 0.2, 0.2, 0.2]},
-          "disturbance": "band-limited white noise, level x |u|, held 0.01 s, seed 1",
+          "physics_dt_s": 0.001, "reference": {"kind": "sine", "frequency_hz": ref.frequency,
+          "amplitude": ref.amplitude.tolist(), "phase_rad": ref.phase},
+          "disturbance": {"mode": mode, "what": noise, "held_s": 0.01, "seed": 1},
+          "calibration": "ros2_ws/src/contibot_control/config/calibrated.yaml (scripts/calibrate.sh)",
           "controllers": {n: laws.defaults(n) for n in ("pd", "smc", "pd_fsmc")}}
 open(sys.argv[1], "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
 )"
-step python -c "$parameters_py" "$out/parameters.yaml"
-step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" "${runs[@]}"
+step python -c "$parameters_py" "$out/parameters.yaml" "$mode"
+echo "run.sh: waiting for the offline study (seeds, sensitivity, model error, sweep)"
+rc=0
+wait "$study_pid" || rc=$?
+study_pid=""
+if [ "$rc" != 0 ]; then
+  echo "run.sh: the offline study failed (exit $rc):" >&2
+  tail -n 5 "$out/logs-study.txt" >&2
+  exit 1
+fi
+step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" \
+  --calibration "${calibrated%/*}/calibration.yaml" --offline "$out/study.json" "${runs[@]}"
 # The arm's motion: the three controllers under the disturbance side by side, and the
 # switch run (GIFs, so that the report shows them wherever it is read).
 echo "run.sh: animations"
@@ -159,4 +229,4 @@ The switch run (PD, switched to PD+FSMC while the arm moves):
 ![The switch run](animation_switch_demo.gif)
 MD
 echo "run.sh: results in $out (report.md, metrics.json, figures, animations, bags/)"
-sed -n "/## Paper vs contibot/,/## Every metric/p" "$out/report.md" | head -n 40
+sed -n "/^## Claims of the paper/,/^## The recorded runs/p" "$out/report.md" | sed '$d' | head -n 40

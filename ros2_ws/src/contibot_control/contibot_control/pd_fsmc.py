@@ -27,29 +27,33 @@ from .fuzzy import FuzzyBank, Shape
 from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
 from .pd import DEFAULT_KP, DEFAULT_KV
 
-DEFAULT_GAMMA = [9000.0, 9000.0, 9000.0, 90.0, 30.0, 9.0]
-DEFAULT_SPAN = [4.0, 4.0, 4.0, 40.0, 40.0, 40.0]
+# Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal).
+DEFAULT_LAMBDA = [28.28] * 6
+DEFAULT_GAMMA = [90000.0, 90000.0, 90000.0, 900.0, 300.0, 90.0]
+DEFAULT_SPAN = [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
 DEFAULT_THETA_MAX = [100.0, 100.0, 100.0, 10.0, 5.0, 2.0]
 
 
 class PDFSMCLaw:
     name = "pd_fsmc"
 
-    def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, lam=20.0, gamma=DEFAULT_GAMMA,
+    def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, lam=DEFAULT_LAMBDA, gamma=DEFAULT_GAMMA,
                  span=DEFAULT_SPAN, n_rules: int = 5, shape: str = "gaussian",
                  theta_max=DEFAULT_THETA_MAX, k=5.0, phi=0.5, k1=2.0, k2=20.0,
                  dead_zone=0.05, model: ContinuumParams | None = None,
                  batch: int | None = None) -> None:
+        # batch: N states at once; lambda, gamma and span may then be (N, 6), one row per
+        # plant (a batched calibration or sensitivity study), the other gains are shared.
         self.kp = positive("kp", kp)
         self.kv = positive("kv", kv, allow_zero=True)
-        self.lam = positive("lambda", lam)
+        self.lam = positive("lambda", lam, rows=batch)
         self.k = positive("k", k, allow_zero=True)
         self.phi = positive("phi", phi)
         self.k1 = positive("k1", k1, allow_zero=True)
         self.k2 = positive("k2", k2, allow_zero=True)
         self.dead_zone = positive("dead_zone", dead_zone, allow_zero=True)
-        self.fuzzy = FuzzyBank(positive("span", span), n_rules, Shape(shape),
-                               positive("gamma", gamma, allow_zero=True),
+        self.fuzzy = FuzzyBank(positive("span", span, rows=batch), n_rules, Shape(shape),
+                               positive("gamma", gamma, allow_zero=True, rows=batch),
                                positive("theta_max", theta_max), batch=batch)
         self.model = model or ContinuumParams()
         self.v = np.zeros(6 if batch is None else (batch, 6))   # super-twisting integrals

@@ -7,4 +7,6 @@
     max_force: 200.0
     command_timeout: 0.1
     disturbance_level: 0.0
+    disturbance_mode: additive
+    disturbance_sigma: [4.3467, 4.2487, 0.5304, 1.2562, 9.2149, 3.194]   # = calibrated.yaml (contibot_control)
     disturbance_seed: 1
