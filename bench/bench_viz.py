@@ -97,11 +97,12 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--laws must name pd, smc, pd_fsmc or ctc (or be none), got {args.laws!r}")
 
     import rclpy
+    from sensor_msgs.msg import JointState
+
     from bridge_graph import chromium_paths, start_graph
     from contibot_common.conversions import stamp_key
     from contibot_msgs.msg import PlantStatus
     from graph import Probe, Processes, wait_for
-    from sensor_msgs.msg import JointState
 
     sys.setswitchinterval(1e-4)   # the probe's thread and the client's loop share this GIL
     rclpy.init()

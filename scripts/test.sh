@@ -11,6 +11,8 @@ export ROS_DOMAIN_ID="${CONTIBOT_TEST_DOMAIN:-$(( 100 + $$ % 100 ))}"
 # shellcheck disable=SC1091
 . "$root/scripts/prepare.sh"
 cd "$root"
+echo "test.sh: ruff check (lint and import order, ruff.toml)"
+ruff check --quiet .
 echo "test.sh: ROS_DOMAIN_ID=$ROS_DOMAIN_ID"
 python -m pytest -p no:cacheprovider -q \
   ros2_ws/src/*/test tests "$@"
