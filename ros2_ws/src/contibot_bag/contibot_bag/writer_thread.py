@@ -18,7 +18,28 @@ from .bag import BagWriter
 Record = tuple[str, bytes, int, int]
 
 
-class ThreadedBagWriter:
+class _Writing:
+    """What both writers share: one record into the bag, a failure remembered and reported."""
+
+    bag: BagWriter
+    error: BaseException | None
+    _on_error: Callable[[BaseException], None] | None
+
+    def _write_one(self, record: Record) -> bool:
+        """True when written; False after a failure (this one or an earlier one)."""
+        if self.error is not None:
+            return False
+        try:
+            self.bag.write(*record)
+            return True
+        except Exception as exc:   # noqa: BLE001 - reported through on_error and close
+            self.error = exc
+            if self._on_error is not None:
+                self._on_error(exc)
+            return False
+
+
+class ThreadedBagWriter(_Writing):
     """``BagWriter`` fed through a bounded queue and written on a thread of its own.
 
     Parameters
@@ -84,17 +105,10 @@ class ThreadedBagWriter:
                 batch = list(self._queue)
                 self._queue.clear()
             with self._bag_lock:
-                for topic, data, log_ns, pub_ns in batch:
-                    if self.error is None:
-                        try:
-                            self.bag.write(topic, data, log_ns, pub_ns)
-                            continue
-                        except Exception as exc:   # noqa: BLE001 - reported through on_error and close
-                            self.error = exc
-                            if self._on_error is not None:
-                                self._on_error(exc)
-                    with self._lock:
-                        self.dropped[topic] = self.dropped.get(topic, 0) + 1
+                for record in batch:
+                    if not self._write_one(record):
+                        with self._lock:
+                            self.dropped[record[0]] = self.dropped.get(record[0], 0) + 1
             with self._lock:
                 self._queued_bytes -= sum(len(r[1]) for r in batch)
 
@@ -121,7 +135,7 @@ class ThreadedBagWriter:
         return True
 
 
-class InlineBagWriter:
+class InlineBagWriter(_Writing):
     """The baseline the bench compares against: writes on the receiving thread itself.
 
     Same interface as ``ThreadedBagWriter`` (``put_many``, ``close``, ``dropped``,
@@ -140,16 +154,9 @@ class InlineBagWriter:
         self.bag.add_topic(*args, **kwargs)
 
     def put_many(self, records: list[Record]) -> None:
-        for topic, data, log_ns, pub_ns in records:
-            if self.error is None:
-                try:
-                    self.bag.write(topic, data, log_ns, pub_ns)
-                    continue
-                except Exception as exc:   # noqa: BLE001 - reported through on_error and close
-                    self.error = exc
-                    if self._on_error is not None:
-                        self._on_error(exc)
-            self.dropped[topic] = self.dropped.get(topic, 0) + 1
+        for record in records:
+            if not self._write_one(record):
+                self.dropped[record[0]] = self.dropped.get(record[0], 0) + 1
 
     def close(self, timeout: float = 60.0) -> bool:
         if self.error is None:

@@ -69,3 +69,18 @@ def test_bad_bound_is_refused(tmp_path):
         assert "max_queue_bytes must be > 0" in str(exc)
     else:
         raise AssertionError("max_queue_bytes=0 was accepted")
+
+
+def test_the_inline_baseline_writes_the_same_and_counts_a_failure(tmp_path):
+    from contibot_bag.writer_thread import InlineBagWriter
+    bag = _bag(tmp_path)
+    writer = InlineBagWriter(bag)
+    writer.put_many([("/a", _payload(i), i, i) for i in range(10)])
+    assert writer.close() and writer.dropped == {}
+    assert [m.log_time for _, _, m in iter_records(tmp_path / "bag")] == list(range(10))
+    broken = _bag(tmp_path / "second", chunk_size=1024)
+    errors = []
+    writer = InlineBagWriter(broken, on_error=errors.append)
+    broken._stream.close()
+    writer.put_many([("/a", _payload(i), i, i) for i in range(100)])
+    assert len(errors) == 1 and broken.topics["/a"].written + writer.dropped["/a"] == 100
