@@ -105,7 +105,6 @@ class Recorder(Node):
         self.lost: dict[str, int] = {}
         self.paused = False
         self._subs = {}
-        self._types = {}
         self.create_service(Trigger, "~/pause", self._pause)
         self.create_service(Trigger, "~/resume", self._resume)
         self.create_timer(v["discovery_period"], self._discover)
@@ -147,17 +146,16 @@ class Recorder(Node):
             self._single_publisher[topic] = len(infos) == 1
             self._subs[topic] = self.create_subscription(
                 msg_type, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos, raw=True)
-            self._types[topic] = msg_type
             self.get_logger().info(f"recording {topic} [{type_name}]")
 
     def _on_message(self, topic: str, data: bytes, info) -> None:
         """The executor took one message; take whatever else this subscription holds."""
         clock = self.get_clock()
         taken = [(data, info, clock.now().nanoseconds)]     # each log time read after its take
-        sub, msg_type = self._subs[topic], self._types[topic]
+        sub = self._subs[topic]
         with sub.handle:
             while len(taken) < self._take_batch:
-                more = sub.handle.take_message(msg_type, True)
+                more = sub.handle.take_message(sub.msg_type, True)
                 if more is None:
                     break
                 taken.append((more[0], more[1], clock.now().nanoseconds))
