@@ -161,7 +161,16 @@ class BridgeNode(Node):
         self.actions.server = self.server
         self.panel = None
         if v["panel"]:
-            self.panel = PanelServer(v["host"], v["panel_port"], self.server.port)
+            try:
+                self.panel = PanelServer(v["host"], v["panel_port"], self.server.port)
+            except ValueError:
+                # The WebSocket server already runs a thread of its own: stopped before the
+                # process exits, or the interpreter's teardown races it (a crash, not code 2).
+                self._stop.set()
+                self._wake.set()
+                self._worker.join(timeout=2.0)
+                self.server.stop()
+                raise
             self.panel.start()
         where = f"; panel at http://{v['host']}:{self.panel.port}/" if self.panel else ""
         self.get_logger().info(f"Foxglove WebSocket at ws://{v['host']}:{self.server.port}{where}")
