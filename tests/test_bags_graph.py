@@ -386,3 +386,31 @@ def test_bad_player_input_is_refused_with_a_reason(procs, tmp_path):
         proc = procs.start("contibot_bag", "player", params)
         assert proc.wait(30) == 2
         assert words in procs.log(proc), procs.log(proc)
+
+
+def test_a_lockstep_bag_on_sim_time_replays_in_robot_time(procs, probe, tmp_path):
+    """use_sim_time:=true (as ros2 bag record --use-sim-time; launch.sh sets it in lockstep):
+    log times are the plant's /clock, so start_offset and rate mean robot time."""
+    bag = tmp_path / "sim"
+    rec = record_loop(procs, probe, bag, use_sim_time=True)
+    assert "lost none" in procs.log(rec), procs.log(rec)[-500:]
+    records = list(iter_records(bag))
+    states = [(stamp_key(deserialize_message(m.data, JointState).header.stamp), m.log_time)
+              for _, c, m in records if c.topic == "/joint_states"]
+    assert len(states) >= 1000
+    # Robot time, not the wall clock (whose epoch is ~1.7e18 ns): within the 2 s run, and
+    # each state logged at the /clock the recorder had when it took it: near its stamp.
+    assert all(0 <= log <= 2_100_000_000 for _, log in states), (states[:3], states[-3:])
+    lag = np.array([log - stamp for stamp, log in states]) * 1e-9
+    assert abs(float(np.median(lag))) <= 0.05, f"median log time - stamp {np.median(lag):.4f} s"
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["starting_time"]["nanoseconds_since_epoch"] == 0
+    assert 1.9e9 <= meta["duration"]["nanoseconds"] <= 2.1e9, meta["duration"]
+    # start_offset 1.0 skips the first second of robot time (on a wall-clock bag it would
+    # skip whatever the lockstep loop computed in one wall second).
+    player, got = play(procs, probe, {"bag": str(bag), "rate": 2.0, "start_offset": 1.0,
+                                      "topics": ["/joint_states"], "wait_for_all_acked": 10.0})
+    assert player.wait(60) == 0, procs.log(player)
+    wait_for(lambda: len(got) >= 400, 10, "the played messages")
+    first = stamps_of(got)[0] * 1e-9
+    assert 0.95 <= first <= 1.05, f"start_offset 1.0 began at robot time {first:.3f} s"

@@ -17,7 +17,12 @@ def test_launch_records_custom_data_and_compare_reads_it(tmp_path):
                            "--custom-data", "seed=3", "--custom-data", 'note=a "quoted", {braced} text'],
                           capture_output=True, text=True, timeout=400)
     assert done.returncode == 0, done.stdout + done.stderr
-    custom = read_metadata(bag / "metadata.yaml")["custom_data"]
+    meta = read_metadata(bag / "metadata.yaml")
+    custom = meta["custom_data"]
+    # Lockstep: recorded on the plant's /clock (--record-time sim by default), so the bag's
+    # time is robot time: from 0, over the 2.2 s of the run.
+    assert meta["starting_time"]["nanoseconds_since_epoch"] == 0, meta["starting_time"]
+    assert 2.1e9 <= meta["duration"]["nanoseconds"] <= 2.3e9, meta["duration"]
     assert custom == {"controller": "pd_fsmc", "disturbance_level": "0.4", "seed": "3",
                       "note": 'a "quoted", {braced} text'}
     out = tmp_path / "out"
@@ -35,3 +40,9 @@ def test_custom_data_without_record_is_refused():
     done = subprocess.run([str(ROOT / "scripts" / "launch.sh"), "--record", "x", "--custom-data", "novalue"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "KEY=VALUE" in done.stderr, done.stderr
+    done = subprocess.run([str(ROOT / "scripts" / "launch.sh"), "--record-time", "sim"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "--record-time needs --record" in done.stderr, done.stderr
+    done = subprocess.run([str(ROOT / "scripts" / "launch.sh"), "--record", "x", "--robots", "2",
+                           "--record-time", "sim"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "no plant publishes with --robots > 1" in done.stderr, done.stderr

@@ -18,7 +18,9 @@ def latest(box, name):
 
 def test_plant_manager_and_recorder_report_their_health(procs, probe, tmp_path):
     box = probe.collect(DiagnosticArray, "/diagnostics", qos=100)
-    procs.start("contibot_sim", "plant", {"publish_rate": 200.0})
+    # Lockstep: in realtime a busy machine can delay the forces until the arm leaves its
+    # range (a plant fault, which stops the states the manager's fallback is driven by).
+    procs.start("contibot_sim", "plant", {"publish_rate": 200.0, "mode": "lockstep"})
     procs.start("contibot_control", "reference")
     pd = procs.start("contibot_control", "pd_controller")
     procs.start("contibot_control", "smc_controller")
@@ -31,10 +33,8 @@ def test_plant_manager_and_recorder_report_their_health(procs, probe, tmp_path):
              "the recorder to report written messages")
     plant, values = latest(box, "/plant")
     assert plant.hardware_id == "contibot", plant
-    # OK, or WARN for late cycles only (this machine may be busy): never ERROR without a fault
-    assert plant.level == DiagnosticStatus.OK or (plant.level == DiagnosticStatus.WARN
-                                                  and "late cycle" in plant.message), plant
-    assert values["mode"] == "realtime" and float(values["rate_target_hz"]) == 200.0
+    assert plant.level == DiagnosticStatus.OK, plant
+    assert values["mode"] == "lockstep" and float(values["rate_target_hz"]) == 200.0
     assert {"late_cycles", "refused_commands", "clamped_commands", "command_timeouts", "fault"} <= set(values)
     # two of the four controllers were never started: degraded, not failed
     wait_for(lambda: latest(box, "/controller_manager")[1].get("silent_controllers") == "pd_fsmc, ctc", 30,

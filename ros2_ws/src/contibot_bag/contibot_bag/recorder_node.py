@@ -1,8 +1,15 @@
 """Node ``recorder``: every topic of the graph (or a chosen list) into an MCAP bag.
 
 Subscriptions are raw (serialized CDR, never decoded); log_time is the receive time on
-this node's clock (sim time under use_sim_time), publish_time the publisher's source
-timestamp. The receiving thread only takes messages: each callback takes everything its
+this node's clock, publish_time the publisher's source timestamp (wall time). With
+``use_sim_time:=true`` (rclpy's own parameter, as ``ros2 bag record --use-sim-time``) the
+log times are the graph's sim time from ``/clock``, so that a lockstep run replays in robot
+time; launch.sh sets it in lockstep. Messages taken before the first ``/clock`` are logged
+at 0, and a message is logged at the newest ``/clock`` the recorder has received when it
+takes it (as rosbag2 does: on a busy machine several messages may share a log time).
+Topic discovery runs on steady time, so that it works before sim time starts.
+
+The receiving thread only takes messages: each callback takes everything its
 subscription has waiting (one executor wake-up per burst, not per message) and queues
 it; a writer thread (``writer_thread``) serializes, compresses and splits, behind a
 queue bounded by ``max_queue_bytes`` (what does not fit is dropped and counted as lost).
@@ -16,6 +23,7 @@ import importlib
 from pathlib import Path
 
 import yaml
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -107,7 +115,7 @@ class Recorder(Node):
         self._subs = {}
         self.create_service(Trigger, "~/pause", self._pause)
         self.create_service(Trigger, "~/resume", self._resume)
-        self.create_timer(v["discovery_period"], self._discover)
+        self.create_timer(v["discovery_period"], self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         Diagnostics(self, self._diagnose)
         self._discover()
         self.get_logger().info(f"recording into {v['output']}")

@@ -139,6 +139,10 @@ def parser() -> argparse.ArgumentParser:
                    help="each robot's nodes in one process and one executor (a component container)")
     p.add_argument("--params-file", type=Path, help="ROS parameters YAML passed to every node")
     p.add_argument("--record", type=Path, metavar="DIR", help="also run the recorder, into DIR")
+    p.add_argument("--record-time", choices=("sim", "wall"),
+                   help="with --record: the bag's log times, the graph's sim time from /clock (as ros2 bag "
+                   "record --use-sim-time) or the wall clock (default: sim in lockstep, so that the bag "
+                   "replays in robot time; wall in realtime, where the two run together)")
     p.add_argument("--custom-data", type=_custom_item, action="append", default=[], metavar="KEY=VALUE",
                    help="with --record: written into the bag's metadata.yaml custom_data (repeatable), "
                    "as ros2 bag record --custom-data does")
@@ -161,6 +165,18 @@ def check_args(args: argparse.Namespace) -> None:
         p.error(f"--record {str(args.record)!r} exists and is not an empty folder")
     if args.custom_data and args.record is None:
         p.error("--custom-data needs --record (it goes into the bag's metadata.yaml)")
+    if args.record_time is not None and args.record is None:
+        p.error("--record-time needs --record")
+    if args.record_time == "sim" and args.robots > 1:
+        p.error("--record-time sim needs /clock, which no plant publishes with --robots > 1 "
+                "(each robot keeps its own time); use --record-time wall")
+
+
+def record_time(args: argparse.Namespace) -> str:
+    """The clock of the bag's log times: --record-time, else sim in lockstep with one plant."""
+    if args.record_time is not None:
+        return args.record_time
+    return "sim" if args.mode == "lockstep" and args.robots <= 1 else "wall"
 
 
 # -- processes ------------------------------------------------------------------------
@@ -493,6 +509,8 @@ class Launch:
             rec_params = {"output": str(a.record)}
             if a.namespace:
                 rec_params["namespace"] = f"/{a.namespace}"
+            if record_time(a) == "sim":
+                rec_params["use_sim_time"] = "true"
             if a.custom_data:
                 # JSON inside a YAML double-quoted scalar: the -p value stays one string.
                 rec_params["custom_data"] = json.dumps(json.dumps(dict(a.custom_data)))

@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
@@ -20,12 +21,16 @@ Report = tuple[bytes, str, dict[str, object]]     # level (OK, WARN, ERROR), mes
 
 
 class Diagnostics:
-    """Publishes ``report()`` as the node's diagnostic status every ``period`` seconds."""
+    """Publishes ``report()`` as the node's diagnostic status every ``period`` seconds.
+
+    The period is steady (wall) time, whatever the node's clock: a node on sim time whose
+    clock stands still (a paused lockstep graph) still reports; the stamp is the node's time.
+    """
 
     def __init__(self, node: Node, report: Callable[[], Report], period: float = 1.0) -> None:
         self._node, self._report = node, report
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        node.create_timer(period, self.publish)
+        node.create_timer(period, self.publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def publish(self) -> None:
         level, message, values = self._report()
