@@ -1,6 +1,6 @@
 """contibot benchmark suite: prints a table and writes JSON.
 
-Sections (``--only a,b``): dynamics, offline, batched, realtime, lockstep, recorder, player.
+Sections (``--only a,b``): dynamics, offline, batched, sweep, realtime, lockstep, recorder, player, robots.
 The DDS sections start real node processes (the built workspace) on this run's
 ROS_DOMAIN_ID, bounded in time, and stop every process they started.
 Run through ``scripts/bench.sh``, which sets up, builds and sets the environment.
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # graph helpers shared with the graph tests
 
-SECTIONS = ("dynamics", "offline", "batched", "realtime", "lockstep", "recorder", "player", "robots")
+SECTIONS = ("dynamics", "offline", "batched", "sweep", "realtime", "lockstep", "recorder", "player", "robots")
 ROBOT_COUNTS = (1, 2, 4, 8)
 RECORDER_SECONDS = 60.0
 TARGETS = {
@@ -34,6 +34,7 @@ TARGETS = {
     "offline_realtime_factor": (">=", 500.0),
     "batched_us_per_plant_step_N1000": ("<=", 0.1),
     "batched_us_per_plant_step_N10000": ("<=", 0.05),
+    "sweep_10000x3x6s_wall_s": ("<=", 60.0),
     "realtime_1000Hz_late_pct": ("<", 1.0),
     "lockstep_steps_per_s": (">=", 1000.0),
     "recorder_max_lossless_rate": (">=", 20000.0),
@@ -58,6 +59,11 @@ def bench_offline(out: dict) -> None:
 
 def bench_batched(out: dict) -> None:
     from bench_kernels import bench_batched as run
+    run(out)
+
+
+def bench_sweep(out: dict) -> None:
+    from bench_kernels import bench_sweep as run
     run(out)
 
 

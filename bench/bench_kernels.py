@@ -231,3 +231,37 @@ def bench_batched(out: dict) -> None:
                 numba.set_num_threads(threads)
             out["batched_threads"] = {"numba_threads": threads, "layer": numba.threading_layer()}
     out["batched_loadavg_end"] = _load()
+
+
+def _sweep_run(plants: int, numpy_path: bool, out_dir: Path) -> dict:
+    """``python -m contibot_analysis.sweep`` as a user runs it (3 laws, 6 s, spread 0.2):
+    wall and CPU seconds of the whole process and its workers."""
+    import resource
+    env = {**os.environ, "CONTIBOT_NO_NUMBA": "1" if numpy_path else "0"}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "contibot_analysis.sweep", "--plants", str(plants),
+                           "--duration", "6", "--out", str(out_dir)], capture_output=True, text=True,
+                          env=env, timeout=3600)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if done.returncode != 0:
+        raise RuntimeError(f"sweep failed: {done.stderr[-800:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"plants": plants, "wall_s": wall, "cpu_s": cpu, "plant_seconds_per_s": plants * 3 * 6.0 / wall}
+
+
+def bench_sweep(out: dict) -> None:
+    """The robustness sweep, 10000 plants x 3 laws x 6 s compiled, beside the numpy sweep
+    on 40 plants (the full size would take the numpy path hours) in the same run."""
+    out["sweep_loadavg_start"] = _load()
+    work = Path(tempfile.mkdtemp(prefix="contibot-bench-sweep-"))
+    fast = _sweep_run(10000, False, work / "compiled")
+    slow = _sweep_run(40, True, work / "numpy")
+    out["sweep_10000x3x6s_wall_s"] = fast["wall_s"]
+    out["sweep_10000x3x6s_cpu_s"] = fast["cpu_s"]
+    out["sweep_plant_seconds_per_s"] = fast["plant_seconds_per_s"]
+    out["sweep_plant_seconds_per_s_numpy"] = slow["plant_seconds_per_s"]
+    out["sweep_10000x3x6s_wall_s_numpy_extrapolated"] = 10000 * 3 * 6.0 / slow["plant_seconds_per_s"]
+    out["sweep_runs"] = {"compiled": fast, "numpy": slow}
+    out["sweep_loadavg_end"] = _load()

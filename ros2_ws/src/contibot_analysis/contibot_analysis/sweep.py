@@ -4,7 +4,9 @@ Every plant's masses (and inertias) and springs are drawn independently per modu
 uniformly within +/- spread of the nominal (seeded); the controllers keep the nominal
 model. Each chunk of plants is one batched simulation (``BatchPlant`` + the laws on
 (N, 6) arrays, sampled like lockstep: forces held for one control period), so plant i
-of a chunk is exactly the single-plant run of its parameters. Chunks run in parallel on
+of a chunk is exactly the single-plant run of its parameters. Where numba is available
+the plants and the laws run compiled (``contibot_sim.compiled``, ``sweep_kernels``).
+Chunks run in parallel on
 every core (a process pool), or on a Dask cluster with ``--dask ADDRESS`` (optional:
 ``pip install "dask[distributed]"``; the chunk function is a plain picklable function,
 so any ``concurrent.futures``-style executor serves). Checked against a two-worker
@@ -29,9 +31,11 @@ import numpy as np
 
 from contibot_control import laws
 from contibot_control.reference import Reference
+from contibot_sim import compiled
 from contibot_sim.disturbance import BandLimitedNoise
 from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams
 
+from . import sweep_kernels
 from .batch_loop import simulate_batch
 from .evaluation import evaluate
 from .metrics import reference_fit
@@ -59,7 +63,9 @@ def chunk_metrics(law_name: str, params: list[ContinuumParams], duration: float,
     """Per-plant metrics of one chunk (runs in a worker process). values: the law's
     parameters (default: its defaults, the calibrated values)."""
     n = len(params)
-    law = laws.build(law_name, values or laws.defaults(law_name), batch=n)
+    values = values or laws.defaults(law_name)
+    # compiled where numba is available (``sweep_kernels``: the same law, to 1e-12)
+    law = sweep_kernels.BatchLaw.make(law_name, values, n) or laws.build(law_name, values, batch=n)
     reference = Reference()
     noises = [BandLimitedNoise(disturbance, SAMPLE_TIME, s, mode) if disturbance > 0 else None for s in seeds]
     run = simulate_batch(law, params, reference, duration, noises)
@@ -88,7 +94,14 @@ def make_executor(dask: str | None, workers: int) -> Executor:
         except ImportError:
             raise SystemExit("sweep: --dask needs dask.distributed (pip install 'dask[distributed]')")
         return Client(dask).get_executor()
-    return ProcessPoolExecutor(max_workers=workers)
+    return ProcessPoolExecutor(max_workers=workers, initializer=_one_thread)
+
+
+def _one_thread() -> None:
+    """Pool workers share the cores: one compiled thread each."""
+    if compiled.enabled():
+        import numba
+        numba.set_num_threads(1)
 
 
 def summarize(rows: list[dict], args) -> str:
@@ -152,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--disturbance", type=float, default=0.0, help="noise level, e.g. 0.4 (default 0)")
     ap.add_argument("--disturbance-mode", choices=("additive", "multiplicative"), default="additive",
                     help="noise mode (contibot_sim.disturbance; default additive)")
-    ap.add_argument("--chunk", type=int, default=40, help="plants per batched simulation (default 40)")
+    ap.add_argument("--chunk", type=int, default=500, help="plants per batched simulation (default 500)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: every core)")
     ap.add_argument("--dask", help="address of a Dask scheduler to run the chunks on instead")
     ap.add_argument("--out", type=Path, default=Path("results") / time.strftime("sweep-%Y%m%d-%H%M%S"))

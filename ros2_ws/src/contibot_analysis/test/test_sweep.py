@@ -1,12 +1,17 @@
-"""The batched loop against the single closed loop it batches (no DDS)."""
+"""The batched loop against the single closed loop it batches, and the compiled sweep laws
+against the numpy laws (no DDS)."""
 import numpy as np
+import pytest
 
+from contibot_analysis import sweep_kernels
 from contibot_analysis.batch_loop import simulate_batch
-from contibot_analysis.sweep import draw_params
+from contibot_analysis.sweep import chunk_metrics, draw_params
 from contibot_control.closed_loop import simulate
 from contibot_control.laws import build, defaults
 from contibot_control.reference import Reference
+from contibot_sim import compiled
 from contibot_sim.disturbance import BandLimitedNoise
+from contibot_sim.dynamics import ContinuumParams, rest_state
 
 
 def test_sweep_chunk_equals_single_runs():
@@ -36,3 +41,52 @@ def test_per_plant_gains_equal_single_runs_with_those_gains():
         np.testing.assert_allclose(run["q"][:, i, :], trace.q, rtol=0, atol=1e-12)
     assert np.any(np.abs(run["u"]) > 20.0)          # the clamp acted
     assert np.all(np.isinf(run["fault_time"]))
+
+
+needs_numba = pytest.mark.skipif(compiled.kernels() is None, reason="numba unavailable")
+
+
+def per_plant(name: str, n: int) -> dict:
+    """PD+FSMC values whose lambda, gamma and span differ from plant to plant."""
+    base, rng = defaults(name), np.random.default_rng(8)
+    return dict(base, **{k: np.array(base[k]) * rng.uniform(0.5, 2.0, (n, 6)) for k in ("lambda", "gamma", "span")})
+
+
+@needs_numba
+@pytest.mark.parametrize("name, extra", [("pd", {}), ("smc", {}), ("pd_fsmc", {}),
+                                         ("pd_fsmc", {"shape": "triangular", "n_rules": 4}),
+                                         ("pd_fsmc", "per plant")])
+def test_compiled_laws_equal_the_numpy_laws(name, extra):
+    n, rng, ref = 9, np.random.default_rng(4), Reference()
+    values = per_plant(name, n) if extra == "per plant" else {**defaults(name), **extra}
+    fast = sweep_kernels.BatchLaw.make(name, values, n)
+    slow = build(name, values, batch=n)
+    fast.reset()
+    slow.reset()
+    for k in range(400):           # random states: the adaptive states see every input range
+        q = rest_state(ContinuumParams()) + rng.uniform(-0.05, 0.05, (n, 6))
+        qd = rng.uniform(-0.5, 0.5, (n, 6))
+        r = ref.sample(k * 0.002)
+        u = fast.update(k * 0.002, 0.002 if k else 0.0, q, qd, r).u
+        expected = slow.update(k * 0.002, 0.002 if k else 0.0, q, qd, r).u
+        np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+    if name == "pd_fsmc":
+        assert np.abs(slow.fuzzy.theta).max() > 1.0          # the weights did adapt
+        np.testing.assert_allclose(fast.theta, slow.fuzzy.theta, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(fast.v, slow.v, rtol=1e-12, atol=1e-12)
+
+
+@needs_numba
+def test_compiled_sweep_rows_equal_the_numpy_rows():
+    params, seeds = draw_params(3, 0.2, seed=9), [5, 6, 7]
+    fast = chunk_metrics("pd_fsmc", params, 2.6, 0.4, seeds)
+    previous = compiled.use_compiled(False)
+    try:
+        slow = chunk_metrics("pd_fsmc", params, 2.6, 0.4, seeds)
+    finally:
+        compiled.use_compiled(previous)
+    assert [r["diverged"] for r in fast] == [r["diverged"] for r in slow] == [False] * 3
+    for a, b in zip(fast, slow):
+        for joint in a["joints"]:
+            for key in ("rms_error", "overshoot_pct"):
+                assert a["joints"][joint][key] == pytest.approx(b["joints"][joint][key], rel=1e-9, abs=1e-12)

@@ -89,6 +89,10 @@ def _plus_none(x, y):
     return x
 
 
+def _no_forces(rhs, u, hl, s2, sa1, ca1, sa12, ca12):
+    return rhs
+
+
 def _axpy_t(x, a, y):
     return (x[0] + a * y[0], x[1] + a * y[1], x[2] + a * y[2], x[3] + a * y[3],
             x[4] + a * y[4], x[5] + a * y[5])
@@ -278,11 +282,11 @@ class Kernels:
 
     def __init__(self, jit) -> None:
         opts = {"cache": True, "error_model": "numpy", "nogil": True}
-        self._fd = _cached(jit(**opts)(_forward_dynamics))
+        self._fd = cached(jit(**opts)(_forward_dynamics))
         self._fd_entry: dict[bool, Any] = {}
-        self._advance = _cached(jit(**opts)(_advance))
-        self._batch = _cached(jit(parallel=True, **opts)(_batch_advance))
-        self._batch_lanes = _cached(jit(parallel=True, **opts)(_batch_advance_lanes))
+        self._advance = cached(jit(**opts)(_advance))
+        self._batch = cached(jit(parallel=True, **opts)(_batch_advance))
+        self._batch_lanes = cached(jit(parallel=True, **opts)(_batch_advance_lanes))
 
     def forward_dynamics(self, q, qd, u, c: np.ndarray, tau_ext=None) -> np.ndarray:
         """``dynamics.forward_dynamics`` (c: ``ContinuumParams._carray``).
@@ -327,18 +331,19 @@ def _six(x) -> tuple:
     return tuple(x.tolist() if type(x) is np.ndarray else x)
 
 
-def _sources_digest() -> str:
+def _sources_digest(sources: Sequence[Path] = ()) -> str:
     h = hashlib.sha256()
-    for path in SOURCES:
+    for path in [*SOURCES, *sources]:
         h.update(path.read_bytes())
     return h.hexdigest()
 
 
-def _cached(dispatcher):
-    """Give a dispatcher the cache keyed by every source file (not only its own)."""
+def cached(dispatcher, sources: Sequence[Path] = ()):
+    """Give a numba dispatcher the on-disk cache keyed by every source file its code
+    comes from (these kernels' and ``sources``), not only its own file's."""
     from numba.core import caching
 
-    digest = _sources_digest()
+    digest = _sources_digest(sources)
 
     def keyed(base):
         class Locator(base):
@@ -382,6 +387,7 @@ def _build() -> Kernels | None:
         # Inlining the integrators' four evaluations as well multiplies the compile
         # time (minutes), for little: they call ``_accel``, compiled once.
         for func in (dynamics._kernel, dynamics._kernel_trig, dynamics._solve, dynamics._accelerations,
+                     dynamics._times, dynamics._dot6, dynamics._actuator_forces,
                      _in_range, _row6, _row8, _store6, _copy_rows):
             register_jitable(inline="always")(func)
         for func in (integrators.rk4_step, integrators.semi_implicit_euler_step, _accel, _step,
@@ -390,10 +396,13 @@ def _build() -> Kernels | None:
         for func, twin in ((integrators._axpy, _axpy_t),
                            (integrators._rk4_sum, _rk4_sum_t)):
             overload(func, strict=False, inline="always")(lambda *args, _twin=twin: _twin)
-        # Inlined code is typed before numba prunes its ``is None`` branches: the twin of
-        # ``x + tau_ext`` for tau_ext None is x.
+        # Inlined code is typed before numba prunes its ``is None`` branches: the twins
+        # for None (no external forces, no actuator forces: the bias alone) are chosen by
+        # the argument's type instead.
         overload(dynamics._plus, strict=False, inline="always")(
             lambda x, y: _plus_none if isinstance(y, numba.types.NoneType) else _plus_t)
+        overload(dynamics._plus_forces, strict=False, inline="always")(
+            lambda rhs, u, *trig: _no_forces if isinstance(u, numba.types.NoneType) else dynamics._plus_forces)
         _built = Kernels(numba.njit)
         _tried = True
         _active = _built if _wanted else None

@@ -248,24 +248,32 @@ def _kernel_trig(q, qd, u, c, sa1, ca1, sa12, ca12):
         + gy2 * y2t1 + gy3 * y3t1 - hl * (f11 - f21)
     r4 = -m3 * (x3t2 * ax3 + y3t2 * ay3) + gy3 * y3t2 - hl * (f12 - f22)
     r5 = -hl * (f13 - f23)
-    if u is not None:
-        # Fcoeff(q) u, the rows of force_coefficients applied without building it.
-        u11, u21, u12, u22, u13, u23 = u
-        p1 = u11 + u21
-        p2 = u12 + u22
-        p3 = u13 + u23
-        n3 = u13 - u23
-        r0 = r0 + ca1 * p2 + ca12 * p3 + p1
-        # cos/sin of theta2 from those of theta1 and theta1 + theta2 (two products
-        # instead of two transcendental calls, which dominate the batched cost)
-        ct2 = ca12 * ca1 + sa12 * sa1
-        st2 = sa12 * ca1 - ca12 * sa1
-        r1 = r1 + p2 + ct2 * p3
-        r2 = r2 + p3
-        r3 = r3 + hl * (u11 - u21 + u12 - u22 + n3) + s2 * st2 * p3
-        r4 = r4 + hl * (u12 - u22 + n3)
-        r5 = r5 + hl * n3
-    return D, (r0, r1, r2, r3, r4, r5)
+    return D, _plus_forces((r0, r1, r2, r3, r4, r5), u, hl, s2, sa1, ca1, sa12, ca12)
+
+
+def _plus_forces(rhs, u, hl, s2, sa1, ca1, sa12, ca12):
+    """rhs + Fcoeff(q) u, the rows of force_coefficients applied without building it;
+    rhs itself for u None (a function of its own, so that numba picks one of the two
+    by the type of u: see ``compiled``)."""
+    if u is None:
+        return rhs
+    r0, r1, r2, r3, r4, r5 = rhs
+    u11, u21, u12, u22, u13, u23 = u
+    p1 = u11 + u21
+    p2 = u12 + u22
+    p3 = u13 + u23
+    n3 = u13 - u23
+    r0 = r0 + ca1 * p2 + ca12 * p3 + p1
+    # cos/sin of theta2 from those of theta1 and theta1 + theta2 (two products
+    # instead of two transcendental calls, which dominate the batched cost)
+    ct2 = ca12 * ca1 + sa12 * sa1
+    st2 = sa12 * ca1 - ca12 * sa1
+    r1 = r1 + p2 + ct2 * p3
+    r2 = r2 + p3
+    r3 = r3 + hl * (u11 - u21 + u12 - u22 + n3) + s2 * st2 * p3
+    r4 = r4 + hl * (u12 - u22 + n3)
+    r5 = r5 + hl * n3
+    return (r0, r1, r2, r3, r4, r5)
 
 
 _ZERO6 = [0.0] * 6
@@ -471,9 +479,16 @@ class ModelTerms:
         self.bias = -_stack(rhs, self._like)
 
     def times(self, a) -> np.ndarray:
-        ac = _columns(a)
-        D = self._D
-        return _stack([sum(D[i][j] * ac[j] for j in range(NDOF)) for i in range(NDOF)], self._like)
+        return _stack(list(_times(self._D, _columns(a))), self._like)
+
+
+def _times(D, a):
+    """D @ a for the nested D of ``_kernel``: floats or (N,) arrays; compiled as it is."""
+    return (_dot6(D[0], a), _dot6(D[1], a), _dot6(D[2], a), _dot6(D[3], a), _dot6(D[4], a), _dot6(D[5], a))
+
+
+def _dot6(row, a):
+    return 0.0 + row[0] * a[0] + row[1] * a[1] + row[2] * a[2] + row[3] * a[3] + row[4] * a[4] + row[5] * a[5]
 
 
 def actuator_forces(q, tau, l: float) -> np.ndarray:
@@ -484,19 +499,22 @@ def actuator_forces(q, tau, l: float) -> np.ndarray:
     (l/2) n3 = tau_th3, (l/2)(n2 + n3) = tau_th2, (l/2)(n1 + n2 + n3) + s2 sin(th2) p3 = tau_th1.
     """
     qc, tc = _columns(q), _columns(tau)
-    arrays = isinstance(qc[0], np.ndarray)
-    sin, cos = (np.sin, np.cos) if arrays else (math.sin, math.cos)
-    _, s2, _, t1, t2, _ = qc
+    trig = (np.sin, np.cos) if isinstance(qc[0], np.ndarray) else (math.sin, math.cos)
+    return _stack(list(_actuator_forces(qc, tc, l, *trig)), np.asarray(q))
+
+
+def _actuator_forces(q, tau, l, sin, cos):
+    """``actuator_forces`` on six components (floats or (N,) arrays); compiled as it is."""
+    _, s2, _, t1, t2, _ = q
     h = 0.5 * l
-    p3 = tc[2]
-    p2 = tc[1] - cos(t2) * p3
-    p1 = tc[0] - cos(t1) * p2 - cos(t1 + t2) * p3
-    n3 = tc[5] / h
-    n2 = tc[4] / h - n3
-    n1 = (tc[3] - s2 * sin(t2) * p3) / h - n2 - n3
-    u = [0.5 * (p1 + n1), 0.5 * (p1 - n1), 0.5 * (p2 + n2), 0.5 * (p2 - n2),
-         0.5 * (p3 + n3), 0.5 * (p3 - n3)]
-    return _stack(u, np.asarray(q))
+    p3 = tau[2]
+    p2 = tau[1] - cos(t2) * p3
+    p1 = tau[0] - cos(t1) * p2 - cos(t1 + t2) * p3
+    n3 = tau[5] / h
+    n2 = tau[4] / h - n3
+    n1 = (tau[3] - s2 * sin(t2) * p3) / h - n2 - n3
+    return (0.5 * (p1 + n1), 0.5 * (p1 - n1), 0.5 * (p2 + n2), 0.5 * (p2 - n2),
+            0.5 * (p3 + n3), 0.5 * (p3 - n3))
 
 
 # The compiled twins of the functions above (numba), used where available; imported last
