@@ -8,7 +8,10 @@ One implementation of the physics, two ways to run it:
   are, with tuple twins of their two component-wise helpers (``_axpy``, ``_rk4_sum``);
 - this module adds only control flow: loops over steps (one plant, stopping at the
   first state out of the physical range, as ``Plant`` does) and over plants (in
-  parallel on every core, ``prange``).
+  parallel on every core, ``prange``); for many plants, blocks of LANES stepped stage
+  by stage on SIMD lanes: the one place where the structure of ``rk4_step`` is written
+  again (with its own helpers; the tests hold every plant to its single-plant run, bit
+  for bit).
 
 Same operations in the same order, and the same libm for sin/cos as Python's ``math``:
 the compiled single-plant path gives the numpy path's floats bit for bit (the tests
