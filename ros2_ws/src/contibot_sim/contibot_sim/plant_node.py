@@ -3,7 +3,8 @@
 Publishes ``joint_states`` (sensor_msgs/JointState) and ``/clock`` at ``publish_rate``,
 ``status`` (contibot_msgs/PlantStatus) at ``status_rate``; subscribes to
 ``actuator_forces`` (contibot_msgs/ActuatorForces); serves ``reset`` (std_srvs/Trigger).
-The integration runs in its own thread so that the executor's callbacks never delay it.
+The integration runs in its own thread so that the executor's callbacks never delay it;
+when it steps (realtime deadlines, lockstep answers) is decided by ``pacing``.
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from contibot_msgs.msg import ActuatorForces, PlantStatus
 from .command_gate import CommandGate
 from .disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE, BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
+from .pacing import Lockstep, Realtime
 from .plant import Plant, PlantFault
 
 DEFAULT = ContinuumParams()
@@ -112,10 +114,14 @@ class PlantNode(Node):
         # state repeat it); realtime: the newest command wins.
         self.gate = CommandGate(v["max_force"], v["command_timeout"],
                                 first_answer_wins=v["mode"] == "lockstep")
-        self._answer_key: int | None = None
-        self._answered = threading.Event()
         self._last_msg: JointState | None = None
-        self.counts = dict(lockstep_timeouts=0, late=0, resent=0)
+        drives = (self._publish, self._step, lambda: self.plant.running)
+        if self.mode == "lockstep":
+            self.pacer = Lockstep(self.period, *drives, resend=lambda: self.params["lockstep_resend"],
+                                  timeout=lambda: self.params["lockstep_timeout"],
+                                  warn=self.get_logger().warn, paused=v["start_paused"])
+        else:
+            self.pacer = Realtime(self.period, *drives, paused=v["start_paused"])
         self._rate_mark = (time.monotonic(), 0)
         self._achieved = 0.0
 
@@ -125,15 +131,11 @@ class PlantNode(Node):
         self.pub_status = self.create_publisher(PlantStatus, "status", LOOP_WRITE_QOS)
         self.create_subscription(ActuatorForces, "actuator_forces", self._on_forces, LOOP_READ_QOS)
         self.create_service(Trigger, "reset", self._on_reset)
-        self._running = threading.Event()
-        if not v["start_paused"]:
-            self._running.set()
         self.create_service(Trigger, "~/pause", self._on_pause)
         self.create_service(Trigger, "~/resume", self._on_resume)
         self.create_timer(1.0 / v["status_rate"], self._publish_status)
         self._diag_mark = (0, 0)     # (steps, late cycles) at the last diagnostics report
         Diagnostics(self, self._diagnose)
-        self._stop = threading.Event()
         self._reset_pending = threading.Event()
         self.finished = threading.Event()
         self.loop_failure = ""
@@ -178,10 +180,8 @@ class PlantNode(Node):
         key = stamp_key(msg.header.stamp)
         with self._lock:
             result = self.gate.receive(key, forces_from_msg(msg), self.plant.t, now)
-            # Under the lock that _publish takes to move to the next state: a late
-            # duplicate answer to the previous state can never wake the wait for this one.
-            if result.accepted and key == self._answer_key:
-                self._answered.set()
+            if result.accepted:
+                self.pacer.answered(key)
         if result.stale:
             return
         if not result.accepted:
@@ -198,30 +198,22 @@ class PlantNode(Node):
             self.plant.reset()
             self.gate.reset()
             self._last_msg = None        # never re-send a state of the old time line
-            self._answer_key = None
             self._reset_pending.set()    # the loop sends the t = 0 state before any step
-            self._answered.set()         # wake a lockstep wait at once
+            self.pacer.wake()            # a lockstep wait ends at once
         response.success = True
         response.message = "plant reset to the initial state at t = 0"
         self.get_logger().info(response.message)
         return response
 
     def _on_pause(self, request, response):
-        self._running.clear()
+        self.pacer.pause()
         response.success, response.message = True, f"paused at t = {self.plant.t:.3f} s"
         return response
 
     def _on_resume(self, request, response):
-        self._running.set()
+        self.pacer.resume()
         response.success, response.message = True, f"running from t = {self.plant.t:.3f} s"
         return response
-
-    def _wait_running(self) -> bool:
-        """Block while paused; False when stopping."""
-        while not self._running.wait(0.1):
-            if self._stop.is_set():
-                return False
-        return not self._stop.is_set()
 
     # -- the loop ---------------------------------------------------------------------
     def _current_forces(self) -> list[float]:
@@ -242,8 +234,7 @@ class PlantNode(Node):
                 msg = joint_state_msg(self.plant.t, self.plant.q, self.plant.qd,
                                       self.plant.generalized_forces())
                 self._last_msg = msg
-                self._answer_key = stamp_key(msg.header.stamp)
-                self._answered.clear()
+                self.pacer.awaiting(stamp_key(msg.header.stamp))
             key = stamp_key(msg.header.stamp)
             self.gate.state_sent(key, time.monotonic())
         self.pub_state.publish(msg)      # first: the controllers wait for it
@@ -254,14 +245,15 @@ class PlantNode(Node):
     def _step(self) -> None:
         end = self.params["end_time"]
         if end > 0.0 and self.plant.t >= end - 1e-9:
+            counts = self.pacer.counts
             self.get_logger().info(
-                f"end_time {end} s reached: stopping; late cycles {self.counts['late']}, "
-                f"lockstep timeouts {self.counts['lockstep_timeouts']}, lockstep resends "
-                f"{self.counts['resent']}, refused {self.gate.counts['refused']}, clamped "
+                f"end_time {end} s reached: stopping; late cycles {counts['late']}, "
+                f"lockstep timeouts {counts['lockstep_timeouts']}, lockstep resends "
+                f"{counts['resent']}, refused {self.gate.counts['refused']}, clamped "
                 f"{self.gate.counts['clamped']}, command timeouts {self.gate.counts['timeouts']}; "
                 f"final q={list(self.plant.q)!r} q_dot={list(self.plant.qd)!r}")
             self.finished.set()      # main() sees it, leaves the spin loop and shuts down
-            self._stop.set()
+            self.pacer.stop()
             return
         with self._lock:
             if self._reset_pending.is_set():
@@ -276,12 +268,11 @@ class PlantNode(Node):
 
     def _run(self) -> None:
         try:
-            if self.mode == "lockstep":
-                self._run_lockstep()
-            else:
-                self._run_realtime()
+            if self.mode == "realtime":
+                self._realtime_priority()
+            self.pacer.run()
         except Exception as exc:  # the loop must never die silently
-            if rclpy.ok() and not self._stop.is_set():
+            if rclpy.ok() and not self.pacer.stopping:
                 self.get_logger().fatal(f"plant loop failed: {exc!r}")
                 self.loop_failure = f"the plant loop failed: {exc!r}"
                 self.finished.set()         # the process ends with code 1 (main)
@@ -301,75 +292,6 @@ class PlantNode(Node):
                 "priority and late cycles rise when the cores are busy (grant CAP_SYS_NICE "
                 "or an rtprio limit, or set realtime_priority 0 to silence this)")
 
-    def _run_realtime(self) -> None:
-        self._realtime_priority()
-        next_deadline = time.monotonic()
-        while not self._stop.is_set():
-            if not self._running.is_set():
-                if not self._wait_running():
-                    return
-                next_deadline = time.monotonic()
-            if self.plant.running:
-                self._publish()
-            next_deadline += self.period
-            self._step()
-            delay = next_deadline - time.monotonic()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                self.counts["late"] += 1
-                if delay < -10 * self.period:   # far behind: re-anchor, do not burst
-                    # the cycles skipped over are late too (they never ran on time)
-                    self.counts["late"] += int(-delay / self.period)
-                    next_deadline = time.monotonic()
-
-    def _run_lockstep(self) -> None:
-        first = True
-        while not self._stop.is_set():
-            if not self._running.is_set() and not self._wait_running():
-                return
-            if not self.plant.running:
-                self._stop.wait(self.period)
-                continue
-            self._publish()
-            if not self._await_answer(first):
-                continue
-            first = False
-            self._step()
-
-    def _await_answer(self, first: bool) -> bool:
-        """Wait for the forces answering the state just sent, re-sending it every
-        ``lockstep_resend`` s (a lost state, a lost answer, or a subscription matched
-        late: each answer again). After ``lockstep_timeout`` (not for the first state,
-        which waits for the graph) advance with the last forces. False: stopping or
-        paused (the state is sent again on resume)."""
-        start = time.monotonic()
-        told = start
-        while not self._answered.wait(self.params["lockstep_resend"]):
-            if self._stop.is_set():
-                return False
-            if not self._running.is_set():
-                return False
-            now = time.monotonic()
-            timeout = self.params["lockstep_timeout"]
-            if not first and now - start >= timeout:
-                self.counts["lockstep_timeouts"] += 1
-                self.get_logger().warn(
-                    f"lockstep: no forces answering the state at t={self.plant.t:.3f} s "
-                    f"within {timeout} s: advancing with the last ones",
-                    throttle_duration_sec=1.0)
-                return True
-            if now - told >= 5.0:
-                told = now
-                self.get_logger().warn(
-                    f"lockstep: the state at t={self.plant.t:.3f} s has waited "
-                    f"{now - start:.0f} s for forces answering it (re-sent "
-                    f"{self.counts['resent']} times so far); is a controller and the "
-                    "controller_manager running?")
-            self.counts["resent"] += 1
-            self._publish(again=True)
-        return True
-
     def _publish_status(self) -> None:
         now = time.monotonic()
         mark_t, mark_steps = self._rate_mark
@@ -388,13 +310,14 @@ class PlantNode(Node):
         msg.steps = steps
         msg.publish_rate_target = 1.0 / self.period
         msg.publish_rate_achieved = self._achieved
-        msg.late_cycles = self.counts["late"]
+        counts = self.pacer.counts
+        msg.late_cycles = counts["late"]
         msg.refused_commands = self.gate.counts["refused"]
         msg.clamped_commands = self.gate.counts["clamped"]
         msg.command_timeouts = self.gate.counts["timeouts"]
-        msg.lockstep_timeouts = self.counts["lockstep_timeouts"]
-        msg.lockstep_resends = self.counts["resent"]
-        msg.paused = not self._running.is_set()
+        msg.lockstep_timeouts = counts["lockstep_timeouts"]
+        msg.lockstep_resends = counts["resent"]
+        msg.paused = self.pacer.paused
         msg.latency_p50 = float(np.percentile(lat, 50))
         msg.latency_p99 = float(np.percentile(lat, 99))
         self.pub_status.publish(msg)
@@ -403,7 +326,8 @@ class PlantNode(Node):
         """Level: ERROR on a fault, WARN when over 1 % of the last second's periods were
         late or a lockstep period advanced without an answer, else OK."""
         steps = self.plant.steps // self.steps_per_period
-        late = self.counts["late"]
+        counts = self.pacer.counts
+        late = counts["late"]
         d_steps, d_late = steps - self._diag_mark[0], late - self._diag_mark[1]
         self._diag_mark = (steps, late)
         values = {"mode": self.mode, "sim_time": self.plant.t, "rate_target_hz": 1.0 / self.period,
@@ -411,14 +335,14 @@ class PlantNode(Node):
                   "refused_commands": self.gate.counts["refused"],
                   "clamped_commands": self.gate.counts["clamped"],
                   "command_timeouts": self.gate.counts["timeouts"],
-                  "lockstep_timeouts": self.counts["lockstep_timeouts"], "fault": self.plant.fault,
-                  "paused": not self._running.is_set()}
+                  "lockstep_timeouts": counts["lockstep_timeouts"], "fault": self.plant.fault,
+                  "paused": self.pacer.paused}
         if self.plant.fault:
             return ERROR, f"stopped: {self.plant.fault}", values
         if self.mode == "realtime" and d_late > 0.01 * max(1, d_steps + d_late):
             return WARN, f"{d_late} late cycle(s) in the last second", values
-        if self.counts["lockstep_timeouts"]:
-            return WARN, f"{self.counts['lockstep_timeouts']} lockstep period(s) advanced without an answer", values
+        if counts["lockstep_timeouts"]:
+            return WARN, f"{counts['lockstep_timeouts']} lockstep period(s) advanced without an answer", values
         return OK, "paused" if values["paused"] else "running", values
 
     def start(self) -> None:
@@ -428,9 +352,7 @@ class PlantNode(Node):
         self._thread.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        self._answered.set()
-        self._running.set()
+        self.pacer.stop()
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
         try:
