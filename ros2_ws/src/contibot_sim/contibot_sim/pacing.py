@@ -215,8 +215,8 @@ class Lockstep(Pacer):
 
     def _await_answer(self, key: int, first: bool) -> bool:
         """Wait for the forces answering the state ``key`` just sent, re-sending it; True:
-        step (answered, woken, or timed out), False: stopping or paused (the state is sent
-        again on resume)."""
+        step (answered, woken by a reset, or timed out), False: stopping or paused (the
+        state is sent again on resume)."""
         start = told = self.clock.now()
         while not self.clock.wait(self._answered, self._resend()):
             if self._stop.is_set() or not self._running.is_set():
@@ -238,4 +238,4 @@ class Lockstep(Pacer):
                            "controller_manager running?")
             self.counts["resent"] += 1
             key = self._publish(True)
-        return True
+        return not self._stop.is_set()      # stop wakes the wait too: no step after it
