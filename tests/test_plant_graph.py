@@ -127,9 +127,14 @@ def test_invalid_parameters_are_refused_with_a_reason(procs, probe):
 
 
 def test_reset_returns_to_the_initial_state(procs, probe):
+    """Back to q0 at rest: q0 is the rest state plus initial_offset, 0.05 rad off the gravity
+    rest state in theta1, so a reset to anything else (the rest state, the state before
+    the reset) fails."""
     pub = probe.node.create_publisher(ActuatorForces, "actuator_forces", 10)
     states = probe.collect(JointState, "joint_states", qos=1000)
-    procs.start("contibot_sim", "plant", {"command_timeout": 5.0})
+    offset = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 0.0])
+    q0 = rest_state(ContinuumParams()) + offset
+    procs.start("contibot_sim", "plant", {"command_timeout": 5.0, "initial_offset": offset.tolist()})
     wait_for(lambda: len(states) > 10, 15, "joint_states")
     pub.publish(forces_msg([0.0, 0.0, 0.0, 0.0, 10.0, -10.0], states[-1][1].header.stamp))
     time.sleep(0.5)
@@ -141,10 +146,9 @@ def test_reset_returns_to_the_initial_state(procs, probe):
     wait_for(lambda: any(time_from_msg(m.header.stamp) < 0.05 for _, m in states[n:]), 10,
              "a state near t = 0 after the reset")
     after = [m for _, m in states[n:]]
-    # back to q0 (the gravity rest state, initial_offset 0) at rest: the t = 0 state itself
     first = min(after, key=lambda m: time_from_msg(m.header.stamp))
     if time_from_msg(first.header.stamp) == 0.0:       # the t = 0 state itself: exactly q0, at rest
-        np.testing.assert_allclose(first.position, rest_state(ContinuumParams()), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(first.position, q0, rtol=0, atol=1e-12)
         np.testing.assert_allclose(first.velocity, np.zeros(6), rtol=0, atol=0)
-    else:       # a busy probe missed it: within 0.05 s of q0 the arm has barely moved
-        np.testing.assert_allclose(first.position, rest_state(ContinuumParams()), rtol=0, atol=0.02)
+    else:       # a busy probe missed it: within 0.05 s of q0 the arm moves about 0.01 (offline)
+        np.testing.assert_allclose(first.position, q0, rtol=0, atol=0.02)

@@ -46,13 +46,18 @@ def test_ctc_with_exact_model_decays_exponentially():
     held over each 2 ms period, which the fastest coordinates (s3, theta3: springs on
     the smallest masses) feel: they follow the law less closely, but decay as well."""
     amp = np.array([0.02] * 3 + [0.2] * 3)
-    tr = simulate(CTCLaw(), Reference(kind="step", amplitude=amp), duration=0.6)
+    step = Reference(kind="step", amplitude=amp)
+    tr = simulate(CTCLaw(), step, duration=0.6)
     e = tr.ref - tr.q
     slow = [0, 1, 3, 4]
     for t in (0.05, 0.1, 0.2):
         k = round(t / 0.002)
         np.testing.assert_allclose(e[k, slow], (amp * (1 + 20 * t) * np.exp(-20 * t))[slow], rtol=0.05)
     assert np.all(np.abs(e[round(0.5 / 0.002)]) < 0.02 * amp)
+    # The error obeys the same equation for any reference (the sine starts at its peak too):
+    # the arm itself must have settled at this step's target.
+    target = step.sample(0.5)[0]
+    assert np.all(np.abs(tr.q[round(0.5 / 0.002)] - target) < 0.02 * amp)
 
 
 @pytest.mark.parametrize("disturbance", [0.0, 0.4])
