@@ -64,30 +64,30 @@ def bench_dynamics(out: dict) -> None:
     p = ContinuumParams()
     rng = np.random.default_rng(3)
     q = [float(x) for x in rest_state(p) + rng.uniform(-0.1, 0.1, 6)]
-    qd = [float(x) for x in rng.uniform(-1, 1, 6)]
+    q_dot = [float(x) for x in rng.uniform(-1, 1, 6)]
     u = [float(x) for x in rng.uniform(-5, 5, 6)]
     t0 = time.perf_counter()
     sym = SymbolicDynamics(p)
     derive_s = time.perf_counter() - t0
-    fast, ref = _both(lambda: _best_us(lambda: forward_dynamics(q, qd, u, p), 5000, 5))
+    fast, ref = _both(lambda: _best_us(lambda: forward_dynamics(q, q_dot, u, p), 5000, 5))
     out["forward_dynamics_us"] = fast
     out["forward_dynamics_numpy_us"] = ref
     out["forward_dynamics_speedup"] = ref / fast
-    out["accelerations_hot_path_numpy_us"] = _best_us(lambda: accelerations(q, qd, u, p._coeffs), 5000)
-    out["symbolic_lambdify_us"] = _best_us(lambda: sym.forward_dynamics(q, qd, u), 1000)
+    out["accelerations_hot_path_numpy_us"] = _best_us(lambda: accelerations(q, q_dot, u, p._coeffs), 5000)
+    out["symbolic_lambdify_us"] = _best_us(lambda: sym.forward_dynamics(q, q_dot, u), 1000)
     # sympy's lambdify against the hand-derived numpy path (the figure's meaning before
     # the compiled path existed)
     out["symbolic_ratio"] = out["symbolic_lambdify_us"] / ref
     out["symbolic_derivation_s"] = derive_s
-    out["symbolic_max_abs_difference"] = float(np.abs(sym.forward_dynamics(q, qd, u)
-                                                      - forward_dynamics(q, qd, u, p)).max())
+    out["symbolic_max_abs_difference"] = float(np.abs(sym.forward_dynamics(q, q_dot, u)
+                                                      - forward_dynamics(q, q_dot, u, p)).max())
     out["dynamics_loadavg_end"] = _load()
 
 
 def bench_offline(out: dict) -> None:
     from contibot_control.closed_loop import simulate
-    from contibot_control.laws import build, defaults
     from contibot_control.reference import Reference
+    from contibot_control.registry import build, defaults
     from contibot_sim.dynamics import ContinuumParams, rest_state
     from contibot_sim.plant import Plant
     _ready(out, "offline")

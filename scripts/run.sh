@@ -180,7 +180,7 @@ parameters_py="$(cat <<'PY'
 import sys, yaml
 from contibot_sim.disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
 from contibot_sim.dynamics import ContinuumParams
-from contibot_control import laws
+from contibot_control import registry
 from contibot_control.reference import Reference
 mode = sys.argv[2]
 ref = Reference()
@@ -191,7 +191,7 @@ params = {"plant": ContinuumParams().as_dict(), "mode": "lockstep", "publish_rat
           "amplitude": ref.amplitude.tolist(), "phase_rad": ref.phase},
           "disturbance": {"mode": mode, "what": noise, "held_s": 0.01, "seed": 1},
           "calibration": "ros2_ws/src/contibot_control/config/calibrated.yaml (scripts/calibrate.sh)",
-          "controllers": {n: laws.defaults(n) for n in ("pd", "smc", "pd_fsmc")}}
+          "controllers": {n: registry.defaults(n) for n in ("pd", "smc", "pd_fsmc")}}
 open(sys.argv[1], "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
 )"

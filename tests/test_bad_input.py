@@ -29,7 +29,7 @@ from graph import call, wait_for
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 Q = (rest_state(ContinuumParams()) + np.array([0.01, -0.01, 0.005, 0.1, -0.05, 0.02])).tolist()
-QD = [0.0] * 6
+Q_DOT = [0.0] * 6
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 NS = 1_000_000_000
 
@@ -70,7 +70,7 @@ class Loop:
     def good(self, t: float, timeout: float = 10.0) -> dict[str, ControllerState]:
         """Publish a good state at t (again every 0.5 s, as the plant re-sends) until
         every controller answered it; their ControllerState for it."""
-        msg = joint_state_msg(t, Q, QD, [0.0] * 6)
+        msg = joint_state_msg(t, Q, Q_DOT, [0.0] * 6)
         key = stamp_key(msg.header.stamp)
         seen = {law: len(self.answers(law, key)) for law in LAWS}   # t = 0 comes twice
         deadline = time.monotonic() + timeout
@@ -117,7 +117,7 @@ def bad_states(t: float) -> dict[str, JointState]:
     cases = {}
 
     def case(label, **change):
-        m = joint_state_msg(t, Q, QD, [0.0] * 6)
+        m = joint_state_msg(t, Q, Q_DOT, [0.0] * 6)
         for field, value in change.items():
             setattr(m, field, value)
         cases[label] = m
@@ -161,7 +161,7 @@ def test_bad_joint_states_and_references_are_refused_counted_and_survived(procs,
     # Finite but absurd: the laws overflow (kp e with e ~ 1e308); their output is refused,
     # and a law whose internal state took it is started again.
     loop.expect_refused("positions of 1e308", lambda: loop.pub_state.publish(
-        joint_state_msg((loop.k + 1) * 0.002, [1e308] * 6, QD, [0.0] * 6)))
+        joint_state_msg((loop.k + 1) * 0.002, [1e308] * 6, Q_DOT, [0.0] * 6)))
     # The same, stamped with the newest answered state (a good state with that stamp is
     # a re-send, answered again from the cache): still refused, and not answered again.
     for name in ("wrong names", "5 positions", "NaN position", "+Inf velocity"):
@@ -179,7 +179,7 @@ def test_bad_joint_states_and_references_are_refused_counted_and_survived(procs,
     for back in (1, 5, loop.k - 1):
         loop.expect_refused(f"stamp {back} periods old",
                             lambda back=back: loop.pub_state.publish(
-                                joint_state_msg((loop.k - back) * 0.002, Q, QD, [0.0] * 6)))
+                                joint_state_msg((loop.k - back) * 0.002, Q, Q_DOT, [0.0] * 6)))
 
     bad_refs = []
     # References with a non-finite value, stamped with the next good state's time: refused
@@ -188,7 +188,7 @@ def test_bad_joint_states_and_references_are_refused_counted_and_survived(procs,
                                       ("+Inf velocity", "velocity", 3, math.inf),
                                       ("-Inf acceleration", "acceleration", 5, -math.inf)):
         def send(field=field, index=index, value=value):
-            ref = reference_msg((loop.k + 1) * 0.002, Q, QD, QD)
+            ref = reference_msg((loop.k + 1) * 0.002, Q, Q_DOT, Q_DOT)
             values = list(getattr(ref, field))
             values[index] = value
             setattr(ref, field, values)
@@ -207,7 +207,7 @@ def test_bad_joint_states_and_references_are_refused_counted_and_survived(procs,
     # A re-sent good state (same stamp as the newest answer) is answered again, the same.
     key = loop.k * 2_000_000
     n = {law: len(loop.answers(law, key)) for law in LAWS}
-    loop.pub_state.publish(joint_state_msg(loop.k * 0.002, Q, QD, [0.0] * 6))
+    loop.pub_state.publish(joint_state_msg(loop.k * 0.002, Q, Q_DOT, [0.0] * 6))
     wait_for(lambda: all(len(loop.answers(law, key)) == n[law] + 1 for law in LAWS), 10,
              "the answers to the re-sent state")
     for law in LAWS:
@@ -218,14 +218,14 @@ def test_bad_joint_states_and_references_are_refused_counted_and_survived(procs,
     # A state from the far future is a valid state (answered); the good states after it
     # look old: refused until STALE_RUN (3) of them in a row, none older than the one
     # before, say that time restarted (a plant reset whose state at 0 was not seen).
-    future = joint_state_msg(0.0, Q, QD, [0.0] * 6)
+    future = joint_state_msg(0.0, Q, Q_DOT, [0.0] * 6)
     future.header.stamp.sec = 2**31 - 1
     loop.pub_state.publish(future)
     wait_for(lambda: all(loop.answers(law, stamp_key(future.header.stamp)) for law in LAWS), 10,
              "the answers to the far-future state")
     for _ in range(2):
         loop.k += 1
-        loop.pub_state.publish(joint_state_msg(loop.k * 0.002, Q, QD, [0.0] * 6))
+        loop.pub_state.publish(joint_state_msg(loop.k * 0.002, Q, Q_DOT, [0.0] * 6))
         time.sleep(0.1)
     after = loop.next_good()     # (re-sent until answered: a lost one is made up for)
     assert all(after[law].refused_inputs == loop.refused[law] + 2 for law in LAWS), after
@@ -285,7 +285,7 @@ def test_manager_never_relays_non_finite_forces(procs, probe):
 
     def answer(k: int, u: list[float]) -> None:
         stamp = time_to_msg(k * 0.002)
-        pub_state.publish(joint_state_msg(k * 0.002, Q, QD, [0.0] * 6))
+        pub_state.publish(joint_state_msg(k * 0.002, Q, Q_DOT, [0.0] * 6))
         time.sleep(0.02)
         pub_forces.publish(forces_msg(u, stamp))
 

@@ -9,8 +9,8 @@ from std_srvs.srv import Trigger
 
 from contibot_common.conversions import forces_from_msg, joint_state_arrays, stamp_key, time_from_msg
 from contibot_control.closed_loop import simulate
-from contibot_control.laws import build, defaults
 from contibot_control.reference import Reference
+from contibot_control.registry import build, defaults
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
 from graph import call, set_parameters, wait_for
 
@@ -67,10 +67,10 @@ def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe, max_force
                      max_force=max_force)
     # (The probe may match the plant a few states after the controllers do.)
     compared = 0
-    for t, q, qd in zip(trace.t, trace.q, trace.qd):
+    for t, q, q_dot in zip(trace.t, trace.q, trace.q_dot):
         if round(t, 6) in got:
             np.testing.assert_allclose(got[round(t, 6)][0], q, rtol=0, atol=1e-9)
-            np.testing.assert_allclose(got[round(t, 6)][1], qd, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(got[round(t, 6)][1], q_dot, rtol=0, atol=1e-9)
             compared += 1
     assert compared > 0.9 * len(trace.t), compared
     clamped = np.any(np.abs(trace.u) > max_force, axis=1).sum()
@@ -81,8 +81,8 @@ def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe, max_force
         return
     assert clamped == 0
     late = trace.t >= 0.75
-    rms = np.sqrt(np.mean((trace.ref[late] - trace.q[late]) ** 2, axis=0))
-    amplitude = np.ptp(trace.ref, axis=0)
+    rms = np.sqrt(np.mean((trace.q_ref[late] - trace.q[late]) ** 2, axis=0))
+    amplitude = np.ptp(trace.q_ref, axis=0)
     print(f"pd_fsmc RMS error over 0.75..1.5 s: {rms}")
     assert np.all(rms < 0.1 * amplitude + 1e-4), rms
 

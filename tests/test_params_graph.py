@@ -23,7 +23,7 @@ from rclpy.serialization import serialize_message
 
 from contibot_bag.bag import BagWriter
 from contibot_common.conversions import joint_state_msg
-from contibot_control import laws
+from contibot_control import registry
 from graph import Probe, Processes, wait_for
 
 T = ParameterType
@@ -263,7 +263,7 @@ def test_ros_cli_types_what_the_user_typed(graph):
     code, text = outcome("param-set", "/plant", "disturbance_seed", "7.5")
     assert code == 2 and text == "ros_cli: disturbance_seed is an integer; '7.5' is not", text
     # Of the right type but refused by the node: its reason, exit 1, the old value stays.
-    smc_phi = laws.defaults("smc")["phi"]   # the calibrated default (config/calibrated.yaml)
+    smc_phi = registry.defaults("smc")["phi"]   # the calibrated default (config/calibrated.yaml)
     for args, name, old in ((("param-set", "/smc_controller", "phi", "[0.1, 0.1]"), "phi", smc_phi),
                             (("param-set", "/ctc_controller", "mass_error", "nan"), "mass_error", 0.0),
                             (("param-set", "/plant", "publish_rate", "100"), "publish_rate", 500.0)):

@@ -58,9 +58,9 @@ def test_lockstep_responds_as_the_dynamics_predicts(procs, probe):
     by_time = {round(time_from_msg(m.header.stamp), 6): m for m in states}
     for k in range(1, 300):
         ref.advance(U, 0.002)
-        q, qd = joint_state_arrays(by_time[round(ref.t, 6)])
+        q, q_dot = joint_state_arrays(by_time[round(ref.t, 6)])
         np.testing.assert_allclose(q, ref.q, atol=1e-12)
-        np.testing.assert_allclose(qd, ref.qd, atol=1e-12)
+        np.testing.assert_allclose(q_dot, ref.q_dot, atol=1e-12)
     assert abs(ref.q[3] - 0.2) > 1e-3   # it moved
 
 

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from contibot_control.law import ControlLaw
+from contibot_control.law_base import ControlLaw
 from contibot_control.reference import Reference
 from contibot_sim.batch import BatchPlant
 from contibot_sim.disturbance import BandLimitedNoise
@@ -44,14 +44,14 @@ def simulate_batch(law: ControlLaw, params: Sequence[ContinuumParams], reference
     with np.errstate(all="ignore"):
         for k in range(steps):
             t = plant.t
-            q, qd = plant.state()
-            bad = ~(np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(qd), axis=1) & np.all(q[:, :3] > 0, axis=1))
+            q, q_dot = plant.state()
+            bad = ~(np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(q_dot), axis=1) & np.all(q[:, :3] > 0, axis=1))
             fault_time[bad & np.isinf(fault_time)] = t
             ref = reference.sample(t)
-            out = law.update(t, period if k else 0.0, q, qd, ref)
+            out = law.update(t, period if k else 0.0, q, q_dot, ref)
             ts.append(t)
             qs.append(q)
-            refs.append(ref.q)
+            refs.append(ref.q_ref)
             us.append(out.u)
             u = np.clip(out.u, -max_force, max_force)
             u = np.stack([u[i] if noises[i] is None else noises[i].apply_array(t, u[i]) for i in range(n)])

@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from contibot_control import laws
+from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
@@ -149,7 +149,7 @@ def _round(x: np.ndarray, digits: int = 6) -> np.ndarray:
 def _one_period(p: ContinuumParams, x: np.ndarray, u: np.ndarray, period: float) -> np.ndarray:
     plant = Plant(p, x[:6], x[6:], dt=0.001)
     plant.advance(list(u), period)
-    return np.array(plant.q + plant.qd)
+    return np.array(plant.q + plant.q_dot)
 
 
 def pd_margins(kp, kv, period: float = 0.002) -> dict:
@@ -201,13 +201,14 @@ def smc_gains(sigma, lam, s: Settings) -> tuple[list[float], list[float], dict]:
     dist, model = np.zeros(6), np.zeros(6)
     for t in np.arange(0.0, 1.0 / ref.frequency, 0.01):
         r = ref.sample(t)
-        d = mass_matrix(r.q, p)
-        m = np.linalg.solve(d, force_coefficients(r.q, p))
+        d = mass_matrix(r.q_ref, p)
+        m = np.linalg.solve(d, force_coefficients(r.q_ref, p))
         dist = np.maximum(dist, 3.0 * np.sqrt((m ** 2) @ noise ** 2))
-        b = bias_forces(r.q, r.qd, p)
+        b = bias_forces(r.q_ref, r.q_ref_dot, p)
         for fm, fk, fc in itertools.product((1 - s.model_error, 1 + s.model_error), repeat=3):
             ph = p.scaled(fm, fk, fc)
-            err = np.linalg.solve(d, (mass_matrix(r.q, ph) - d) @ r.qdd + bias_forces(r.q, r.qd, ph) - b)
+            err = np.linalg.solve(d, (mass_matrix(r.q_ref, ph) - d) @ r.q_ref_ddot
+                                  + bias_forces(r.q_ref, r.q_ref_dot, ph) - b)
             model = np.maximum(model, np.abs(err))
     k = _round(s.smc_margin * (dist + model), 4)
     phi = _round(k * s.period / s.layer_ratio, 4)
@@ -220,17 +221,17 @@ def _fsmc_grid(kp, kv, lams, gammas, s: Settings) -> list[dict]:
     ref = Reference()
     grid = list(itertools.product(lams, gammas))
     n = len(grid)
-    base = {**laws.defaults("pd_fsmc"), "kp": list(kp), "kv": list(kv)}
+    base = {**registry.defaults("pd_fsmc"), "kp": list(kp), "kv": list(kv)}
     lam = np.array([[a] * 6 for a, _ in grid])
     gam = np.array([g * np.array(GAMMA0) for _, g in grid])
     plants = [ContinuumParams()] * n
-    bare = simulate_batch(laws.build("pd_fsmc", {**base, "lambda": lam, "gamma": 0 * gam,
+    bare = simulate_batch(registry.build("pd_fsmc", {**base, "lambda": lam, "gamma": 0 * gam,
                                                  "span": np.ones((n, 6))}, batch=n), plants, ref, s.duration)
     e0 = bare["ref"][:, None, :] - bare["q"]
     span = np.max(np.abs(np.gradient(e0, bare["t"], axis=0) + lam[None] * e0), axis=0)
     span = np.array([_round(row, 4) for row in span])
     values = {**base, "lambda": lam, "gamma": gam, "span": span}
-    run = simulate_batch(laws.build("pd_fsmc", values, batch=n), plants, ref, s.duration)
+    run = simulate_batch(registry.build("pd_fsmc", values, batch=n), plants, ref, s.duration)
     jumps = switch_steps(kp, kv, values, n, s)
     t = run["t"]
     w = t >= t[0] + 1.0 / ref.frequency - 1e-9        # the analysed window
@@ -264,8 +265,8 @@ def switch_steps(kp, kv, values: dict, n: int, s: Settings) -> np.ndarray:
 def _switch_steps(kp, kv, values: dict, n: int, s: Settings, switch_time: float) -> np.ndarray:
     ref = Reference()
     plant = BatchPlant([ContinuumParams()] * n, np.tile(rest_state(ContinuumParams()), (n, 1)), np.zeros(6))
-    pd = laws.build("pd", {"kp": list(kp), "kv": list(kv)}, batch=n)
-    fsmc = laws.build("pd_fsmc", values, batch=n)
+    pd = registry.build("pd", {"kp": list(kp), "kv": list(kv)}, batch=n)
+    fsmc = registry.build("pd_fsmc", values, batch=n)
     fsmc.reset()
     fsmc.adapting = False
     jump = np.zeros(n)
@@ -273,12 +274,12 @@ def _switch_steps(kp, kv, values: dict, n: int, s: Settings, switch_time: float)
     with np.errstate(all="ignore"):
         for k in range(int(round((switch_time + 2 * s.blend_time) / s.period))):
             t = k * s.period
-            q, qd = plant.state()
+            q, q_dot = plant.state()
             r = ref.sample(t)
             dt = s.period if k else 0.0
             if t >= switch_time - 1e-12:
                 fsmc.adapting = True
-            u_pd, u_fs = pd.update(t, dt, q, qd, r).u, fsmc.update(t, dt, q, qd, r).u
+            u_pd, u_fs = pd.update(t, dt, q, q_dot, r).u, fsmc.update(t, dt, q, q_dot, r).u
             alpha = min(1.0, max(0.0, (t - switch_time + s.period) / s.blend_time))
             u = (1.0 - alpha) * u_pd + alpha * u_fs
             if last is not None and switch_time - 1e-12 <= t <= switch_time + s.blend_time + 1e-12:

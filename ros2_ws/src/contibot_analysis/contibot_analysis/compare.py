@@ -31,7 +31,7 @@ from .switch import switch_figure
 def fit_of(run: Run, period: float | None):
     frequency = 1.0 / period if period else run.info.get("reference_frequency")
     try:
-        fit = reference_fit(run.t, run.ref, run.ref_ddot, None if frequency is None else float(frequency))
+        fit = reference_fit(run.t, run.q_ref, run.q_ref_ddot, None if frequency is None else float(frequency))
     except ValueError as exc:
         raise BagError(f"{run.label}: {exc}") from None
     return fit
@@ -52,7 +52,7 @@ def nominal_of(run: Run, runs: list[Run]) -> np.ndarray | None:
 def case_of(run: Run, runs: list[Run], period: float | None) -> dict:
     fit = fit_of(run, period)
     fault = str(run.status.get("fault", "") or "")
-    ev = evaluate(run.t, run.q, run.ref, run.u, fit, nominal_of(run, runs), fault)
+    ev = evaluate(run.t, run.q, run.q_ref, run.u, fit, nominal_of(run, runs), fault)
     return {"label": run.label, "path": run.path, "namespace": run.namespace,
             "controller": run.controller, "disturbance": run.disturbance,
             "mode": str(run.info.get("disturbance_mode", "multiplicative" if run.disturbance else "none")),
@@ -88,7 +88,7 @@ def plot_runs(cases: list[dict], runs: list[Run], out: Path) -> list[str]:
         tag = "disturbance" if disturbed else "no_disturbance"
         series = [{"label": c["controller"] if len({x["controller"] for x in chosen}) == len(chosen)
                    else c["label"], "t": by_label[c["label"]].t, "q": by_label[c["label"]].q,
-                   "ref": by_label[c["label"]].ref, "u": by_label[c["label"]].u,
+                   "ref": by_label[c["label"]].q_ref, "u": by_label[c["label"]].u,
                    "amplitude": np.array(c["fit"]["amplitude"]),
                    "diverged": c["summary"]["diverged"], "window": c["summary"]["window"]}
                   for c in chosen]

@@ -34,8 +34,8 @@ class Run:
     info: dict                      # custom_data / run.yaml: disturbance, mode, seed, ...
     t: np.ndarray                   # (K,) [s]
     q: np.ndarray                   # (K, 6) positions
-    ref: np.ndarray                 # (K, 6) reference positions
-    ref_ddot: np.ndarray            # (K, 6) reference accelerations
+    q_ref: np.ndarray               # (K, 6) reference positions
+    q_ref_ddot: np.ndarray          # (K, 6) reference accelerations
     u: np.ndarray                   # (K, 6) relayed forces [N], F11 F21 F12 F22 F13 F23
     status: dict = field(default_factory=dict)   # the plant's last PlantStatus, as a dict
     complete: bool = True           # the bag was closed by its recorder (metadata.yaml)
@@ -164,7 +164,7 @@ def _run(path: Path, ns: str, box: dict, info: dict, complete: bool) -> Run:
     return Run(path=str(path), namespace=ns, controller=controller, info=dict(info),
                t=np.array(keys, dtype=float) * 1e-9,
                q=np.array([box["states"][k] for k in keys]),
-               ref=np.array([box["refs"][k][0] for k in keys]),
-               ref_ddot=np.array([box["refs"][k][1] for k in keys]),
+               q_ref=np.array([box["refs"][k][0] for k in keys]),
+               q_ref_ddot=np.array([box["refs"][k][1] for k in keys]),
                u=np.array([box["forces"][k] for k in keys]),
                status=box["status"] or {}, complete=complete)

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from contibot_control import laws
+from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
 from contibot_sim.disturbance import SIGMA_REFERENCE, BandLimitedNoise
@@ -57,12 +57,12 @@ LEVEL_FACTORS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 
 def gains(params: dict, law: str) -> dict:
     """The law's values: its defaults overridden by the parameters file."""
-    return {**laws.defaults(law), **params.get(f"/**/{law}_controller", {}).get("ros__parameters", {})}
+    return {**registry.defaults(law), **params.get(f"/**/{law}_controller", {}).get("ros__parameters", {})}
 
 
 def _summary(trace, nominal_q=None) -> dict:
-    fit = reference_fit(trace.t, trace.ref, frequency=Reference().frequency)
-    return evaluate(trace.t, trace.q, trace.ref, trace.u, fit, nominal_q, trace.fault)["summary"]
+    fit = reference_fit(trace.t, trace.q_ref, frequency=Reference().frequency)
+    return evaluate(trace.t, trace.q, trace.q_ref, trace.u, fit, nominal_q, trace.fault)["summary"]
 
 
 def seeds_job(law: str, variant: str, values: dict, level: float, seeds: list[int], mode: str,
@@ -70,14 +70,14 @@ def seeds_job(law: str, variant: str, values: dict, level: float, seeds: list[in
               keep_traces: bool = False) -> dict:
     """One controller without disturbance and for each seed; (cases, traces)."""
     ref = Reference()
-    nominal = simulate(laws.build(law, values), ref, duration=duration, stop_on_fault=True)
+    nominal = simulate(registry.build(law, values), ref, duration=duration, stop_on_fault=True)
     meta = {"controller": variant, "mode": mode, "model_error": model_label is not None,
             "model_error_label": model_label}
     cases = [{**meta, "disturbance": 0.0, "seed": None, "summary": _summary(nominal)}]
     traces = {f"{variant}/0": nominal.q, f"{variant}/0/u": nominal.u, f"{variant}/0/t": nominal.t} \
         if keep_traces else {}
     for seed in seeds:
-        trace = simulate(laws.build(law, values), ref, duration=duration, disturbance=level, seed=seed,
+        trace = simulate(registry.build(law, values), ref, duration=duration, disturbance=level, seed=seed,
                          disturbance_mode=mode, sigma=sigma, stop_on_fault=True)
         nominal_q = nominal.q if len(nominal.t) >= len(trace.t) else None
         cases.append({**meta, "disturbance": level, "seed": seed, "summary": _summary(trace, nominal_q)})
@@ -89,7 +89,7 @@ def seeds_job(law: str, variant: str, values: dict, level: float, seeds: list[in
 def _batch_summaries(law: str, values: dict, noises: list, duration: float) -> list[dict]:
     ref = Reference()
     n = len(noises)
-    run = simulate_batch(laws.build(law, values, batch=n), [ContinuumParams()] * n, ref, duration, noises)
+    run = simulate_batch(registry.build(law, values, batch=n), [ContinuumParams()] * n, ref, duration, noises)
     fit = reference_fit(run["t"], run["ref"], frequency=ref.frequency)
     out = []
     for i in range(n):
@@ -116,7 +116,7 @@ def lambda_job(values: dict, level: float, seeds: list[int], mode: str, sigma: l
     ref = Reference()
     n = len(LAMBDAS)
     lam = np.array([[x] * 6 for x in LAMBDAS])
-    bare = simulate_batch(laws.build("pd_fsmc", {**values, "lambda": lam, "gamma": [0.0] * 6,
+    bare = simulate_batch(registry.build("pd_fsmc", {**values, "lambda": lam, "gamma": [0.0] * 6,
                                                  "span": np.ones((n, 6))}, batch=n),
                           [ContinuumParams()] * n, ref, duration)
     e0 = bare["ref"][:, None, :] - bare["q"]

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contibot_control import laws
+from contibot_control import registry
 from contibot_control.reference import Reference
 from contibot_sim import compiled
 from contibot_sim.disturbance import BandLimitedNoise
@@ -63,9 +63,9 @@ def chunk_metrics(law_name: str, params: list[ContinuumParams], duration: float,
     """Per-plant metrics of one chunk (runs in a worker process). values: the law's
     parameters (default: its defaults, the calibrated values)."""
     n = len(params)
-    values = values or laws.defaults(law_name)
+    values = values or registry.defaults(law_name)
     # compiled where numba is available (``sweep_kernels``: the same law, to 1e-12)
-    law = sweep_kernels.BatchLaw.make(law_name, values, n) or laws.build(law_name, values, batch=n)
+    law = sweep_kernels.BatchLaw.make(law_name, values, n) or registry.build(law_name, values, batch=n)
     reference = Reference()
     noises = [BandLimitedNoise(disturbance, SAMPLE_TIME, s, mode) if disturbance > 0 else None for s in seeds]
     run = simulate_batch(law, params, reference, duration, noises)

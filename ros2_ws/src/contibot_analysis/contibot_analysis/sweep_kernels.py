@@ -8,7 +8,7 @@ laws share with the model is the model's own code, compiled as it is
 surface, fuzzy system, super-twisting) are written again per plant, in the numpy laws'
 order of operations, and the tests hold them to the numpy laws (1e-12) period after
 period, adaptation included. The parameters are read from the numpy law that
-``laws.build`` makes, so that both run the same gains.
+``registry.build`` makes, so that both run the same gains.
 
 ``BatchLaw.make`` gives a compiled law where numba is available
 (``contibot_sim.compiled``), else None: the sweep then runs the numpy law.
@@ -22,16 +22,16 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from contibot_control import laws
+from contibot_control import registry
 from contibot_control.fuzzy import Shape
-from contibot_control.law import ReferenceSample
+from contibot_control.law_base import ReferenceSample
 from contibot_sim import compiled, dynamics
 
 LAW_IDS = {"pd": 0, "smc": 1, "pd_fsmc": 2}
 # rows of a plant's gains G[i] (10, 6)
 KP, KV, LAM, GAMMA, THETA_MAX, K, PHI, K1, K2, DEAD_ZONE = range(10)
 # rows of a plant's scratch W[i] (6, 6)
-_E, _ED, _S, _A, _B, _TAU = range(6)
+_E, _E_DOT, _S, _A, _B, _TAU = range(6)
 
 to_fixed_tuple: Any = None      # numba's, set when the kernel is built
 prange = range
@@ -89,26 +89,26 @@ def _fuzzy(i, j, S, TH, centers, spacing, gaussian, Z):
     return f
 
 
-def _law_plant(law, i, Q, QD, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U):
+def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U):
     """One law's update for plant i: forces U[i]; adaptive states TH[i], V[i] updated."""
     q = to_fixed_tuple(Q[i], 6)
-    qd = to_fixed_tuple(QD[i], 6)
+    q_dot = to_fixed_tuple(Q_DOT[i], 6)
     w = W[i]
     G = GG[i]
     for j in range(6):
         e = R[0, j] - q[j]
-        ed = R[1, j] - qd[j]
+        e_dot = R[1, j] - q_dot[j]
         w[_E, j] = e
-        w[_ED, j] = ed
-        w[_S, j] = ed + G[LAM, j] * e
+        w[_E_DOT, j] = e_dot
+        w[_S, j] = e_dot + G[LAM, j] * e
     if law == 0:                                        # PD: tau = Kp e + Kv e'
         for j in range(6):
-            w[_TAU, j] = G[KP, j] * w[_E, j] + G[KV, j] * w[_ED, j]
+            w[_TAU, j] = G[KP, j] * w[_E, j] + G[KV, j] * w[_E_DOT, j]
     else:
-        D, rhs = dynamics._kernel(q, qd, None, to_fixed_tuple(cm, 32), math.sin, math.cos)
+        D, rhs = dynamics._kernel(q, q_dot, None, to_fixed_tuple(cm, 32), math.sin, math.cos)
         if law == 1:                                    # SMC
             for j in range(6):
-                w[_A, j] = R[2, j] + G[LAM, j] * w[_ED, j]
+                w[_A, j] = R[2, j] + G[LAM, j] * w[_E_DOT, j]
                 w[_B, j] = G[K, j] * _clip(w[_S, j] / G[PHI, j], -1.0, 1.0)
             model = dynamics._times(D, to_fixed_tuple(w[_A], 6))
             switching = dynamics._times(D, to_fixed_tuple(w[_B], 6))
@@ -124,7 +124,7 @@ def _law_plant(law, i, Q, QD, R, GG, cm, l, dt, adapting, TH, V, centers, spacin
                 if inside:
                     u_st = G[K1, j] * math.sqrt(abs(S)) * sgn + V[i, j]
                 w[_B, j] = G[K, j] * _clip(S / G[PHI, j], -1.0, 1.0) + u_st
-                w[_A, j] = G[KP, j] * w[_E, j] + G[KV, j] * w[_ED, j] + f
+                w[_A, j] = G[KP, j] * w[_E, j] + G[KV, j] * w[_E_DOT, j] + f
                 if adapting:                            # after their use: the output depends on the past
                     step = G[GAMMA, j] * S * dt
                     for m in range(centers.shape[2]):
@@ -139,9 +139,9 @@ def _law_plant(law, i, Q, QD, R, GG, cm, l, dt, adapting, TH, V, centers, spacin
         U[i, j] = u[j]
 
 
-def _laws_step(law, Q, QD, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U):
+def _laws_step(law, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U):
     for i in prange(Q.shape[0]):
-        _law_plant(law, i, Q, QD, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U)
+        _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U)
 
 
 def _compiled_step():
@@ -172,8 +172,8 @@ class BatchOutput(NamedTuple):
 
 
 class BatchLaw:
-    """A law of ``laws.build`` on N plants, compiled, in its place: ``reset`` and
-    ``update(t, dt, q, qd, ref)`` as every ``ControlLaw`` (the output carries u only).
+    """A law of ``registry.build`` on N plants, compiled, in its place: ``reset`` and
+    ``update(t, dt, q, q_dot, ref)`` as every ``ControlLaw`` (the output carries u only).
 
     The numpy law built with the same values gives the parameters (``numpy_law``), the
     per-plant ones (lambda, gamma, span of PD+FSMC) included.
@@ -183,7 +183,7 @@ class BatchLaw:
         if name not in LAW_IDS:
             raise ValueError(f"no compiled law {name!r}; compiled: {sorted(LAW_IDS)}")
         self.name, self.n, self._run = name, n, step
-        self.numpy_law = law = laws.build(name, values, batch=n)
+        self.numpy_law = law = registry.build(name, values, batch=n)
         G = np.zeros((n, 10, 6))
         for row, attr in ((KP, "kp"), (KV, "kv"), (LAM, "lam"), (K, "k"), (PHI, "phi"), (K1, "k1"),
                           (K2, "k2"), (DEAD_ZONE, "dead_zone")):
@@ -209,7 +209,7 @@ class BatchLaw:
 
     @classmethod
     def make(cls, name: str, values: dict, n: int) -> BatchLaw | None:
-        """The compiled law, or None where numba is unavailable (use ``laws.build``)."""
+        """The compiled law, or None where numba is unavailable (use ``registry.build``)."""
         step = _compiled_step() if name in LAW_IDS else None
         return None if step is None else cls(name, values, n, step)
 
@@ -217,11 +217,11 @@ class BatchLaw:
         self.theta[:] = 0.0
         self.v[:] = 0.0
 
-    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> BatchOutput:
-        """Forces u (N, 6) for states q, qd (N, 6) and the reference sample shared by all."""
+    def update(self, t: float, dt: float, q: np.ndarray, q_dot: np.ndarray, ref: ReferenceSample) -> BatchOutput:
+        """Forces u (N, 6) for states q, q_dot (N, 6) and the reference sample shared by all."""
         u = np.empty((self.n, 6))
-        self._run(LAW_IDS[self.name], np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float),
-                  np.array([ref.q, ref.qd, ref.qdd], dtype=float), self.G, self.cm, self.l, float(dt),
+        self._run(LAW_IDS[self.name], np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(q_dot, dtype=float),
+                  np.array([ref.q_ref, ref.q_ref_dot, ref.q_ref_ddot], dtype=float), self.G, self.cm, self.l, float(dt),
                   self.adapting, self.theta, self.v, self.centers, self.spacing, self.gaussian, self._w,
                   self._z, u)
         return BatchOutput(u)
@@ -236,7 +236,7 @@ def warm() -> float:
     q = np.tile(rest_state(ContinuumParams()), (2, 1))
     ref = ReferenceSample(q[0], np.zeros(6), np.zeros(6))
     for name in LAW_IDS:
-        law = BatchLaw.make(name, laws.defaults(name), 2)
+        law = BatchLaw.make(name, registry.defaults(name), 2)
         if law is None:
             return 0.0
         law.update(0.0, 0.002, q, np.zeros((2, 6)), ref)

@@ -7,7 +7,7 @@ import yaml
 
 from contibot_analysis.calibrate import Settings, calibrate, pd_margins, smc_gains
 from contibot_analysis.metrics import startup_overshoot_pct
-from contibot_control import laws
+from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
@@ -23,7 +23,7 @@ def stored(node: str) -> dict:
 
 @pytest.mark.parametrize("law", ["pd", "smc", "pd_fsmc"])
 def test_node_defaults_are_the_calibrated_values(law):
-    defaults = laws.defaults(law)
+    defaults = registry.defaults(law)
     for name, value in stored(f"{law}_controller").items():
         assert defaults[name] == pytest.approx(value, rel=0, abs=0), name
 

@@ -4,8 +4,8 @@ import pytest
 
 from contibot_analysis.study import gains, lambda_job, level_job, seeds_job
 from contibot_control.closed_loop import simulate
-from contibot_control.laws import build, defaults
 from contibot_control.reference import Reference
+from contibot_control.registry import build, defaults
 from contibot_sim.disturbance import DEFAULT_SIGMA
 
 SIGMA = list(DEFAULT_SIGMA)
@@ -24,7 +24,7 @@ def test_seed_cases_are_the_closed_loop_runs():
     assert nominal["seed"] is None and nominal["disturbance"] == 0.0 and noisy["seed"] == 3
     trace = simulate(build("pd", values), Reference(), duration=3.0, disturbance=0.4, seed=3)
     np.testing.assert_array_equal(out["traces"]["pd/3"], trace.q)
-    e = trace.ref - trace.q
+    e = trace.q_ref - trace.q
     w = trace.t >= 2.0
     rms = np.mean(np.sqrt(np.mean(e[w] ** 2, axis=0)) / Reference().amplitude * 100)
     assert noisy["summary"]["rms_error_pct"] == pytest.approx(rms, rel=1e-12)

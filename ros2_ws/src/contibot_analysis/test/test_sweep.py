@@ -7,8 +7,8 @@ from contibot_analysis import sweep_kernels
 from contibot_analysis.batch_loop import simulate_batch
 from contibot_analysis.sweep import chunk_metrics, draw_params
 from contibot_control.closed_loop import simulate
-from contibot_control.laws import build, defaults
 from contibot_control.reference import Reference
+from contibot_control.registry import build, defaults
 from contibot_sim import compiled
 from contibot_sim.disturbance import BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state
@@ -65,10 +65,10 @@ def test_compiled_laws_equal_the_numpy_laws(name, extra):
     slow.reset()
     for k in range(400):           # random states: the adaptive states see every input range
         q = rest_state(ContinuumParams()) + rng.uniform(-0.05, 0.05, (n, 6))
-        qd = rng.uniform(-0.5, 0.5, (n, 6))
+        q_dot = rng.uniform(-0.5, 0.5, (n, 6))
         r = ref.sample(k * 0.002)
-        u = fast.update(k * 0.002, 0.002 if k else 0.0, q, qd, r).u
-        expected = slow.update(k * 0.002, 0.002 if k else 0.0, q, qd, r).u
+        u = fast.update(k * 0.002, 0.002 if k else 0.0, q, q_dot, r).u
+        expected = slow.update(k * 0.002, 0.002 if k else 0.0, q, q_dot, r).u
         np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
     if name == "pd_fsmc":
         assert np.abs(slow.fuzzy.theta).max() > 1.0          # the weights did adapt

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from contibot_common.node_util import Part, spin_nodes
 from contibot_control.controller_node import ControllerNode
-from contibot_control.laws import LAW_NAMES
 from contibot_control.manager_node import ControllerManager
 from contibot_control.reference_node import ReferenceNode
+from contibot_control.registry import LAW_NAMES
 from contibot_sim.plant_node import PlantNode
 
 NODE_NAMES = ("plant", "reference", *(f"{law}_controller" for law in LAW_NAMES), "controller_manager")

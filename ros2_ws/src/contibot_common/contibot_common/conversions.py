@@ -27,39 +27,39 @@ def time_to_msg(t: float) -> Time:
 time_from_msg = seconds       # the stamp in seconds (contibot_common.stamps)
 
 
-def joint_state_msg(t: float, q: Sequence[float], qd: Sequence[float],
+def joint_state_msg(t: float, q: Sequence[float], q_dot: Sequence[float],
                     effort: Sequence[float], frame_id: str = "") -> JointState:
     msg = JointState()
     msg.header.stamp = time_to_msg(t)
     msg.header.frame_id = frame_id
     msg.name = JOINT_NAME_LIST
     msg.position = [float(x) for x in q]
-    msg.velocity = [float(x) for x in qd]
+    msg.velocity = [float(x) for x in q_dot]
     msg.effort = [float(x) for x in effort]
     return msg
 
 
 def joint_state_arrays(msg: JointState) -> tuple[list[float], list[float]]:
-    """(q, qd) in the canonical order, whatever order the message names.
+    """(q, q_dot) in the canonical order, whatever order the message names.
 
     Raises ValueError when a joint is missing, lengths disagree or a value is not finite.
     """
     names = list(msg.name)
     if names == JOINT_NAME_LIST:
-        q, qd = list(msg.position), list(msg.velocity)
+        q, q_dot = list(msg.position), list(msg.velocity)
     else:
         try:
             idx = [names.index(n) for n in JOINT_NAMES]
         except ValueError:
             raise ValueError(f"joint_states must name {JOINT_NAME_LIST}, got {names}") from None
         q = [msg.position[i] for i in idx] if len(msg.position) == len(names) else []
-        qd = [msg.velocity[i] for i in idx] if len(msg.velocity) == len(names) else []
-    if len(q) != 6 or len(qd) != 6:
+        q_dot = [msg.velocity[i] for i in idx] if len(msg.velocity) == len(names) else []
+    if len(q) != 6 or len(q_dot) != 6:
         raise ValueError(f"joint_states needs 6 positions and 6 velocities, got "
                          f"{len(msg.position)} and {len(msg.velocity)}")
-    if not all(math.isfinite(x) for x in q + qd):
+    if not all(math.isfinite(x) for x in q + q_dot):
         raise ValueError("joint_states holds a non-finite position or velocity")
-    return q, qd
+    return q, q_dot
 
 
 def _six(what: str, values: Sequence[float]) -> None:
@@ -86,15 +86,15 @@ def forces_from_msg(msg: ActuatorForces) -> list[float]:
     return [float(f1[0]), float(f2[0]), float(f1[1]), float(f2[1]), float(f1[2]), float(f2[2])]
 
 
-def reference_msg(t: float, qd: Sequence[float], qd_dot: Sequence[float],
-                  qd_ddot: Sequence[float]) -> Reference:
-    for what, values in (("position", qd), ("velocity", qd_dot), ("acceleration", qd_ddot)):
+def reference_msg(t: float, q_ref: Sequence[float], q_ref_dot: Sequence[float],
+                  q_ref_ddot: Sequence[float]) -> Reference:
+    for what, values in (("position", q_ref), ("velocity", q_ref_dot), ("acceleration", q_ref_ddot)):
         _six(f"reference {what}", values)
     msg = Reference()
     msg.header.stamp = time_to_msg(t)
-    msg.position = [float(x) for x in qd]
-    msg.velocity = [float(x) for x in qd_dot]
-    msg.acceleration = [float(x) for x in qd_ddot]
+    msg.position = [float(x) for x in q_ref]
+    msg.velocity = [float(x) for x in q_ref_dot]
+    msg.acceleration = [float(x) for x in q_ref_ddot]
     return msg
 
 

@@ -17,7 +17,7 @@ from contibot_sim.disturbance import DEFAULT_SIGMA, BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from contibot_sim.plant import Plant, PlantFault
 
-from .law import ControlLaw
+from .law_base import ControlLaw
 from .reference import Reference
 
 
@@ -25,8 +25,8 @@ from .reference import Reference
 class Trace:
     t: np.ndarray        # (K,) [s]
     q: np.ndarray        # (K, 6)
-    qd: np.ndarray       # (K, 6)
-    ref: np.ndarray      # (K, 6) desired positions
+    q_dot: np.ndarray       # (K, 6)
+    q_ref: np.ndarray    # (K, 6) desired positions
     u: np.ndarray        # (K, 6) commanded actuator forces
     surface: np.ndarray  # (K, 6)
     fault: str = ""      # why the plant stopped early ("" when it ran to the end)
@@ -60,11 +60,11 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     gate = CommandGate(max_force, command_timeout, first_answer_wins=True)
     pending: list[tuple[int, np.ndarray]] = []
     for k in range(n):
-        q, qd = np.array(plant.q), np.array(plant.qd)
+        q, q_dot = np.array(plant.q), np.array(plant.q_dot)
         ref = reference.sample(plant.t)
         # dt = 0 at the first update, as a controller node that has seen no state yet.
-        out = law.update(plant.t, period if k else 0.0, q, qd, ref)
-        rows.append((plant.t, q, qd, ref.q, out.u, out.surface))
+        out = law.update(plant.t, period if k else 0.0, q, q_dot, ref)
+        rows.append((plant.t, q, q_dot, ref.q_ref, out.u, out.surface))
         pending.append((int(round(plant.t * 1e9)), out.u))
         if len(pending) > delay_periods:
             key, u = pending.pop(0)
@@ -76,5 +76,5 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
                 raise
             fault = str(exc)
             break
-    t, q, qd, r, u, s = zip(*rows)
-    return Trace(np.array(t), np.array(q), np.array(qd), np.array(r), np.array(u), np.array(s), fault)
+    t, q, q_dot, r, u, s = zip(*rows)
+    return Trace(np.array(t), np.array(q), np.array(q_dot), np.array(r), np.array(u), np.array(s), fault)

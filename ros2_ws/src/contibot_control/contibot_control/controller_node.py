@@ -32,8 +32,8 @@ from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
 
-from . import laws
-from .law import ReferenceSample
+from . import registry
+from .law_base import ReferenceSample
 from .smc import boundary_layer_ratio
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -46,9 +46,9 @@ class ControllerNode(Node):
     def __init__(self, law_name: str) -> None:
         super().__init__(f"{law_name}_controller")
         self.law_name = law_name
-        self.params = ParameterSet(self, laws.SPECS[law_name], self._on_change)
-        self.law = laws.build(law_name, self.params.values)
-        # stamp key -> (state message, q, qd) / (reference message, [q_d, q_d', q_d''])
+        self.params = ParameterSet(self, registry.SPECS[law_name], self._on_change)
+        self.law = registry.build(law_name, self.params.values)
+        # stamp key -> (state message, q, q_dot) / (reference message, [q_ref, q_ref_dot, q_ref_ddot])
         self._states: OrderedDict[int, tuple] = OrderedDict()
         self._refs: OrderedDict[int, tuple] = OrderedDict()
         self._last_t: float | None = None
@@ -86,10 +86,10 @@ class ControllerNode(Node):
 
     def _on_change(self, changes: dict) -> str:
         try:
-            new = laws.build(self.law_name, {**self.params.values, **changes})
+            new = registry.build(self.law_name, {**self.params.values, **changes})
         except ValueError as exc:
             return str(exc)
-        laws.carry_state(self.law, new)
+        registry.carry_state(self.law, new)
         new.adapting = self.active
         self.law = new
         self._check_layer()
@@ -132,7 +132,7 @@ class ControllerNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         try:
-            q, qd = joint_state_arrays(msg)
+            q, q_dot = joint_state_arrays(msg)
         except ValueError as exc:
             self._refuse("joint_states", str(exc))
             return
@@ -155,9 +155,9 @@ class ControllerNode(Node):
         self._newest = key
         ref = self._refs.pop(key, None)
         if ref is None:
-            self._remember(self._states, key, (msg, q, qd))
+            self._remember(self._states, key, (msg, q, q_dot))
         else:
-            self._compute((msg, q, qd), ref)
+            self._compute((msg, q, q_dot), ref)
 
     def _on_reference(self, msg: Reference) -> None:
         r = [np.array(x) for x in reference_arrays(msg)]   # float64[6]: the type fixes lengths
@@ -172,7 +172,7 @@ class ControllerNode(Node):
             self._compute(state, (msg, r))
 
     def _compute(self, state_item: tuple, ref_item: tuple) -> None:
-        state, q, qd = state_item
+        state, q, q_dot = state_item
         r = ref_item[1]
         key = stamp_key(state.header.stamp)
         # States still waiting for a reference are older than this one: too late now.
@@ -189,7 +189,7 @@ class ControllerNode(Node):
         try:
             # (overflow in the law shows as a non-finite output, checked below)
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                out = self.law.update(t, dt, np.array(q), np.array(qd), ReferenceSample(*r))
+                out = self.law.update(t, dt, np.array(q), np.array(q_dot), ReferenceSample(*r))
             parts = (out.u, out.error, out.error_rate, out.surface, out.tau, out.tau_pd,
                      out.tau_model, out.tau_fuzzy, out.tau_sliding)
             failure = "" if all(np.all(np.isfinite(x)) for x in parts) else "is not finite"

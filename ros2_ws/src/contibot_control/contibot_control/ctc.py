@@ -1,6 +1,6 @@
 """Computed-torque control, the model-based baseline.
 
-    tau = D^(q) (q_d'' + Kv e' + Kp e) + b^(q, q')
+    tau = D^(q) (q_ref'' + Kv e' + Kp e) + b^(q, q')
 
 with D^ and b^ (Coriolis + damping + gravity/springs) from the nominal model. With an
 exact model the error obeys e'' + Kv e' + Kp e = 0: it decays exponentially.
@@ -12,7 +12,7 @@ import numpy as np
 
 from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
-from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+from .law_base import ControlOutput, ReferenceSample, errors, positive, to_actuators
 
 
 class CTCLaw:
@@ -27,12 +27,12 @@ class CTCLaw:
     def reset(self) -> None:
         pass
 
-    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+    def update(self, t: float, dt: float, q: np.ndarray, q_dot: np.ndarray,
                ref: ReferenceSample) -> ControlOutput:
-        e, ed = errors(q, qd, ref)
-        model = ModelTerms(q, qd, self.model)
-        tau_pd = model.times(self.kp * e + self.kv * ed)
-        tau_model = model.times(ref.qdd) + model.bias
+        e, e_dot = errors(q, q_dot, ref)
+        model = ModelTerms(q, q_dot, self.model)
+        tau_pd = model.times(self.kp * e + self.kv * e_dot)
+        tau_model = model.times(ref.q_ref_ddot) + model.bias
         tau = tau_pd + tau_model
-        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
+        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=e_dot,
                              tau_pd=tau_pd, tau_model=tau_model)

@@ -40,7 +40,7 @@ from contibot_common.ros_params import ParameterSet, Spec
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch
 
 from .blend import Blend
-from .laws import LAW_NAMES
+from .registry import LAW_NAMES
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -9,7 +9,7 @@ import numpy as np
 
 from contibot_sim.dynamics import ContinuumParams
 
-from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+from .law_base import ControlOutput, ReferenceSample, errors, non_negative, positive, to_actuators
 
 # Per coordinate s1 s2 s3 theta1 theta2 theta3, calibrated (scripts/calibrate.sh,
 # config/calibrated.yaml; a test keeps them equal) so that every coordinate's start-up
@@ -25,15 +25,15 @@ class PDLaw:
 
     def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, geometry: ContinuumParams | None = None) -> None:
         self.kp = positive("kp", kp)
-        self.kv = positive("kv", kv, allow_zero=True)
+        self.kv = non_negative("kv", kv)
         self.geometry = geometry or ContinuumParams()
 
     def reset(self) -> None:
         pass
 
-    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+    def update(self, t: float, dt: float, q: np.ndarray, q_dot: np.ndarray,
                ref: ReferenceSample) -> ControlOutput:
-        e, ed = errors(q, qd, ref)
-        tau = self.kp * e + self.kv * ed
+        e, e_dot = errors(q, q_dot, ref)
+        tau = self.kp * e + self.kv * e_dot
         return ControlOutput(u=to_actuators(q, tau, self.geometry), tau=tau, error=e,
-                             error_rate=ed, tau_pd=tau)
+                             error_rate=e_dot, tau_pd=tau)

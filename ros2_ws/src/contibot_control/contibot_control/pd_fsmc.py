@@ -12,7 +12,7 @@ One coherent reading of the paper, which writes S as e' + e, e' + 2e and lambda(
 S = e' + lambda e with lambda a parameter, the same surface as the SMC. The fuzzy part
 carries the nonlinear terms that PD cannot reject (gravity, springs, coupling) and adapts
 online; it is in force units per coordinate. The sliding part is scaled by the nominal
-inertia D^ for the reason given in ``smc``. Super-twisting signs: with e = q_d - q, a
+inertia D^ for the reason given in ``smc``. Super-twisting signs: with e = q_ref - q, a
 positive tau makes S' negative, so the textbook law ``-k1 |S|^(1/2) sgn(S) + v,
 v' = -k2 sgn(S)`` (written for S' = +u) appears here with both signs flipped; v is frozen
 outside the dead zone (no windup) and converges in finite time inside it.
@@ -24,7 +24,7 @@ import numpy as np
 from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
 from .fuzzy import FuzzyBank, Shape
-from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+from .law_base import ControlOutput, ReferenceSample, errors, non_negative, positive, to_actuators
 from .pd import DEFAULT_KP, DEFAULT_KV
 
 # Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal).
@@ -45,15 +45,15 @@ class PDFSMCLaw:
         # batch: N states at once; lambda, gamma and span may then be (N, 6), one row per
         # plant (a batched calibration or sensitivity study), the other gains are shared.
         self.kp = positive("kp", kp)
-        self.kv = positive("kv", kv, allow_zero=True)
+        self.kv = non_negative("kv", kv)
         self.lam = positive("lambda", lam, rows=batch)
-        self.k = positive("k", k, allow_zero=True)
+        self.k = non_negative("k", k)
         self.phi = positive("phi", phi)
-        self.k1 = positive("k1", k1, allow_zero=True)
-        self.k2 = positive("k2", k2, allow_zero=True)
-        self.dead_zone = positive("dead_zone", dead_zone, allow_zero=True)
+        self.k1 = non_negative("k1", k1)
+        self.k2 = non_negative("k2", k2)
+        self.dead_zone = non_negative("dead_zone", dead_zone)
         self.fuzzy = FuzzyBank(positive("span", span, rows=batch), n_rules, Shape(shape),
-                               positive("gamma", gamma, allow_zero=True, rows=batch),
+                               non_negative("gamma", gamma, rows=batch),
                                positive("theta_max", theta_max), batch=batch)
         self.model = model or ContinuumParams()
         self.v = np.zeros(6 if batch is None else (batch, 6))   # super-twisting integrals
@@ -65,20 +65,20 @@ class PDFSMCLaw:
         self.fuzzy.reset()
         self.v[:] = 0.0
 
-    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+    def update(self, t: float, dt: float, q: np.ndarray, q_dot: np.ndarray,
                ref: ReferenceSample) -> ControlOutput:
-        e, ed = errors(q, qd, ref)
-        S = ed + self.lam * e
-        tau_pd = self.kp * e + self.kv * ed
+        e, e_dot = errors(q, q_dot, ref)
+        S = e_dot + self.lam * e
+        tau_pd = self.kp * e + self.kv * e_dot
         tau_fuzzy, zeta = self.fuzzy.output(S)
         inside = np.abs(S) < self.dead_zone
         sgn = np.sign(S)
         u_st = np.where(inside, self.k1 * np.sqrt(np.abs(S)) * sgn + self.v, 0.0)
-        tau_sliding = ModelTerms(q, qd, self.model).times(self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st)
+        tau_sliding = ModelTerms(q, q_dot, self.model).times(self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st)
         tau = tau_pd + tau_fuzzy + tau_sliding
         # Update the adaptive states after using them: the output depends on the past only.
         if self.adapting:
             self.fuzzy.adapt(S, zeta, dt)
             self.v = np.where(inside, self.v + self.k2 * sgn * dt, self.v)
-        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
+        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=e_dot,
                              tau_pd=tau_pd, tau_fuzzy=tau_fuzzy, tau_sliding=tau_sliding, surface=S)

@@ -1,7 +1,7 @@
 """Reference trajectories for the six coordinates: sine (the paper's), step, constant.
 
-``sample(t)`` returns (q_d, q_d', q_d'') (6,) each, at time t [s].
-Default sine: q_d = center + A sin(2 pi f t + phase), A = 0.02 m on s, 0.2 rad on theta,
+``sample(t)`` returns ReferenceSample(q_ref, q_ref_dot, q_ref_ddot), (6,) each, at time t [s].
+Default sine: q_ref = center + A sin(2 pi f t + phase), A = 0.02 m on s, 0.2 rad on theta,
 f = 0.5 Hz, phase = pi/2: the reference starts at its maximum while the robot rests at the
 centre (its gravity rest state), so the first peak is a step of A, the classic start-up
 transient whose overshoot the paper reports (docs/model.md section 3).
@@ -15,7 +15,7 @@ import numpy as np
 
 from contibot_sim.dynamics import ContinuumParams, rest_state
 
-from .law import ReferenceSample
+from .law_base import ReferenceSample
 
 DEFAULT_AMPLITUDE = [0.02, 0.02, 0.02, 0.2, 0.2, 0.2]
 DEFAULT_PHASE = math.pi / 2

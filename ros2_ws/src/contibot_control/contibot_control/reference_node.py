@@ -54,7 +54,7 @@ class ReferenceNode(Node):
         sample = self.reference.sample(time_from_msg(msg.header.stamp))
         out = ReferenceMsg()
         out.header.stamp = msg.header.stamp
-        out.position, out.velocity, out.acceleration = sample.q, sample.qd, sample.qdd
+        out.position, out.velocity, out.acceleration = sample.q_ref, sample.q_ref_dot, sample.q_ref_ddot
         self.pub.publish(out)
 
 

@@ -1,7 +1,7 @@
 """Sliding mode control (paper eqs. 22-42) with a boundary layer.
 
     S       = e' + lambda e
-    tau_eq  = D^(q) (q_d'' + lambda e') + b^(q, q')          (nominal model)
+    tau_eq  = D^(q) (q_ref'' + lambda e') + b^(q, q')          (nominal model)
     tau_sw  = D^(q) K sat(S / phi)
     tau     = tau_eq + tau_sw
 
@@ -18,7 +18,7 @@ import numpy as np
 
 from contibot_sim.dynamics import ContinuumParams, ModelTerms
 
-from .law import ControlOutput, ReferenceSample, errors, positive, to_actuators
+from .law_base import ControlOutput, ReferenceSample, errors, non_negative, positive, to_actuators
 
 # Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal): K from
 # the disturbance and model-error bounds, phi = 2 K T (K T / phi = 0.5 at T = 2 ms).
@@ -45,20 +45,20 @@ class SMCLaw:
     def __init__(self, lam=DEFAULT_LAMBDA, k=DEFAULT_K, phi=DEFAULT_PHI,
                  model: ContinuumParams | None = None) -> None:
         self.lam = positive("lambda", lam)
-        self.k = positive("k", k, allow_zero=True)
+        self.k = non_negative("k", k)
         self.phi = positive("phi", phi)
         self.model = model or ContinuumParams()
 
     def reset(self) -> None:
         pass
 
-    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+    def update(self, t: float, dt: float, q: np.ndarray, q_dot: np.ndarray,
                ref: ReferenceSample) -> ControlOutput:
-        e, ed = errors(q, qd, ref)
-        S = ed + self.lam * e
-        model = ModelTerms(q, qd, self.model)
-        tau_model = model.times(ref.qdd + self.lam * ed) + model.bias
+        e, e_dot = errors(q, q_dot, ref)
+        S = e_dot + self.lam * e
+        model = ModelTerms(q, q_dot, self.model)
+        tau_model = model.times(ref.q_ref_ddot + self.lam * e_dot) + model.bias
         tau_sw = model.times(self.k * sat(S / self.phi))
         tau = tau_model + tau_sw
-        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=ed,
+        return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=e_dot,
                              tau_model=tau_model, tau_sliding=tau_sw, surface=S)

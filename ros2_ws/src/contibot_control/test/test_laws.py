@@ -5,11 +5,11 @@ import pytest
 from contibot_control.closed_loop import simulate
 from contibot_control.ctc import CTCLaw
 from contibot_control.fuzzy import FuzzyBank
-from contibot_control.laws import build, defaults
 from contibot_control.nominal import nominal_model
 from contibot_control.pd import PDLaw
 from contibot_control.pd_fsmc import PDFSMCLaw
 from contibot_control.reference import Reference
+from contibot_control.registry import build, defaults
 from contibot_control.smc import SMCLaw, boundary_layer_ratio
 from contibot_sim.disturbance import BandLimitedNoise
 
@@ -37,7 +37,7 @@ def test_invalid_gains_are_refused():
 
 def rms(trace):
     m = trace.t >= 2.0
-    return np.sqrt(((trace.ref - trace.q)[m] ** 2).mean(0))
+    return np.sqrt(((trace.q_ref - trace.q)[m] ** 2).mean(0))
 
 
 def test_ctc_with_exact_model_decays_exponentially():
@@ -48,7 +48,7 @@ def test_ctc_with_exact_model_decays_exponentially():
     amp = np.array([0.02] * 3 + [0.2] * 3)
     step = Reference(kind="step", amplitude=amp)
     tr = simulate(CTCLaw(), step, duration=0.6)
-    e = tr.ref - tr.q
+    e = tr.q_ref - tr.q
     slow = [0, 1, 3, 4]
     for t in (0.05, 0.1, 0.2):
         k = round(t / 0.002)
@@ -102,12 +102,12 @@ def test_batched_laws_match_single_laws(name):
     batched = build(name, defaults(name), batch=n)
     for step in range(5):   # a few steps, so that adaptive states are compared too
         t = 0.1 + 0.002 * step
-        q = np.array([ref_gen.sample(t).q for _ in range(n)]) + rng.normal(0, 0.02, (n, 6))
-        qd = rng.normal(0, 0.3, (n, 6))
+        q = np.array([ref_gen.sample(t).q_ref for _ in range(n)]) + rng.normal(0, 0.02, (n, 6))
+        q_dot = rng.normal(0, 0.3, (n, 6))
         ref = ref_gen.sample(t)
-        out = batched.update(t, 0.002, q, qd, ref)
+        out = batched.update(t, 0.002, q, q_dot, ref)
         for i, law in enumerate(single):
-            one = law.update(t, 0.002, q[i], qd[i], ref)
+            one = law.update(t, 0.002, q[i], q_dot[i], ref)
             np.testing.assert_allclose(out.u[i], one.u, rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(out.tau[i], one.tau, rtol=1e-12, atol=1e-12)
 

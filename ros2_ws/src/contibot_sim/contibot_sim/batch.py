@@ -22,12 +22,12 @@ class BatchPlant:
     """N continuum sections.
 
     params : one ContinuumParams per plant
-    q0, qd0 : (N, 6) or (6,) initial states
+    q0, q_dot0 : (N, 6) or (6,) initial states
     dt : physics step [s]
     integrator : name in ``INTEGRATORS``
     """
 
-    def __init__(self, params: Sequence[ContinuumParams], q0, qd0, dt: float = 1e-3,
+    def __init__(self, params: Sequence[ContinuumParams], q0, q_dot0, dt: float = 1e-3,
                  integrator: str = "rk4") -> None:
         if not params:
             raise ValueError("BatchPlant needs at least one parameter set")
@@ -42,12 +42,12 @@ class BatchPlant:
         self.integrator = integrator
         self._step = INTEGRATORS[integrator]
         self.q0 = np.broadcast_to(np.asarray(q0, dtype=float), (self.n, 6)).copy()
-        self.qd0 = np.broadcast_to(np.asarray(qd0, dtype=float), (self.n, 6)).copy()
+        self.q_dot0 = np.broadcast_to(np.asarray(q_dot0, dtype=float), (self.n, 6)).copy()
         self.reset()
 
     def reset(self) -> None:
         self._q = self.q0.copy()        # (N, 6), C order: one plant's state is one row
-        self._qd = self.qd0.copy()
+        self._q_dot = self.q_dot0.copy()
         self.steps = 0
         self.t = 0.0
 
@@ -62,7 +62,7 @@ class BatchPlant:
         n = max(1, round(duration / self.dt))
         fast = compiled.kernels()
         if fast is not None:
-            fast.batch_advance(self.integrator, self._q, self._qd, u, self._carray, self.dt, n)
+            fast.batch_advance(self.integrator, self._q, self._q_dot, u, self._carray, self.dt, n)
         else:
             self._advance_numpy(u, n)
         self.steps += n
@@ -71,23 +71,23 @@ class BatchPlant:
     def _advance_numpy(self, u: np.ndarray, n: int) -> None:
         cols = [np.ascontiguousarray(u[:, j]) for j in range(6)]
         c = self.coeffs
-        q, qd = list(self._q.T.copy()), list(self._qd.T.copy())
+        q, q_dot = list(self._q.T.copy()), list(self._q_dot.T.copy())
         # Stacked (6, N) temporaries only while they stay small (about 100 kB): larger
         # ones go through mmap at every operation and cost more than they save.
         if self._step is rk4_step and self.n <= 2048:
-            q, qd = self._advance_rk4(q, qd, cols, n)
+            q, q_dot = self._advance_rk4(q, q_dot, cols, n)
         else:
             for _ in range(n):
-                q, qd = self._step(accelerations, q, qd, self.dt, cols, c, None)
+                q, q_dot = self._step(accelerations, q, q_dot, self.dt, cols, c, None)
         self._q[:] = np.array(q).T
-        self._qd[:] = np.array(qd).T
+        self._q_dot[:] = np.array(q_dot).T
 
-    def _advance_rk4(self, q, qd, cols: list[np.ndarray], n: int):
+    def _advance_rk4(self, q, q_dot, cols: list[np.ndarray], n: int):
         """rk4_step on the state stacked as (6, N) arrays: the same arithmetic as the
         list version, in a few whole-array operations instead of six per update."""
         c, dt = self.coeffs, self.dt
         h, s = 0.5 * dt, dt / 6.0
-        q, v = np.array(q), np.array(qd)
+        q, v = np.array(q), np.array(q_dot)
 
         def accel(x, y):
             return np.array(accelerations(list(x), list(y), cols, c))
@@ -105,5 +105,5 @@ class BatchPlant:
         return list(q), list(v)
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(q, qd) as (N, 6) arrays (copies)."""
-        return self._q.copy(), self._qd.copy()
+        """(q, q_dot) as (N, 6) arrays (copies)."""
+        return self._q.copy(), self._q_dot.copy()

@@ -110,20 +110,20 @@ def _rk4_sum_t(x, s, a, b, c, d):
             x[5] + s * (a[5] + 2.0 * b[5] + 2.0 * c[5] + d[5]))
 
 
-def _accel(q, qd, u, c, tau_ext):
-    return _accelerations(q, qd, u, c, tau_ext, math.sin, math.cos)
+def _accel(q, q_dot, u, c, tau_ext):
+    return _accelerations(q, q_dot, u, c, tau_ext, math.sin, math.cos)
 
 
-def _in_range(q, qd):
+def _in_range(q, q_dot):
     """The physical range ``Plant`` checks: every component finite, s1..s3 > 0."""
     for k in range(6):
-        if not (math.isfinite(q[k]) and math.isfinite(qd[k])):
+        if not (math.isfinite(q[k]) and math.isfinite(q_dot[k])):
             return False
     return q[0] > 0.0 and q[1] > 0.0 and q[2] > 0.0
 
 
-def _forward_dynamics(q, qd, u, c, tau_ext):
-    return _accel(q, qd, u, c, tau_ext)
+def _forward_dynamics(q, q_dot, u, c, tau_ext):
+    return _accel(q, q_dot, u, c, tau_ext)
 
 
 def _step(method, accel, x, v, dt, u, c, tau_ext):
@@ -132,13 +132,13 @@ def _step(method, accel, x, v, dt, u, c, tau_ext):
     return integrators.semi_implicit_euler_step(accel, x, v, dt, u, c, tau_ext)
 
 
-def _advance(method, q, qd, u, c, tau_ext, dt, n):
-    """n steps from (q, qd); stops before the first state out of range.
+def _advance(method, q, q_dot, u, c, tau_ext, dt, n):
+    """n steps from (q, q_dot); stops before the first state out of range.
 
-    Returns (steps done, q, qd, the next state: the rejected one when done < n).
+    Returns (steps done, q, q_dot, the next state: the rejected one when done < n).
     """
     cc = to_fixed_tuple(c, 32)
-    x, v = q, qd
+    x, v = q, q_dot
     for k in range(n):
         xn, vn = _step(method, _accel, x, v, dt, u, cc, tau_ext)
         if not _in_range(xn, vn):
@@ -147,18 +147,18 @@ def _advance(method, q, qd, u, c, tau_ext, dt, n):
     return n, x, v, x, v
 
 
-def _batch_advance(method, Q, QD, U, C, dt, n):
-    """n steps of N plants in place: Q, QD (N, 6), U (N, 6) held, C (N, 32)."""
+def _batch_advance(method, Q, Q_DOT, U, C, dt, n):
+    """n steps of N plants in place: Q, Q_DOT (N, 6), U (N, 6) held, C (N, 32)."""
     for i in prange(Q.shape[0]):
         x = to_fixed_tuple(Q[i], 6)
-        v = to_fixed_tuple(QD[i], 6)
+        v = to_fixed_tuple(Q_DOT[i], 6)
         u = to_fixed_tuple(U[i], 6)
         c = to_fixed_tuple(C[i], 32)
         for _ in range(n):
             x, v = _step(method, _accel, x, v, dt, u, c, None)
         for j in range(6):
             Q[i, j] = x[j]
-            QD[i, j] = v[j]
+            Q_DOT[i, j] = v[j]
 
 
 # -- many plants on SIMD lanes ---------------------------------------------------------
@@ -173,7 +173,7 @@ def _batch_advance(method, Q, QD, U, C, dt, n):
 # (a constant), so that LLVM sees that no row overlaps another.
 
 LANES = 128
-_RQ, _RV, _RU, _RC = 0, 6, 12, 18             # rows of S: q, qd, u, c (32)
+_RQ, _RV, _RU, _RC = 0, 6, 12, 18             # rows of S: q, q_dot, u, c (32)
 _RIN, _ROUT = 50, 62                          # a stage's input (v, a) and output (v, a)
 _RSV, _RSA = 74, 92                           # the stages' velocities v2..v4, accelerations a1..a4
 _ROWS = 116
@@ -203,25 +203,25 @@ def _copy_rows(S, src, dst, rows):
 
 
 def _lanes_stage(S, first, h):
-    """A stage for every plant of a block: the acceleration at (q + h v, qd + h a) for
-    (v, a) in the input rows, or at (q, qd) for the first; its velocity and acceleration
+    """A stage for every plant of a block: the acceleration at (q + h v, q_dot + h a) for
+    (v, a) in the input rows, or at (q, q_dot) for the first; its velocity and acceleration
     to the output rows. Every row a constant: LLVM sees them apart, and vectorizes."""
     for i in range(LANES):
         q = _row6(S, _RQ, i)
-        qd = _row6(S, _RV, i)
+        q_dot = _row6(S, _RV, i)
         if not first:
             q = integrators._axpy(q, h, _row6(S, _RIN, i))
-            qd = integrators._axpy(qd, h, _row6(S, _RIN + 6, i))
+            q_dot = integrators._axpy(q_dot, h, _row6(S, _RIN + 6, i))
         c = _row8(S, _RC, i) + _row8(S, _RC + 8, i) + _row8(S, _RC + 16, i) + _row8(S, _RC + 24, i)
-        _store6(S, _ROUT, i, qd)
-        _store6(S, _ROUT + 6, i, dynamics._accelerations(q, qd, _row6(S, _RU, i), c, None, math.sin, math.cos))
+        _store6(S, _ROUT, i, q_dot)
+        _store6(S, _ROUT + 6, i, dynamics._accelerations(q, q_dot, _row6(S, _RU, i), c, None, math.sin, math.cos))
 
 
 def _lanes_rk4_step(S, dt):
     """``rk4_step`` for every plant of a block, stage by stage."""
     h = 0.5 * dt
     # stage k (0..3) starts from the previous one's velocity and acceleration:
-    # (qd, a1), (v2, a2), (v3, a3) for k = 1, 2, 3, with steps h, h, dt
+    # (q_dot, a1), (v2, a2), (v3, a3) for k = 1, 2, 3, with steps h, h, dt
     for k, step in enumerate((0.0, h, h, dt)):
         if k:
             _copy_rows(S, _RSV + 6 * (k - 2) if k > 1 else _RV, _RIN, 6)
@@ -234,10 +234,10 @@ def _lanes_rk4_step(S, dt):
     v2, v3, v4 = _RSV, _RSV + 6, _RSV + 12
     a1, a2, a3, a4 = _RSA, _RSA + 6, _RSA + 12, _RSA + 18
     for i in range(LANES):
-        q, qd = _row6(S, _RQ, i), _row6(S, _RV, i)
-        _store6(S, _RQ, i, integrators._rk4_sum(q, s, qd, _row6(S, v2, i), _row6(S, v3, i),
+        q, q_dot = _row6(S, _RQ, i), _row6(S, _RV, i)
+        _store6(S, _RQ, i, integrators._rk4_sum(q, s, q_dot, _row6(S, v2, i), _row6(S, v3, i),
                                                 _row6(S, v4, i)))
-        _store6(S, _RV, i, integrators._rk4_sum(qd, s, _row6(S, a1, i), _row6(S, a2, i),
+        _store6(S, _RV, i, integrators._rk4_sum(q_dot, s, _row6(S, a1, i), _row6(S, a2, i),
                                                 _row6(S, a3, i), _row6(S, a4, i)))
 
 
@@ -245,12 +245,12 @@ def _lanes_euler_step(S, dt):
     """``semi_implicit_euler_step`` for every plant of a block."""
     _lanes_stage(S, True, 0.0)
     for i in range(LANES):
-        qd = integrators._axpy(_row6(S, _RV, i), dt, _row6(S, _ROUT + 6, i))
-        _store6(S, _RQ, i, integrators._axpy(_row6(S, _RQ, i), dt, qd))
-        _store6(S, _RV, i, qd)
+        q_dot = integrators._axpy(_row6(S, _RV, i), dt, _row6(S, _ROUT + 6, i))
+        _store6(S, _RQ, i, integrators._axpy(_row6(S, _RQ, i), dt, q_dot))
+        _store6(S, _RV, i, q_dot)
 
 
-def _lanes_block(method, Q, QD, U, C, dt, n, b):
+def _lanes_block(method, Q, Q_DOT, U, C, dt, n, b):
     """n steps of block b of LANES plants, in place (the last block filled up with
     copies of the last plant, which are computed and dropped)."""
     N = Q.shape[0]
@@ -259,7 +259,7 @@ def _lanes_block(method, Q, QD, U, C, dt, n, b):
         p = min(b * LANES + i, N - 1)
         for j in range(6):
             S[(_RQ + j) * LANES + i] = Q[p, j]
-            S[(_RV + j) * LANES + i] = QD[p, j]
+            S[(_RV + j) * LANES + i] = Q_DOT[p, j]
             S[(_RU + j) * LANES + i] = U[p, j]
         for j in range(32):
             S[(_RC + j) * LANES + i] = C[p, j]
@@ -271,13 +271,13 @@ def _lanes_block(method, Q, QD, U, C, dt, n, b):
     for i in range(min(LANES, N - b * LANES)):
         for j in range(6):
             Q[b * LANES + i, j] = S[(_RQ + j) * LANES + i]
-            QD[b * LANES + i, j] = S[(_RV + j) * LANES + i]
+            Q_DOT[b * LANES + i, j] = S[(_RV + j) * LANES + i]
 
 
-def _batch_advance_lanes(method, Q, QD, U, C, dt, n):
+def _batch_advance_lanes(method, Q, Q_DOT, U, C, dt, n):
     """``_batch_advance`` by blocks of LANES plants, the blocks spread over the cores."""
     for b in prange((Q.shape[0] + LANES - 1) // LANES):
-        _lanes_block(method, Q, QD, U, C, dt, n, b)
+        _lanes_block(method, Q, Q_DOT, U, C, dt, n, b)
 
 
 class Kernels:
@@ -291,7 +291,7 @@ class Kernels:
         self._batch = cached(jit(parallel=True, **opts)(_batch_advance))
         self._batch_lanes = cached(jit(parallel=True, **opts)(_batch_advance_lanes))
 
-    def forward_dynamics(self, q, qd, u, c: np.ndarray, tau_ext=None) -> np.ndarray:
+    def forward_dynamics(self, q, q_dot, u, c: np.ndarray, tau_ext=None) -> np.ndarray:
         """``dynamics.forward_dynamics`` (c: ``ContinuumParams._carray``).
 
         Calls the compiled function's entry point, which takes its arguments as they
@@ -300,10 +300,10 @@ class Kernels:
         """
         entry = self._fd_entry.get(tau_ext is None) or self._fd_entry_for(tau_ext is None)
         try:
-            return np.array(entry(_six(q), _six(qd), _six(u), c, None if tau_ext is None else _six(tau_ext)))
+            return np.array(entry(_six(q), _six(q_dot), _six(u), c, None if tau_ext is None else _six(tau_ext)))
         except TypeError:
-            raise ValueError("forward_dynamics: q, qd, u and tau_ext need six numbers each, got "
-                             f"{q!r}, {qd!r}, {u!r}, {tau_ext!r}") from None
+            raise ValueError("forward_dynamics: q, q_dot, u and tau_ext need six numbers each, got "
+                             f"{q!r}, {q_dot!r}, {u!r}, {tau_ext!r}") from None
 
     def _fd_entry_for(self, plain: bool):
         import numba
@@ -314,18 +314,18 @@ class Kernels:
         self._fd_entry[plain] = entry
         return entry
 
-    def advance(self, integrator: str, q: Sequence[float], qd: Sequence[float], u: Sequence[float],
+    def advance(self, integrator: str, q: Sequence[float], q_dot: Sequence[float], u: Sequence[float],
                 c: np.ndarray, tau_ext: Sequence[float] | None, dt: float, n: int):
-        """n steps of one plant: (steps done, q, qd, next q, next qd), tuples of six floats;
+        """n steps of one plant: (steps done, q, q_dot, next q, next q_dot), tuples of six floats;
         done < n when the next state left the physical range (finite, s > 0)."""
-        return self._advance(INTEGRATOR_NAMES.index(integrator), _six(q), _six(qd), _six(u), c,
+        return self._advance(INTEGRATOR_NAMES.index(integrator), _six(q), _six(q_dot), _six(u), c,
                              None if tau_ext is None else _six(tau_ext), float(dt), int(n))
 
-    def batch_advance(self, integrator: str, Q: np.ndarray, QD: np.ndarray, U: np.ndarray,
+    def batch_advance(self, integrator: str, Q: np.ndarray, Q_DOT: np.ndarray, U: np.ndarray,
                       C: np.ndarray, dt: float, n: int) -> None:
         """n steps of N plants in place (all arrays C-contiguous float64, (N, 6) / (N, 32))."""
         run = self._batch_lanes if Q.shape[0] >= LANES else self._batch
-        run(INTEGRATOR_NAMES.index(integrator), Q, QD, U, C, float(dt), int(n))
+        run(INTEGRATOR_NAMES.index(integrator), Q, Q_DOT, U, C, float(dt), int(n))
 
 
 def _six(x) -> tuple:
@@ -428,9 +428,9 @@ def warm() -> float:
         for name in INTEGRATOR_NAMES:
             fast.advance(name, q, zero, zero, c._carray, ext, 1e-3, 1)
     for n in (1, LANES):                          # the per-plant and the lanes kernels
-        Q, QD, U = np.tile(q, (n, 1)), np.zeros((n, 6)), np.zeros((n, 6))
+        Q, Q_DOT, U = np.tile(q, (n, 1)), np.zeros((n, 6)), np.zeros((n, 6))
         for name in INTEGRATOR_NAMES:
-            fast.batch_advance(name, Q, QD, U, np.tile(c._carray, (n, 1)), 1e-3, 1)
+            fast.batch_advance(name, Q, Q_DOT, U, np.tile(c._carray, (n, 1)), 1e-3, 1)
     return time.perf_counter() - t0
 
 

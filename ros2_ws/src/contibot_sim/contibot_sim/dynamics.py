@@ -3,7 +3,7 @@
 Coordinates ``q = [s1, s2, s3, theta1, theta2, theta3]`` in [m, m, m, rad, rad, rad];
 actuator forces ``u = [F11, F21, F12, F22, F13, F23]`` in N. The equations of motion are
 
-    mass_matrix(q) @ qdd + bias_forces(q, qd) = force_coefficients(q) @ u + tau_ext
+    mass_matrix(q) @ q_ddot + bias_forces(q, q_dot) = force_coefficients(q) @ u + tau_ext
 
 Derivation. The point masses sit at (frame N, unit vectors n1, n2)::
 
@@ -12,12 +12,12 @@ Derivation. The point masses sit at (frame N, unit vectors n1, n2)::
     p3 = p2 + (s3 sin a12, s3 cos a12)                       a12 = theta1 + theta2
 
 With the Jacobians ``J_i = dp_i/dq`` (columns written out in ``_kernel``), the kinetic
-energy ``T = 1/2 sum m_i |J_i qd|^2 + 1/2 sum I_k w_k^2`` (w1 = th1', w2 = th1'+th2',
+energy ``T = 1/2 sum m_i |J_i q_dot|^2 + 1/2 sum I_k w_k^2`` (w1 = th1', w2 = th1'+th2',
 w3 = th1'+th2'+th3') gives ``D = sum m_i J_i^T J_i + sum I_k W_k^T W_k`` and the
-Coriolis/centrifugal vector ``sum m_i J_i^T a_i`` with ``a_i = (dJ_i/dt) qd`` the
-acceleration of mass i at zero ``qdd``. ``G = dP/dq`` is the gradient of gravity
+Coriolis/centrifugal vector ``sum m_i J_i^T a_i`` with ``a_i = (dJ_i/dt) q_dot`` the
+acceleration of mass i at zero ``q_ddot``. ``G = dP/dq`` is the gradient of gravity
 (acting along +n2, ``P_g = -sum m_i g y_i``) and of the actuator springs, whose lengths
-change by ``s_i +/- (l/2) theta_i``; the damping force is ``dR/dqd`` of the Rayleigh
+change by ``s_i +/- (l/2) theta_i``; the damping force is ``dR/dq_dot`` of the Rayleigh
 function with the same lengths. ``Fcoeff`` is the Jacobian of those actuator lengths
 transposed, expressed through the module frames (paper eqs. 7-12, 14).
 
@@ -165,11 +165,11 @@ class ContinuumParams:
                          else getattr(self, f.name)) for f in fields(self) if f.init}
 
 
-def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Coeffs,
+def _kernel(q: Sequence[Any], q_dot: Sequence[Any], u: Sequence[Any] | None, c: _Coeffs,
             sin: Callable[[Any], Any], cos: Callable[[Any], Any]):
-    """Entries of D and of ``rhs = Fcoeff(q) u - bias(q, qd)``.
+    """Entries of D and of ``rhs = Fcoeff(q) u - bias(q, q_dot)``.
 
-    Works elementwise: q, qd, u may hold floats or (N,) arrays; with ``u=None`` the
+    Works elementwise: q, q_dot, u may hold floats or (N,) arrays; with ``u=None`` the
     actuator part is left out (rhs = -bias). Returns ``(D, rhs)``: D a 6x6 nested tuple
     (structural zeros are the float 0.0), rhs a tuple of 6.
 
@@ -178,14 +178,14 @@ def _kernel(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Co
     """
     t1 = q[3]
     a12 = t1 + q[4]
-    return _kernel_trig(q, qd, u, c, sin(t1), cos(t1), sin(a12), cos(a12))
+    return _kernel_trig(q, q_dot, u, c, sin(t1), cos(t1), sin(a12), cos(a12))
 
 
-def _kernel_trig(q, qd, u, c, sa1, ca1, sa12, ca12):
+def _kernel_trig(q, q_dot, u, c, sa1, ca1, sa12, ca12):
     """``_kernel`` given sin and cos of theta1 and of theta1 + theta2: arithmetic only
     (the compiled batch computes the four for many plants first, then this on SIMD lanes)."""
     s1, s2, s3, t1, t2, t3 = q
-    v1, v2, v3, w1, w2, w3 = qd
+    v1, v2, v3, w1, w2, w3 = q_dot
     _m1, m2, m3, _i1, _i2, i3, k11, k12, k13, k21, k22, k23, \
         c11, c12, c13, c21, c22, c23, s01, s02, s03, _l, _g, \
         hl, m23, mtot, i23, i123, gy2, gy3, gy23, gtot = c
@@ -220,7 +220,7 @@ def _kernel_trig(q, qd, u, c, sa1, ca1, sa12, ca12):
          (d04, d14, 0.0, d34, d44, i3),
          (0.0, 0.0, 0.0, i3, i3, i3))
 
-    # Accelerations of the masses at zero qdd: a_i = (dJ_i/dt) qd.
+    # Accelerations of the masses at zero q_ddot: a_i = (dJ_i/dt) q_dot.
     w12 = w1 + w2
     ax2 = 2.0 * v2 * ca1 * w1 + y2t1 * w1 * w1
     ay2 = -2.0 * v2 * sa1 * w1 - x2t1 * w1 * w1
@@ -239,7 +239,7 @@ def _kernel_trig(q, qd, u, c, sa1, ca1, sa12, ca12):
     f13 = k13 * (e3 + b3) + c13 * (v3 + r3_)
     f23 = k23 * (e3 - b3) + c23 * (v3 - r3_)
 
-    # -bias = -(sum m_i J_i^T a_i + dR/dqd + dP/dq); gravity enters dP/dq as -m g dy/dq.
+    # -bias = -(sum m_i J_i^T a_i + dR/dq_dot + dP/dq); gravity enters dP/dq as -m g dy/dq.
     r0 = -(m2 * ay2 + m3 * ay3) + gtot - f11 - f21
     r1 = -(m2 * (sa1 * ax2 + ca1 * ay2) + m3 * (sa1 * ax3 + ca1 * ay3)) \
         + gy23 * ca1 - f12 - f22
@@ -309,35 +309,35 @@ def force_coefficients(q: Sequence[float], p: ContinuumParams) -> np.ndarray:
                      [0.0, 0.0, 0.0, 0.0, h, -h]])
 
 
-def bias_forces(q: Sequence[float], qd: Sequence[float], p: ContinuumParams) -> np.ndarray:
+def bias_forces(q: Sequence[float], q_dot: Sequence[float], p: ContinuumParams) -> np.ndarray:
     """Coriolis/centrifugal + damping + gravity/spring forces, (6,) [N, N, N, N m, N m, N m].
 
-    q: (6,) positions, qd: (6,) velocities.
+    q: (6,) positions, q_dot: (6,) velocities.
     """
-    _, rhs = _kernel(_split(q), _split(qd), None, p._coeffs, math.sin, math.cos)
+    _, rhs = _kernel(_split(q), _split(q_dot), None, p._coeffs, math.sin, math.cos)
     return -np.array(rhs)
 
 
-def forward_dynamics(q: Sequence[float], qd: Sequence[float], u: Sequence[float],
+def forward_dynamics(q: Sequence[float], q_dot: Sequence[float], u: Sequence[float],
                      p: ContinuumParams, tau_ext: Sequence[float] | None = None) -> np.ndarray:
-    """Accelerations qdd (6,) for state (q, qd), actuator forces u and external forces.
+    """Accelerations q_ddot (6,) for state (q, q_dot), actuator forces u and external forces.
 
-    q, qd: (6,); u: (6,) [F11, F21, F12, F22, F13, F23] in N;
+    q, q_dot: (6,); u: (6,) [F11, F21, F12, F22, F13, F23] in N;
     tau_ext: (6,) generalized forces added to Fcoeff u, or None.
     Compiled (``compiled``, about 1 us a call) where numba is available, else numpy.
     """
     fast = _compiled.kernels()
     if fast is not None:
-        return fast.forward_dynamics(q, qd, u, p._carray, tau_ext)
-    return np.array(accelerations(_split(q), _split(qd), _split(u), p._coeffs,
+        return fast.forward_dynamics(q, q_dot, u, p._carray, tau_ext)
+    return np.array(accelerations(_split(q), _split(q_dot), _split(u), p._coeffs,
                                   None if tau_ext is None else _split(tau_ext)))
 
 
-def energy(q: Sequence[float], qd: Sequence[float], p: ContinuumParams) -> float:
+def energy(q: Sequence[float], q_dot: Sequence[float], p: ContinuumParams) -> float:
     """Total energy T + P [J] (gravity along +n2, springs at rest length s0)."""
     s1, s2, s3, t1, t2, t3 = _split(q)
-    qdv = np.asarray(qd, dtype=float)
-    kinetic = 0.5 * float(qdv @ mass_matrix(q, p) @ qdv)
+    v = np.asarray(q_dot, dtype=float)
+    kinetic = 0.5 * float(v @ mass_matrix(q, p) @ v)
     c = p._coeffs
     y2 = s1 + s2 * math.cos(t1)
     y3 = y2 + s3 * math.cos(t1 + t2)
@@ -371,7 +371,7 @@ def rest_state(p: ContinuumParams) -> np.ndarray:
 
 
 def _solve(D: Sequence[Sequence[Any]], rhs: Sequence[Any]) -> tuple[Any, ...]:
-    """Solve ``D qdd = rhs`` by the structure of D, elementwise (floats or (N,) arrays).
+    """Solve ``D q_ddot = rhs`` by the structure of D, elementwise (floats or (N,) arrays).
 
     The theta3 row ``I3 (a3 + a4 + a5) = r5`` eliminates a5 (its Schur complement takes
     I3 off the theta1/theta2 block), and the remaining 5x5 matrix, symmetric positive
@@ -425,24 +425,24 @@ def _plus(x: Sequence[Any], y: Sequence[Any]) -> list[Any]:
     return [a + b for a, b in zip(x, y)]
 
 
-def _accelerations(q, qd, u, c, tau_ext, sin, cos):
+def _accelerations(q, q_dot, u, c, tau_ext, sin, cos):
     """Kernel, external forces, solve: the body shared by the numpy and compiled paths."""
-    D, rhs = _kernel(q, qd, u, c, sin, cos)
+    D, rhs = _kernel(q, q_dot, u, c, sin, cos)
     if tau_ext is not None:
         rhs = _plus(rhs, tau_ext)
     return _solve(D, rhs)
 
 
-def accelerations(q: Sequence[Any], qd: Sequence[Any], u: Sequence[Any] | None, c: _Coeffs,
+def accelerations(q: Sequence[Any], q_dot: Sequence[Any], u: Sequence[Any] | None, c: _Coeffs,
                   tau_ext: Sequence[Any] | None = None) -> tuple[Any, ...]:
-    """qdd as six components: the numpy path's hot path (the reference of ``compiled``).
+    """q_ddot as six components: the numpy path's hot path (the reference of ``compiled``).
 
     Components are floats (one plant, ``c`` from ``ContinuumParams``) or (N,) arrays (N
     plants, ``c`` from ``batch_coeffs``); the same kernel and solver serve both.
     """
     if isinstance(q[0], np.ndarray):
-        return _accelerations(q, qd, u, c, tau_ext, np.sin, np.cos)
-    return _accelerations(q, qd, u, c, tau_ext, math.sin, math.cos)
+        return _accelerations(q, q_dot, u, c, tau_ext, np.sin, np.cos)
+    return _accelerations(q, q_dot, u, c, tau_ext, math.sin, math.cos)
 
 
 def batch_coeffs(params: Sequence[ContinuumParams]) -> _Coeffs:
@@ -465,17 +465,17 @@ def _stack(cols: list[Any], like: np.ndarray) -> np.ndarray:
 
 
 class ModelTerms:
-    """D(q) and bias(q, qd) of one state (6,) or N states (N, 6), from one kernel call.
+    """D(q) and bias(q, q_dot) of one state (6,) or N states (N, 6), from one kernel call.
 
     For model-based controllers, which need ``D @ a`` for several a and the bias once:
     ``terms.times(a)`` is D(q) @ a, ``terms.bias`` the bias forces, both shaped like q.
     """
 
-    def __init__(self, q, qd, p: ContinuumParams) -> None:
+    def __init__(self, q, q_dot, p: ContinuumParams) -> None:
         self._like = np.asarray(q, dtype=float)
         qc = _columns(q)
         trig = (np.sin, np.cos) if isinstance(qc[0], np.ndarray) else (math.sin, math.cos)
-        self._D, rhs = _kernel(qc, _columns(qd), None, p._coeffs, *trig)
+        self._D, rhs = _kernel(qc, _columns(q_dot), None, p._coeffs, *trig)
         self.bias = -_stack(rhs, self._like)
 
     def times(self, a) -> np.ndarray:

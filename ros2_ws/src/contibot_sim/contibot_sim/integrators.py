@@ -1,4 +1,4 @@
-"""Fixed-step integrators for ``qdd = accel(q, qd, u, c, tau_ext)``.
+"""Fixed-step integrators for ``q_ddot = accel(q, q_dot, u, c, tau_ext)``.
 
 States are six components, each a float (one plant) or an (N,) array (N plants stepped
 at once); the same code serves both, so batched and single runs agree. numba compiles
@@ -15,14 +15,14 @@ Accel = Callable[[Any, Any, Any, Any, Any], Sequence[Any]]
 
 
 class Integrator(Protocol):
-    """One fixed step of length dt [s]: returns the new (q, qd).
+    """One fixed step of length dt [s]: returns the new (q, q_dot).
 
-    ``accel(q, qd, u, c, tau_ext)`` gives the accelerations (``dynamics.accelerations``);
+    ``accel(q, q_dot, u, c, tau_ext)`` gives the accelerations (``dynamics.accelerations``);
     u, c and tau_ext are passed through as they are, so that no closure is built per
     step (and numba can inline the whole step: no ``*args``).
     """
 
-    def __call__(self, accel: Accel, q: Sequence[Any], qd: Sequence[Any], dt: float,
+    def __call__(self, accel: Accel, q: Sequence[Any], q_dot: Sequence[Any], dt: float,
                  u: Any, c: Any, tau_ext: Any) -> tuple[list[Any], list[Any]]: ...
 
 
@@ -37,26 +37,26 @@ def _rk4_sum(x: Sequence[Any], s: float, a: Sequence[Any], b: Sequence[Any], c: 
     return [xi + s * (ai + 2.0 * bi + 2.0 * ci + di) for xi, ai, bi, ci, di in zip(x, a, b, c, d)]
 
 
-def rk4_step(accel: Accel, q: Sequence[Any], qd: Sequence[Any], dt: float, u: Any, c: Any,
+def rk4_step(accel: Accel, q: Sequence[Any], q_dot: Sequence[Any], dt: float, u: Any, c: Any,
              tau_ext: Any) -> tuple[list[Any], list[Any]]:
     """Classic fourth-order Runge-Kutta step of the second-order system."""
     h = 0.5 * dt
-    a1 = accel(q, qd, u, c, tau_ext)
-    v2 = _axpy(qd, h, a1)
-    a2 = accel(_axpy(q, h, qd), v2, u, c, tau_ext)
-    v3 = _axpy(qd, h, a2)
+    a1 = accel(q, q_dot, u, c, tau_ext)
+    v2 = _axpy(q_dot, h, a1)
+    a2 = accel(_axpy(q, h, q_dot), v2, u, c, tau_ext)
+    v3 = _axpy(q_dot, h, a2)
     a3 = accel(_axpy(q, h, v2), v3, u, c, tau_ext)
-    v4 = _axpy(qd, dt, a3)
+    v4 = _axpy(q_dot, dt, a3)
     a4 = accel(_axpy(q, dt, v3), v4, u, c, tau_ext)
     s = dt / 6.0
-    return _rk4_sum(q, s, qd, v2, v3, v4), _rk4_sum(qd, s, a1, a2, a3, a4)
+    return _rk4_sum(q, s, q_dot, v2, v3, v4), _rk4_sum(q_dot, s, a1, a2, a3, a4)
 
 
-def semi_implicit_euler_step(accel: Accel, q: Sequence[Any], qd: Sequence[Any], dt: float, u: Any,
+def semi_implicit_euler_step(accel: Accel, q: Sequence[Any], q_dot: Sequence[Any], dt: float, u: Any,
                              c: Any, tau_ext: Any) -> tuple[list[Any], list[Any]]:
     """Symplectic Euler: first order, one evaluation; for comparison only."""
-    qd_next = _axpy(qd, dt, accel(q, qd, u, c, tau_ext))
-    return _axpy(q, dt, qd_next), qd_next
+    q_dot_next = _axpy(q_dot, dt, accel(q, q_dot, u, c, tau_ext))
+    return _axpy(q, dt, q_dot_next), q_dot_next
 
 
 INTEGRATORS: dict[str, Integrator] = {"rk4": rk4_step, "semi_implicit_euler": semi_implicit_euler_step}

@@ -49,13 +49,13 @@ class Plant:
     Parameters
     ----------
     params : physical parameters
-    q0, qd0 : initial state, (6,) each
+    q0, q_dot0 : initial state, (6,) each
     dt : physics step [s], > 0
     integrator : name in ``INTEGRATORS``
     disturbance : noise added to the actuator forces, or None
     """
 
-    def __init__(self, params: ContinuumParams, q0: Sequence[float], qd0: Sequence[float],
+    def __init__(self, params: ContinuumParams, q0: Sequence[float], q_dot0: Sequence[float],
                  dt: float = 1e-3, integrator: str = "rk4",
                  disturbance: BandLimitedNoise | None = None) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
@@ -68,15 +68,15 @@ class Plant:
         self._step: Integrator = INTEGRATORS[integrator]
         self.disturbance = disturbance
         self.q0 = [float(x) for x in q0]
-        self.qd0 = [float(x) for x in qd0]
-        if len(self.q0) != 6 or len(self.qd0) != 6:
+        self.q_dot0 = [float(x) for x in q_dot0]
+        if len(self.q0) != 6 or len(self.q_dot0) != 6:
             raise ValueError("initial position and velocity need six values each")
         self.reset()
 
     def reset(self) -> None:
         """Back to the initial state at t = 0, fault cleared."""
         self.q = list(self.q0)
-        self.qd = list(self.qd0)
+        self.q_dot = list(self.q_dot0)
         self.t = 0.0
         self.steps = 0
         self.fault = ""
@@ -90,8 +90,8 @@ class Plant:
         return not self.fault
 
     def _check_state(self) -> None:
-        if not all(math.isfinite(x) for x in self.q + self.qd):
-            self.fault = f"non-finite state q={self.q} qd={self.qd}"
+        if not all(math.isfinite(x) for x in self.q + self.q_dot):
+            self.fault = f"non-finite state q={self.q} q_dot={self.q_dot}"
         elif min(self.q[:3]) <= 0.0:
             self.fault = f"module length at or below zero: s={self.q[:3]}"
         if self.fault:
@@ -113,38 +113,38 @@ class Plant:
         fast = compiled.kernels()
         if fast is not None and self.disturbance is None:
             # All n steps in one compiled call; it stops before a state out of range.
-            done, q, qd, q_next, qd_next = fast.advance(self.integrator, self.q, self.qd, base,
+            done, q, q_dot, q_next, q_dot_next = fast.advance(self.integrator, self.q, self.q_dot, base,
                                                         self.params._carray, ext, self.dt, n)
             if done:
-                self._accept(list(q), list(qd), base, done)
+                self._accept(list(q), list(q_dot), base, done)
             if done < n:
-                self._reject(list(q_next), list(qd_next))
+                self._reject(list(q_next), list(q_dot_next))
             return
         c = self.params._coeffs
-        q, qd = self.q, self.qd
+        q, q_dot = self.q, self.q_dot
         for _ in range(n):
             applied = base if self.disturbance is None else self.disturbance.apply(self.t, base)
             if fast is not None:
-                _, _, _, q_new, qd_new = fast.advance(self.integrator, q, qd, applied,
+                _, _, _, q_new, q_dot_new = fast.advance(self.integrator, q, q_dot, applied,
                                                       self.params._carray, ext, self.dt, 1)
-                q_new, qd_new = list(q_new), list(qd_new)
+                q_new, q_dot_new = list(q_new), list(q_dot_new)
             else:
-                q_new, qd_new = self._step(accelerations, q, qd, self.dt, applied, c, ext)
-            if not all(math.isfinite(x) for x in q_new + qd_new) or min(q_new[:3]) <= 0.0:
-                self._reject(q_new, qd_new)
-            q, qd = q_new, qd_new
-            self._accept(q, qd, applied, 1)
+                q_new, q_dot_new = self._step(accelerations, q, q_dot, self.dt, applied, c, ext)
+            if not all(math.isfinite(x) for x in q_new + q_dot_new) or min(q_new[:3]) <= 0.0:
+                self._reject(q_new, q_dot_new)
+            q, q_dot = q_new, q_dot_new
+            self._accept(q, q_dot, applied, 1)
 
-    def _accept(self, q: list[float], qd: list[float], applied: list[float], steps: int) -> None:
-        self.q, self.qd = q, qd
+    def _accept(self, q: list[float], q_dot: list[float], applied: list[float], steps: int) -> None:
+        self.q, self.q_dot = q, q_dot
         self.steps += steps
         # Time from the step count, so that it never drifts by rounding.
         self.t = self.steps * self.dt
         self.applied = applied
 
-    def _reject(self, q_new: list[float], qd_new: list[float]) -> None:
+    def _reject(self, q_new: list[float], q_dot_new: list[float]) -> None:
         self.fault = (f"state left the physical range at t={self.t + self.dt:.4f} s: "
-                      f"q={q_new} qd={qd_new}")
+                      f"q={q_new} q_dot={q_dot_new}")
         raise PlantFault(self.fault)
 
     def generalized_forces(self) -> np.ndarray:

@@ -169,7 +169,7 @@ class PlantNode(Node):
             self.gate.max_force = merged["max_force"]
             self.gate.command_timeout = merged["command_timeout"]
             self.plant.params = physical
-            self.plant.q0, self.plant.qd0 = q0, list(merged["initial_velocity"])
+            self.plant.q0, self.plant.q_dot0 = q0, list(merged["initial_velocity"])
             if any(k in changes for k in DISTURBANCE):
                 self.plant.disturbance = self._disturbance(merged)
         return ""
@@ -231,7 +231,7 @@ class PlantNode(Node):
             if again and self._last_msg is not None:
                 msg = self._last_msg
             else:
-                msg = joint_state_msg(self.plant.t, self.plant.q, self.plant.qd,
+                msg = joint_state_msg(self.plant.t, self.plant.q, self.plant.q_dot,
                                       self.plant.generalized_forces())
                 self._last_msg = msg
                 self.pacer.awaiting(stamp_key(msg.header.stamp))
@@ -251,7 +251,7 @@ class PlantNode(Node):
                 f"lockstep timeouts {counts['lockstep_timeouts']}, lockstep resends "
                 f"{counts['resent']}, refused {self.gate.counts['refused']}, clamped "
                 f"{self.gate.counts['clamped']}, command timeouts {self.gate.counts['timeouts']}; "
-                f"final q={list(self.plant.q)!r} q_dot={list(self.plant.qd)!r}")
+                f"final q={list(self.plant.q)!r} q_dot={list(self.plant.q_dot)!r}")
             self.finished.set()      # main() sees it, leaves the spin loop and shuts down
             self.pacer.stop()
             return

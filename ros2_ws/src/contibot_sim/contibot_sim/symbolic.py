@@ -22,7 +22,7 @@ def _derive() -> tuple[Callable, Callable]:
     import sympy as sp
 
     q = sp.symbols("s1 s2 s3 th1 th2 th3")
-    qd = sp.symbols("v1 v2 v3 w1 w2 w3")
+    q_dot = sp.symbols("v1 v2 v3 w1 w2 w3")
     u = sp.symbols("F11 F21 F12 F22 F13 F23")
     m = sp.symbols("m1:4")
     inertia = sp.symbols("I1:4")
@@ -33,7 +33,7 @@ def _derive() -> tuple[Callable, Callable]:
     # Coordinates as functions of time, to differentiate the positions.
     qt = [sp.Function(f"x{i}")(t) for i in range(6)]
     sub_q = dict(zip(qt, q))
-    sub_qd = {sp.diff(x, t): v for x, v in zip(qt, qd)}
+    sub_q_dot = {sp.diff(x, t): v for x, v in zip(qt, q_dot)}
 
     st, tht = qt[:3], qt[3:]
     p1 = sp.Matrix([0, st[0]])
@@ -45,7 +45,7 @@ def _derive() -> tuple[Callable, Callable]:
         kinetic += mi * (vel.T * vel)[0] / 2
     w = sp.diff(tht[0], t), sp.diff(tht[0] + tht[1], t), sp.diff(tht[0] + tht[1] + tht[2], t)
     kinetic += sum(ik * wk ** 2 / 2 for ik, wk in zip(inertia, w))
-    kinetic = kinetic.subs(sub_qd).subs(sub_q)
+    kinetic = kinetic.subs(sub_q_dot).subs(sub_q)
 
     hl = l / 2
     potential = -m[0] * g * s[0] - m[1] * g * (s[0] + s[1] * sp.cos(th[0])) \
@@ -54,15 +54,15 @@ def _derive() -> tuple[Callable, Callable]:
     for i in range(3):
         potential += k1[i] * (s[i] + hl * th[i] - s0[i]) ** 2 / 2 \
             + k2[i] * (s[i] - hl * th[i] - s0[i]) ** 2 / 2
-        rayleigh += c1[i] * (qd[i] + hl * qd[3 + i]) ** 2 / 2 \
-            + c2[i] * (qd[i] - hl * qd[3 + i]) ** 2 / 2
+        rayleigh += c1[i] * (q_dot[i] + hl * q_dot[3 + i]) ** 2 / 2 \
+            + c2[i] * (q_dot[i] - hl * q_dot[3 + i]) ** 2 / 2
 
-    qv, qdv = sp.Matrix(q), sp.Matrix(qd)
-    D = sp.hessian(kinetic, qd)
-    dT_dqd = sp.Matrix([kinetic]).jacobian(qdv).T
-    # d/dt(dT/dqd) at zero qdd is (d/dq dT/dqd) qd; the qdd part is D qdd.
-    coriolis = dT_dqd.jacobian(qv) * qdv - sp.Matrix([kinetic]).jacobian(qv).T
-    bias = coriolis + sp.Matrix([rayleigh]).jacobian(qdv).T + sp.Matrix([potential]).jacobian(qv).T
+    qv, q_dot_vec = sp.Matrix(q), sp.Matrix(q_dot)
+    D = sp.hessian(kinetic, q_dot)
+    dT_dq_dot = sp.Matrix([kinetic]).jacobian(q_dot_vec).T
+    # d/dt(dT/dq_dot) at zero q_ddot is (d/dq dT/dq_dot) q_dot; the q_ddot part is D q_ddot.
+    coriolis = dT_dq_dot.jacobian(qv) * q_dot_vec - sp.Matrix([kinetic]).jacobian(qv).T
+    bias = coriolis + sp.Matrix([rayleigh]).jacobian(q_dot_vec).T + sp.Matrix([potential]).jacobian(qv).T
     c12, c1_, c2_, st2 = sp.cos(th[0] + th[1]), sp.cos(th[0]), sp.cos(th[1]), sp.sin(th[1])
     fcoeff = sp.Matrix([[1, 1, c1_, c1_, c12, c12],
                         [0, 0, 1, 1, c2_, c2_],
@@ -71,7 +71,7 @@ def _derive() -> tuple[Callable, Callable]:
                         [0, 0, hl, -hl, hl, -hl],
                         [0, 0, 0, 0, hl, -hl]])
     rhs = fcoeff * sp.Matrix(u) - bias
-    args = (q, qd, u, m, inertia, k1, k2, c1, c2, s0, l, g)
+    args = (q, q_dot, u, m, inertia, k1, k2, c1, c2, s0, l, g)
     return sp.lambdify(args, D, "numpy"), sp.lambdify(args, rhs, "numpy")
 
 
@@ -88,7 +88,7 @@ class SymbolicDynamics:
     def mass_matrix(self, q) -> np.ndarray:
         return np.asarray(self._D(q, [0.0] * 6, [0.0] * 6, *self._p), dtype=float)
 
-    def forward_dynamics(self, q, qd, u) -> np.ndarray:
-        D = np.asarray(self._D(q, qd, u, *self._p), dtype=float)
-        rhs = np.asarray(self._rhs(q, qd, u, *self._p), dtype=float).reshape(6)
+    def forward_dynamics(self, q, q_dot, u) -> np.ndarray:
+        D = np.asarray(self._D(q, q_dot, u, *self._p), dtype=float)
+        rhs = np.asarray(self._rhs(q, q_dot, u, *self._p), dtype=float).reshape(6)
         return np.linalg.solve(D, rhs)

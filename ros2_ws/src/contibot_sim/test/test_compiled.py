@@ -47,9 +47,9 @@ def test_forward_dynamics_equals_numpy():
     for k in range(50):
         p = random_params(rng)
         q = rest_state(p) + rng.uniform([-0.05] * 3 + [-1.0] * 3, [0.05] * 3 + [1.0] * 3)
-        qd, u = rng.uniform(-2, 2, 6), rng.normal(0, 5, 6)
+        q_dot, u = rng.uniform(-2, 2, 6), rng.normal(0, 5, 6)
         ext = rng.normal(0, 1, 6) if k % 2 else None
-        inputs = (q, qd, u) if k % 3 else (q.tolist(), qd.tolist(), tuple(u))   # arrays, lists, tuples
+        inputs = (q, q_dot, u) if k % 3 else (q.tolist(), q_dot.tolist(), tuple(u))   # arrays, lists, tuples
         fast, ref = both(lambda inputs=inputs, p=p, ext=ext: forward_dynamics(*inputs, p, tau_ext=ext))
         assert isinstance(fast, np.ndarray) and fast.shape == (6,)
         np.testing.assert_allclose(fast, ref, **TOL)
@@ -67,7 +67,7 @@ def plant_run(integrator, seconds=2.0, tau_ext=None, disturbance=None):
     for k in range(int(seconds / 0.002)):
         u = [2.0 * np.sin(0.01 * k + j) for j in range(6)]
         plant.advance(u, 0.002, tau_ext=tau_ext)
-        rows.append(plant.q + plant.qd)
+        rows.append(plant.q + plant.q_dot)
     assert plant.steps == int(seconds / 0.002) * 2
     return np.array(rows)
 

@@ -35,8 +35,8 @@ def path(request):
 
 def random_state(rng=RNG):
     q = rest_state(P) + rng.uniform([-0.05] * 3 + [-1.0] * 3, [0.05] * 3 + [1.0] * 3)
-    qd = rng.uniform(-1.0, 1.0, 6)
-    return q, qd
+    q_dot = rng.uniform(-1.0, 1.0, 6)
+    return q, q_dot
 
 
 def test_defaults_match_model_md():
@@ -114,19 +114,19 @@ def test_printed_gravity_entries_by_hand():
 
 
 def test_coriolis_matches_lagrange_equations_numerically():
-    """d/dt(dT/dqd) - dT/dq from finite differences of T equals the kinetic part of bias."""
+    """d/dt(dT/dq_dot) - dT/dq from finite differences of T equals the kinetic part of bias."""
     undamped = ContinuumParams(c1=(0, 0, 0), c2=(0, 0, 0), k1=(0, 0, 0), k2=(0, 0, 0), g=0.0)
-    q, qd = random_state()
+    q, q_dot = random_state()
 
-    def T(q_, qd_):
-        return 0.5 * qd_ @ mass_matrix(q_, undamped) @ qd_
+    def T(q_, q_dot_):
+        return 0.5 * q_dot_ @ mass_matrix(q_, undamped) @ q_dot_
 
     h = 1e-6
-    dTdq = np.array([(T(q + h * e, qd) - T(q - h * e, qd)) / (2 * h) for e in np.eye(6)])
-    # d/dt (D qd) at qdd = 0 is (dD/dq . qd) qd
-    dDdt = (mass_matrix(q + h * qd, undamped) - mass_matrix(q - h * qd, undamped)) / (2 * h)
-    expected = dDdt @ qd - dTdq
-    np.testing.assert_allclose(bias_forces(q, qd, undamped), expected, rtol=1e-5, atol=1e-7)
+    dTdq = np.array([(T(q + h * e, q_dot) - T(q - h * e, q_dot)) / (2 * h) for e in np.eye(6)])
+    # d/dt (D q_dot) at q_ddot = 0 is (dD/dq . q_dot) q_dot
+    dDdt = (mass_matrix(q + h * q_dot, undamped) - mass_matrix(q - h * q_dot, undamped)) / (2 * h)
+    expected = dDdt @ q_dot - dTdq
+    np.testing.assert_allclose(bias_forces(q, q_dot, undamped), expected, rtol=1e-5, atol=1e-7)
 
 
 def test_force_coefficients_printed_and_invertible():
@@ -142,21 +142,21 @@ def test_force_coefficients_printed_and_invertible():
 
 
 def test_forward_dynamics_satisfies_equation_of_motion(path):
-    q, qd = random_state()
+    q, q_dot = random_state()
     u, ext = RNG.normal(size=6), RNG.normal(size=6)
-    qdd = forward_dynamics(q, qd, u, P, tau_ext=ext)
-    lhs = mass_matrix(q, P) @ qdd + bias_forces(q, qd, P)
+    q_ddot = forward_dynamics(q, q_dot, u, P, tau_ext=ext)
+    lhs = mass_matrix(q, P) @ q_ddot + bias_forces(q, q_dot, P)
     np.testing.assert_allclose(lhs, force_coefficients(q, P) @ u + ext, atol=1e-9)
 
 
 def simulate_energy(params, seconds=10.0, dt=1e-3):
     """T + P every 0.1 s of an RK4 plant with no input (the path chosen by ``path``)."""
-    q, qd = random_state(np.random.default_rng(3))
-    plant = Plant(params, q, 0.3 * qd, dt=dt)
-    energies = [energy(plant.q, plant.qd, params)]
+    q, q_dot = random_state(np.random.default_rng(3))
+    plant = Plant(params, q, 0.3 * q_dot, dt=dt)
+    energies = [energy(plant.q, plant.q_dot, params)]
     for _ in range(round(seconds / 0.1)):
         plant.advance([0.0] * 6, 0.1)
-        energies.append(energy(plant.q, plant.qd, params))
+        energies.append(energy(plant.q, plant.q_dot, params))
     return np.array(energies)
 
 
@@ -194,11 +194,11 @@ def test_batched_accelerations_match_single():
     states = [random_state() for _ in params]
     us = RNG.normal(size=(5, 6))
     Q = [np.array([s[0][k] for s in states]) for k in range(6)]
-    QD = [np.array([s[1][k] for s in states]) for k in range(6)]
+    Q_DOT = [np.array([s[1][k] for s in states]) for k in range(6)]
     U = [us[:, k] for k in range(6)]
-    batched = np.array(accelerations(Q, QD, U, batch_coeffs(params))).T
-    for i, (pi, (q, qd)) in enumerate(zip(params, states)):
-        np.testing.assert_allclose(batched[i], forward_dynamics(q, qd, us[i], pi), rtol=1e-12, atol=1e-12)
+    batched = np.array(accelerations(Q, Q_DOT, U, batch_coeffs(params))).T
+    for i, (pi, (q, q_dot)) in enumerate(zip(params, states)):
+        np.testing.assert_allclose(batched[i], forward_dynamics(q, q_dot, us[i], pi), rtol=1e-12, atol=1e-12)
 
 
 def test_agrees_with_sympy_derivation_of_the_lagrangian(path):
@@ -211,11 +211,11 @@ def test_agrees_with_sympy_derivation_of_the_lagrangian(path):
                             c1=rng.uniform(0, 20, 3), c2=rng.uniform(0, 20, 3),
                             s0=rng.uniform(0.1, 0.4, 3), l=rng.uniform(0.05, 0.2), g=9.81)
         sym = SymbolicDynamics(p)
-        q, qd = random_state(rng)
+        q, q_dot = random_state(rng)
         u = rng.normal(0.0, 5.0, 6)
-        expected = sym.forward_dynamics(q, qd, u)
+        expected = sym.forward_dynamics(q, q_dot, u)
         np.testing.assert_allclose(mass_matrix(q, p), sym.mass_matrix(q), rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(forward_dynamics(q, qd, u, p), expected,
+        np.testing.assert_allclose(forward_dynamics(q, q_dot, u, p), expected,
                                    rtol=1e-9, atol=1e-9 * np.abs(expected).max())
 
 
@@ -223,13 +223,13 @@ def test_model_terms_and_actuator_forces_match_the_matrices():
     from contibot_sim.dynamics import ModelTerms, actuator_forces
     rng = np.random.default_rng(9)
     Q = np.array([random_state(rng)[0] for _ in range(5)])
-    QD = rng.uniform(-1, 1, (5, 6))
+    Q_DOT = rng.uniform(-1, 1, (5, 6))
     A = rng.normal(0, 1, (5, 6))
-    batch = ModelTerms(Q, QD, P)
+    batch = ModelTerms(Q, Q_DOT, P)
     U = actuator_forces(Q, A, P.l)
     for i in range(5):
-        one = ModelTerms(Q[i], QD[i], P)
+        one = ModelTerms(Q[i], Q_DOT[i], P)
         np.testing.assert_allclose(batch.times(A)[i], mass_matrix(Q[i], P) @ A[i], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(one.times(A[i]), batch.times(A)[i], rtol=0, atol=1e-14)
-        np.testing.assert_allclose(batch.bias[i], bias_forces(Q[i], QD[i], P), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(batch.bias[i], bias_forces(Q[i], Q_DOT[i], P), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(U[i], np.linalg.solve(force_coefficients(Q[i], P), A[i]), rtol=1e-10, atol=1e-10)

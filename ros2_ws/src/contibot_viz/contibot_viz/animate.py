@@ -109,7 +109,7 @@ class _Panel:
                       "discs": _strokes(s.discs)}
         if len(motion.ref_t):
             ref_idx = np.searchsorted(motion.ref_t, times, side="right") - 1
-            r = arm_shape(motion.ref_q[np.clip(ref_idx, 0, None)], l)
+            r = arm_shape(motion.q_ref[np.clip(ref_idx, 0, None)], l)
             self.extent.append(side_view(r.actuators).reshape(-1, 2))
             self.poses["ref_backbone"], self.poses["ref_ends"] = side_view(r.backbone), side_view(r.module_ends)
             for key in ("ref_backbone", "ref_ends"):

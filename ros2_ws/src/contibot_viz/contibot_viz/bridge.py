@@ -24,7 +24,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 from std_srvs.srv import Trigger
 
-from contibot_control.laws import LAW_NAMES
+from contibot_control.registry import LAW_NAMES
 
 from . import msg_json
 from .bridge_protocol import RequestError, check_controller, parse_request

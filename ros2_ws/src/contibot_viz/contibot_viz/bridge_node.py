@@ -42,7 +42,7 @@ from contibot_common.conversions import joint_state_arrays, stamp_key
 from contibot_common.node_util import spin
 from contibot_common.params import Spec
 from contibot_common.ros_params import ParameterSet
-from contibot_control.laws import LAW_NAMES
+from contibot_control.registry import LAW_NAMES
 from contibot_msgs.msg import ActuatorForces, ControllerState, ControllerSwitch, PlantStatus, Reference
 from contibot_sim.dynamics import ContinuumParams
 
@@ -126,7 +126,7 @@ class BridgeNode(Node):
         self.dropped = 0
         self._wake = threading.Event()
         self._stop = threading.Event()
-        self._refs: OrderedDict[int, list[float]] = OrderedDict()   # stamp -> q_d
+        self._refs: OrderedDict[int, list[float]] = OrderedDict()   # stamp -> q_ref
         self._newest_ref: list[float] | None = None
         self._stamp = 0                      # newest joint state stamp [ns]: log time of the rest
         self._scene_gate = RateGate(v["scene_rate"])

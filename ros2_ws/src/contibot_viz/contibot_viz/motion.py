@@ -30,7 +30,7 @@ class Motion:
     t: np.ndarray                   # (T,) joint state stamps, increasing
     q: np.ndarray                   # (T, 6)
     ref_t: np.ndarray               # (R,) reference stamps, increasing (R may be 0)
-    ref_q: np.ndarray               # (R, 6)
+    q_ref: np.ndarray               # (R, 6)
     switches: list[tuple[float, str, str]]   # (time, previous, active), in time order
     skipped: int = 0                # joint states and references refused (names, sizes, values)
 
@@ -123,5 +123,5 @@ def load_motion(path: Path | str, namespace: str | None = None) -> Motion:
     t = np.array(sorted(states))
     rt = np.array(sorted(refs))
     return Motion(label=path.name or str(path), t=t, q=np.array([states[k] for k in t]).reshape(-1, 6),
-                  ref_t=rt, ref_q=np.array([refs[k] for k in rt]).reshape(-1, 6),
+                  ref_t=rt, q_ref=np.array([refs[k] for k in rt]).reshape(-1, 6),
                   switches=sorted(switches or strings), skipped=skipped)

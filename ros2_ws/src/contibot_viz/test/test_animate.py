@@ -74,7 +74,7 @@ def gif_frames(path: Path) -> list[np.ndarray]:
 
 def test_a_bag_is_read_with_its_controllers(bags):
     m = load_motion(bags["moving"])
-    assert m.q.shape == (201, 6) and m.ref_q.shape == (201, 6) and m.skipped == 0
+    assert m.q.shape == (201, 6) and m.q_ref.shape == (201, 6) and m.skipped == 0
     assert m.title == "pd -> smc"
     assert m.controller_at(0.5) == "pd" and m.controller_at(1.0) == "smc" and m.controller_at(1.9) == "smc"
     assert load_motion(bags["still"]).title == "pd_fsmc"

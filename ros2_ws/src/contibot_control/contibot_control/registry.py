@@ -7,7 +7,7 @@ from typing import Any
 from contibot_common.params import Spec
 
 from .ctc import CTCLaw
-from .law import ControlLaw
+from .law_base import ControlLaw
 from .nominal import nominal_model
 from .pd import DEFAULT_KP, DEFAULT_KV, PDLaw
 from .pd_fsmc import DEFAULT_GAMMA, DEFAULT_LAMBDA, DEFAULT_SPAN, DEFAULT_THETA_MAX, PDFSMCLaw
@@ -17,8 +17,14 @@ from .smc import DEFAULT_LAMBDA as SMC_LAMBDA
 LAW_NAMES = ("pd", "smc", "pd_fsmc", "ctc")
 
 
-def _gain(name: str, default, text: str, allow_zero: bool = False) -> Spec:
-    return Spec(name, [float(x) for x in default], text, 0.0, 1e9, open_lo=not allow_zero, length=6)
+def _gain(name: str, default, text: str) -> Spec:
+    """Six gains in (0, 1e9]."""
+    return Spec(name, [float(x) for x in default], text, 0.0, 1e9, open_lo=True, length=6)
+
+
+def _non_negative_gain(name: str, default, text: str) -> Spec:
+    """Six gains in [0, 1e9]."""
+    return Spec(name, [float(x) for x in default], text, 0.0, 1e9, open_lo=False, length=6)
 
 
 MODEL_SPECS = [
@@ -29,27 +35,27 @@ MODEL_SPECS = [
 
 SPECS: dict[str, list[Spec]] = {
     "pd": [_gain("kp", DEFAULT_KP, "proportional gains [N/m | N m/rad]"),
-           _gain("kv", DEFAULT_KV, "derivative gains [N s/m | N m s/rad]", allow_zero=True)],
+           _non_negative_gain("kv", DEFAULT_KV, "derivative gains [N s/m | N m s/rad]")],
     "ctc": [_gain("kp", [400.0] * 6, "error stiffness [1/s^2]"),
             _gain("kv", [40.0] * 6, "error damping [1/s]")] + MODEL_SPECS,
     "smc": [_gain("lambda", SMC_LAMBDA, "sliding surface slope [1/s]"),
-            _gain("k", DEFAULT_K, "switching gain, acceleration units [m/s^2 | rad/s^2]", True),
+            _non_negative_gain("k", DEFAULT_K, "switching gain, acceleration units [m/s^2 | rad/s^2]"),
             _gain("phi", DEFAULT_PHI, "boundary layer width (> 0; small = sign function; keep "
                   "phi >= k T, T the control period, or the controller warns)")] + MODEL_SPECS,
     "pd_fsmc": [_gain("kp", DEFAULT_KP, "PD part: proportional gains"),
-                _gain("kv", DEFAULT_KV, "PD part: derivative gains", allow_zero=True),
+                _non_negative_gain("kv", DEFAULT_KV, "PD part: derivative gains"),
                 _gain("lambda", DEFAULT_LAMBDA, "sliding surface slope [1/s]"),
-                _gain("gamma", DEFAULT_GAMMA, "fuzzy adaptation gains", allow_zero=True),
+                _non_negative_gain("gamma", DEFAULT_GAMMA, "fuzzy adaptation gains"),
                 _gain("span", DEFAULT_SPAN, "fuzzy input universe half-width (in S)"),
                 _gain("theta_max", DEFAULT_THETA_MAX, "bound of the fuzzy consequents [N | N m]"),
                 Spec("n_rules", 5, "fuzzy rules per coordinate", 2, 51, runtime=False),
                 Spec("shape", "gaussian", "membership functions", runtime=False,
                      choices=("gaussian", "triangular")),
-                _gain("k", [5.0] * 6, "sliding gain, acceleration units", True),
+                _non_negative_gain("k", [5.0] * 6, "sliding gain, acceleration units"),
                 _gain("phi", [0.5] * 6, "boundary layer width"),
-                _gain("k1", [2.0] * 6, "super-twisting k1", True),
-                _gain("k2", [20.0] * 6, "super-twisting k2", True),
-                _gain("dead_zone", [0.05] * 6, "|S| below which super-twisting acts", True)]
+                _non_negative_gain("k1", [2.0] * 6, "super-twisting k1"),
+                _non_negative_gain("k2", [20.0] * 6, "super-twisting k2"),
+                _non_negative_gain("dead_zone", [0.05] * 6, "|S| below which super-twisting acts")]
     + MODEL_SPECS,
 }
 

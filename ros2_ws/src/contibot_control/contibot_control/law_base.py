@@ -3,7 +3,7 @@
 Every law works on one state (q of shape (6,)) or on N states at once ((N, 6), one
 plant each, for batched sweeps): the same code, so batched and single runs agree.
 
-Sign convention (docs/model.md section 2): e = q_d - q, e' = q_d' - q'. Every law computes a
+Sign convention (docs/model.md section 2): e = q_ref - q, e' = q_ref' - q'. Every law computes a
 generalized force tau (6,) [N, N, N, N m, N m, N m] and maps it to actuator forces with
 ``u = force_coefficients(q)^-1 tau`` (u = [F11, F21, F12, F22, F13, F23] in N).
 """
@@ -22,9 +22,9 @@ ZERO = np.zeros(6)
 class ReferenceSample(NamedTuple):
     """Desired position, velocity, acceleration: (6,) each."""
 
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
+    q_ref: np.ndarray
+    q_ref_dot: np.ndarray
+    q_ref_ddot: np.ndarray
 
 
 @dataclass
@@ -51,9 +51,9 @@ class ControlLaw(Protocol):
     def reset(self) -> None:
         """Forget internal state (integrators, adapted weights)."""
 
-    def update(self, t: float, dt: float, q: np.ndarray, qd: np.ndarray,
+    def update(self, t: float, dt: float, q: np.ndarray, q_dot: np.ndarray,
                ref: ReferenceSample) -> ControlOutput:
-        """Output for state (q, qd) at time t [s]; dt [s] since the last update."""
+        """Output for state (q, q_dot) at time t [s]; dt [s] since the last update."""
 
 
 def to_actuators(q: np.ndarray, tau: np.ndarray, geometry: ContinuumParams) -> np.ndarray:
@@ -62,17 +62,32 @@ def to_actuators(q: np.ndarray, tau: np.ndarray, geometry: ContinuumParams) -> n
     return actuator_forces(q, tau, geometry.l)
 
 
-def errors(q: np.ndarray, qd: np.ndarray, ref: ReferenceSample) -> tuple[np.ndarray, np.ndarray]:
-    return ref.q - q, ref.qd - qd
+def errors(q: np.ndarray, q_dot: np.ndarray, ref: ReferenceSample) -> tuple[np.ndarray, np.ndarray]:
+    return ref.q_ref - q, ref.q_ref_dot - q_dot
 
 
-def positive(name: str, values, length: int = 6, allow_zero: bool = False,
-             rows: int | None = None) -> np.ndarray:
-    """Validate a gain vector: finite, > 0 (or >= 0), of the right length.
+def positive(name: str, values, length: int = 6, rows: int | None = None) -> np.ndarray:
+    """Validate a gain vector: finite, > 0, of the right length.
 
     rows: for a batched law (N states at once), also accept one vector per state,
     (rows, length), so that the N plants of a batch may run with different gains.
     """
+    arr = _gain_vector(name, values, length, rows)
+    if np.any(arr <= 0):
+        raise ValueError(f"{name} must be > 0, got {arr.tolist()}")
+    return arr
+
+
+def non_negative(name: str, values, length: int = 6, rows: int | None = None) -> np.ndarray:
+    """Validate a gain vector: finite, >= 0, of the right length (``rows`` as in ``positive``)."""
+    arr = _gain_vector(name, values, length, rows)
+    if np.any(arr < 0):
+        raise ValueError(f"{name} must be >= 0, got {arr.tolist()}")
+    return arr
+
+
+def _gain_vector(name: str, values, length: int, rows: int | None) -> np.ndarray:
+    """values as a finite float array of ``length`` (a scalar repeated), or (rows, length)."""
     arr = np.asarray(values, dtype=float)
     if rows is not None and arr.ndim == 2 and arr.shape[0] > 1:
         if arr.shape != (rows, length):
@@ -85,6 +100,4 @@ def positive(name: str, values, length: int = 6, allow_zero: bool = False,
             raise ValueError(f"{name} needs {length} values, got {arr.size}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    if np.any(arr < 0) or (not allow_zero and np.any(arr == 0)):
-        raise ValueError(f"{name} must be {'>= 0' if allow_zero else '> 0'}, got {arr.tolist()}")
     return arr
