@@ -7,6 +7,7 @@ and ``topic_type_hash``; the ``rosbag2`` metadata record; ``metadata.yaml`` besi
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import re
@@ -18,12 +19,13 @@ from pathlib import Path
 from typing import Any, Iterator
 
 import yaml
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
+from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
+from mcap.summary import Summary
 from mcap.writer import CompressionType, Writer
 
-PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-              "int32", "uint32", "int64", "uint64", "string", "wstring"}
 SEPARATOR = "=" * 80
 
 
@@ -43,67 +45,86 @@ def _share_dirs() -> list[Path]:
     return [Path(p) / "share" for p in prefixes if p]
 
 
+def _split_type(type_name: str) -> tuple[str, str, str] | None:
+    parts = type_name.split("/")
+    return (parts[0], parts[1], parts[2]) if len(parts) == 3 and all(parts) else None
+
+
+def _installed(pkg: str, name: str, suffix: str) -> Path | None:
+    """``share/<pkg>/msg/<name><suffix>`` in the first ament prefix that has it (what
+    ament_index_python finds, without importing a ROS package into this core module)."""
+    for share in _share_dirs():
+        path = share / pkg / "msg" / f"{name}{suffix}"
+        if path.exists():
+            return path
+    return None
+
+
 def msg_text(type_name: str) -> str:
     """The .msg definition of ``pkg/msg/Type`` from the ament prefixes."""
-    parts = type_name.split("/")
-    if len(parts) != 3 or not all(parts):
+    parts = _split_type(type_name)
+    if parts is None:
         raise BagError(f"{type_name!r} is not a ROS 2 type name (pkg/msg/Type)")
-    pkg, _, name = parts
-    for share in _share_dirs():
-        path = share / pkg / "msg" / f"{name}.msg"
-        if path.exists():
-            return path.read_text()
-    raise BagError(f"no definition of {type_name} in AMENT_PREFIX_PATH")
+    path = _installed(parts[0], parts[2], ".msg")
+    if path is None:
+        raise BagError(f"no definition of {type_name} in AMENT_PREFIX_PATH")
+    return path.read_text()
+
+
+@functools.lru_cache(maxsize=256)
+def type_description(type_name: str) -> dict | None:
+    """The installed type description of ``pkg/msg/Type`` (rosidl's ``<Type>.json``: its
+    ``type_description_msg`` with every type it refers to, resolved, and ``type_hashes``);
+    None when it is not installed or not readable."""
+    parts = _split_type(type_name)
+    path = _installed(parts[0], parts[2], ".json") if parts else None
+    if path is None:
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
 
 
 def type_hash(type_name: str) -> str:
-    """The RIHS01 hash of ``pkg/msg/Type`` from the ament prefixes ("" when unknown)."""
-    parts = type_name.split("/")
-    if len(parts) != 3 or not all(parts):
-        return ""
-    pkg, _, name = parts
-    for share in _share_dirs():
-        path = share / pkg / "msg" / f"{name}.json"
-        if path.exists():
-            for entry in json.loads(path.read_text()).get("type_hashes", []):
-                if entry["type_name"] == type_name:
-                    return entry["hash_string"]
+    """The RIHS01 hash of ``pkg/msg/Type`` from its installed type description ("" when unknown)."""
+    for entry in (type_description(type_name) or {}).get("type_hashes", []):
+        if entry.get("type_name") == type_name:
+            return entry.get("hash_string", "")
     return ""
 
 
-def _dependencies(pkg: str, text: str) -> list[str]:
-    deps = []
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
-        if not line:
-            continue
-        words = line.split()
-        if len(words) < 2 or "=" in words[1]:   # constants are primitives
-            continue
-        base = re.sub(r"\[.*\]$", "", words[0])
-        base = re.sub(r"<=\d+$", "", base)
-        if base in PRIMITIVES:
-            continue
-        if "/" not in base:
-            base = "std_msgs/Header" if base == "Header" else f"{pkg}/{base}"
-        full = base if base.count("/") == 2 else base.replace("/", "/msg/")
-        deps.append(full)
-    return deps
+def _nested_types(description: dict) -> list[str]:
+    """The message types a type description's fields refer to, in field order."""
+    return [f["type"]["nested_type_name"] for f in description["fields"] if f["type"].get("nested_type_name")]
 
 
 def schema_text(type_name: str) -> str:
-    """rosbag2's concatenated ros2msg definition of a type and all it depends on."""
-    root = msg_text(type_name)
-    parts, seen, todo = [root], {type_name}, _dependencies(type_name.split("/")[0], root)
-    while todo:
-        dep = todo.pop(0)
-        if dep in seen:
-            continue
-        seen.add(dep)
-        text = msg_text(dep)
-        pkg, _, name = dep.split("/")
-        parts.append(f"{SEPARATOR}\nMSG: {pkg}/{name}\n{text}")
-        todo.extend(_dependencies(pkg, text))
+    """rosbag2's concatenated ros2msg definition of a type and all it depends on.
+
+    The .msg texts are the installed ones (rosbag2 stores them as written, comments and
+    units included); which types a definition depends on comes from the installed type
+    description, where rosidl has resolved every field's type (no parsing of .msg text here).
+    Dependencies come in the order their fields are met, each once, as rosbag2 writes them.
+    """
+    doc = type_description(type_name)
+    if doc is None:
+        raise BagError(f"no type description of {type_name} (<Type>.json) in AMENT_PREFIX_PATH")
+    try:
+        msg = doc["type_description_msg"]
+        described = {d["type_name"]: d for d in [msg["type_description"], *msg["referenced_type_descriptions"]]}
+        parts, seen, todo = [msg_text(type_name)], {type_name}, _nested_types(described[type_name])
+        while todo:
+            dep = todo.pop(0)
+            if dep in seen:
+                continue
+            seen.add(dep)
+            pkg, _, name = dep.split("/")
+            parts.append(f"{SEPARATOR}\nMSG: {pkg}/{name}\n{msg_text(dep)}")
+            todo.extend(_nested_types(described[dep]))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise BagError(f"the type description of {type_name} is not as rosidl writes it ({one_line(exc)})") from None
     return "\n".join(p.rstrip("\n") for p in parts) + "\n"
 
 
@@ -756,20 +777,58 @@ def _check_file(f: _Reader, complete: bool) -> _End | None:
     return end
 
 
-def _file_records(f: _Reader, end: _End | None) -> Iterator[tuple[Schema | None, Channel, Message]]:
-    """Messages of one checked file (end None: a killed writer's file, up to its last record)."""
+# mcap raises what it meets on bytes it cannot parse (its own errors, struct, zstd, lz4,
+# a channel or schema id missing from the summary): all of it means a damaged file here.
+_MCAP_ERRORS = (McapError, struct.error, KeyError, IndexError, ValueError, RuntimeError, EOFError, OSError)
+
+
+def _library_messages(path: Path, topics: set[str] | None, starting_at: int | None):
+    """The messages of a complete, checked file, read by mcap's SeekingReader through the
+    file's summary (chunk indexes; chunks without a wanted topic are skipped), chunk CRCs
+    validated, in file order. _Damage for anything mcap cannot read (the file changed since
+    it was checked, or a foreign writer's file without CRCs)."""
+    with open(path, "rb") as stream:
+        try:
+            reader = make_reader(stream, validate_crcs=True)
+            messages = iter(reader.iter_messages(topics=sorted(topics) if topics is not None else None,
+                                                 log_time_order=False, starting_at=starting_at))
+        except _MCAP_ERRORS as exc:
+            raise _Damage(f"mcap cannot read it ({one_line(exc)})") from None
+        while True:
+            try:
+                item = next(messages)
+            except StopIteration:
+                return
+            except Exception as exc:  # noqa: BLE001 - zstd's and lz4's errors too: see _MCAP_ERRORS
+                raise _Damage(f"mcap cannot read it ({type(exc).__name__}: {one_line(exc)})") from None
+            yield item
+
+
+def _file_records(f: _Reader, end: _End | None, topics: set[str] | None = None,
+                  starting_at: int | None = None) -> Iterator[tuple[Schema | None, Channel, Message]]:
+    """Messages of one checked file, optionally of some topics only and from a log time on.
+
+    A complete file is read by mcap (_library_messages). A file with no end (a killed
+    writer's) has no summary to be read by, and mcap's linear reader raises at the cut
+    without saying where the last complete record ended: that file is walked by hand,
+    up to its last complete record."""
     if end is None:
-        yield from _walk(f, f.size, unfinished=True)
+        for item in _walk(f, f.size, unfinished=True):
+            if (topics is None or item[1].topic in topics) and (starting_at is None or item[2].log_time >= starting_at):
+                yield item
         return
     count = 0
-    for item in _walk(f, end.data_limit - _DATA_END_SIZE, unfinished=False):
+    for item in _library_messages(f.path, topics, starting_at):
         count += 1
         yield item
-    if end.message_count is not None and count != end.message_count:
+    if topics is None and starting_at is None and end.message_count is not None and count != end.message_count:
         raise _Damage(f"holds {count} messages, its statistics say {end.message_count}")
 
 
 def _open_checked(file: Path, complete: bool) -> tuple[_Reader, _End | None]:
+    """The file, its structure and CRCs checked (hand-written: mcap's SeekingReader checks
+    neither the summary CRC nor the data section's, and its linear reader checks the latter
+    only after it has yielded every message)."""
     try:
         f = _Reader(file)
     except OSError as exc:
@@ -781,38 +840,33 @@ def _open_checked(file: Path, complete: bool) -> tuple[_Reader, _End | None]:
         raise BagError(f"{file}: damaged: {exc}; {RECOVER_HINT}") from None
 
 
-def iter_records(path: Path | str) -> Iterator[tuple[Schema | None, Channel, Message]]:
-    """Every message of a bag in file order. Raises BagError for a bag that is not intact.
+def iter_records(path: Path | str, topics: set[str] | None = None,
+                 starting_at: int | None = None) -> Iterator[tuple[Schema | None, Channel, Message]]:
+    """Every message of a bag in file order (of ``topics`` only, logged at ``starting_at``
+    ns or later, when given). Raises BagError for a bag that is not intact.
 
     A bag with metadata.yaml was closed by its writer: each file must be complete, every
     CRC must match, and the counts and times must agree with metadata.yaml. Without
     metadata.yaml (a killed recorder) a file that has no end yields everything up to its
     last complete record; damage before that is an error all the same. Every file's
-    structure, CRCs and message count are checked before the first message is yielded.
+    structure and CRCs, and its statistics against metadata.yaml, are checked before the
+    first message is yielded; after the last, the messages read (all of them, when no
+    selection was given) are checked against metadata.yaml and the statistics.
     """
     layout = bag_layout(path)
     complete = layout.info is not None
-    counts = []
-    for file in layout.files:
-        f, end = _open_checked(file, complete)
-        f.close()
-        counts.append(None if end is None else end.message_count)
     if complete:
-        entries = layout.info.get("files", [])
-        for entry, n in zip(entries, counts):
-            if n is not None and entry["message_count"] != n:
-                _metadata_mismatch(layout, f"file {entry['path']}: {entry['message_count']} messages, "
-                                           f"its statistics say {n}")
-        if None not in counts and layout.info["message_count"] != sum(counts):
-            _metadata_mismatch(layout, f"message_count {layout.info['message_count']}, "
-                                       f"the files' statistics say {sum(counts)}")
+        _summarize(layout)          # every file checked, its statistics against metadata.yaml
+    else:
+        for file in layout.files:
+            _open_checked(file, complete)[0].close()
     per_file: list[tuple[int, int | None, int | None]] = []
     per_topic: Counter[str] = Counter()
     for file in layout.files:
         count, first, last = 0, None, None
         f, end = _open_checked(file, complete)
         try:
-            for schema, channel, message in _file_records(f, end):
+            for schema, channel, message in _file_records(f, end, topics, starting_at):
                 count += 1
                 per_topic[channel.topic] += 1
                 t = message.log_time
@@ -824,8 +878,100 @@ def iter_records(path: Path | str) -> Iterator[tuple[Schema | None, Channel, Mes
         finally:
             f.close()
         per_file.append((count, first, last))
+    if complete and topics is None and starting_at is None:
+        _check_against_metadata(layout, per_file, per_topic)
+
+
+@dataclass
+class TopicInfo:
+    """One topic of a bag, as its channel and schema say (the first file's, for a split bag)."""
+
+    type_name: str | None          # the schema's name; None: the channel has no schema
+    message_encoding: str
+    qos: str                       # offered_qos_profiles (YAML) as recorded
+    type_hash: str                 # topic_type_hash as recorded ("" when none)
+    message_count: int = 0
+
+
+@dataclass
+class BagSummary:
+    """What a bag holds, without its messages: topics, counts and the log time range [ns]."""
+
+    topics: dict[str, TopicInfo]
+    message_count: int
+    start_ns: int | None           # None: no message
+    end_ns: int | None
+
+
+def _note(topics: dict[str, TopicInfo], schema: Schema | None, channel: Channel, n: int) -> None:
+    info = topics.get(channel.topic)
+    if info is None:
+        info = topics[channel.topic] = TopicInfo(
+            schema.name if schema is not None else None, channel.message_encoding,
+            channel.metadata.get("offered_qos_profiles", ""), channel.metadata.get("topic_type_hash", ""))
+    info.message_count += n
+
+
+def _summary_of(path: Path) -> Summary | None:
+    """mcap's summary of a complete, checked file; None when it has no statistics."""
+    with open(path, "rb") as stream:
+        try:
+            summary = make_reader(stream).get_summary()
+        except _MCAP_ERRORS as exc:
+            raise _Damage(f"mcap cannot read its summary ({one_line(exc)})") from None
+    return summary if summary is not None and summary.statistics is not None else None
+
+
+def summarize(path: Path | str) -> BagSummary:
+    """Topics, counts and time range of a bag, checked as iter_records checks it, without
+    reading its messages. Raises BagError for a bag that is not intact.
+
+    Each complete file answers from its summary (mcap's ``get_summary()``: channels,
+    schemas, statistics); its structure and CRCs are checked first, and, with
+    metadata.yaml, the statistics must agree with it. A file without statistics, or
+    without an end (a killed recorder's), has its records walked instead.
+    """
+    return _summarize(bag_layout(path))
+
+
+def _summarize(layout: BagLayout) -> BagSummary:
+    complete = layout.info is not None
+    per_file: list[tuple[int, int | None, int | None]] = []
+    per_topic: Counter[str] = Counter()
+    topics: dict[str, TopicInfo] = {}
+    for file in layout.files:
+        f, end = _open_checked(file, complete)
+        try:
+            summary = _summary_of(file) if end is not None else None
+            if summary is not None:
+                stats = summary.statistics
+                for channel_id, n in sorted(stats.channel_message_counts.items()):
+                    channel = summary.channels.get(channel_id)
+                    if channel is None:
+                        raise _Damage(f"statistics count messages on channel {channel_id}, defined nowhere")
+                    _note(topics, summary.schemas.get(channel.schema_id), channel, n)
+                    per_topic[channel.topic] += n
+                n = stats.message_count
+                per_file.append((n, stats.message_start_time if n else None, stats.message_end_time if n else None))
+                continue
+            count, first, last = 0, None, None
+            for schema, channel, message in _file_records(f, end):
+                _note(topics, schema, channel, 1)
+                per_topic[channel.topic] += 1
+                count, t = count + 1, message.log_time
+                first = t if first is None or t < first else first
+                last = t if last is None or t > last else last
+            per_file.append((count, first, last))
+        except (_Damage, _Cut) as exc:
+            raise BagError(f"{file}: damaged: {exc}; {RECOVER_HINT}") from None
+        finally:
+            f.close()
     if complete:
         _check_against_metadata(layout, per_file, per_topic)
+    firsts = [a for _, a, _ in per_file if a is not None]
+    lasts = [b for _, _, b in per_file if b is not None]
+    return BagSummary({t: i for t, i in topics.items() if i.message_count}, sum(n for n, _, _ in per_file),
+                      min(firsts) if firsts else None, max(lasts) if lasts else None)
 
 
 def _metadata_mismatch(layout: BagLayout, what: str) -> None:
@@ -870,9 +1016,7 @@ def read_messages(path: Path | str, topics: set[str] | None = None):
     from mcap_ros2.decoder import DecoderFactory
     factory = DecoderFactory()
     decoders: dict[str, object] = {}   # by topic: channel ids are per file
-    for schema, channel, message in iter_records(path):
-        if topics is not None and channel.topic not in topics:
-            continue
+    for schema, channel, message in iter_records(path, topics):
         decoder = decoders.get(channel.topic)
         # mcap_ros2 raises what it meets on bytes it cannot decode (struct, index, unicode,
         # its own errors): all of it means the same here.

@@ -28,7 +28,8 @@ and code 1.
 
     ros2 run contibot_sim player --ros-args -p bag:=results/.../pd_dist0.0 -p rate:=2.0
 
-The bag is read as a stream (memory stays flat for long bags), split files in order.
+Topics, types and the time range come from the bag's summary (mcap's get_summary); the
+messages are read as a stream (memory stays flat for long bags), split files in order.
 """
 from __future__ import annotations
 
@@ -52,7 +53,7 @@ from contibot_common.conversions import time_to_msg
 from contibot_common.node_util import spin
 from contibot_common.ros_params import ParameterSet, Spec
 
-from .bag import BagError, bag_files, iter_records, one_line
+from .bag import BagError, bag_files, iter_records, one_line, summarize
 
 SPECS = [
     Spec("bag", "", "bag folder (or .mcap file) to play", runtime=False),
@@ -86,11 +87,23 @@ def parse_remap(text: str) -> dict[str, str]:
     return rules
 
 
+def _policy(enum, value, allowed, default):
+    """A recorded policy: rmw's name (version 9, "best_effort") or its number (older bags)."""
+    try:
+        policy = enum(value) if isinstance(value, int) and not isinstance(value, bool) \
+            else enum(enum.get_from_short_key(str(value)))
+    except (KeyError, ValueError):
+        return default
+    return policy if policy in allowed else default
+
+
 def qos_from_yaml(text: str) -> QoSProfile:
     """Reliability and durability as recorded (the first publisher's offer), KEEP_LAST 1000.
 
     DDS discovery does not carry history and depth, so a recorded offer holds no usable
     values for them (rosbag2's player does the same: it takes depth from its own setting).
+    A policy that is not reliable/best effort, volatile/transient local, or no policy at
+    all, plays as reliable and volatile.
     """
     reliability, durability = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
     try:
@@ -98,13 +111,10 @@ def qos_from_yaml(text: str) -> QoSProfile:
     except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError):
         profiles = None        # a hint only: defaults
     if profiles and isinstance(profiles, list) and isinstance(profiles[0], dict):
-        # version 9 writes strings ("reliable"), older bags integers (1)
-        r = str(profiles[0].get("reliability", "")).lower()
-        d = str(profiles[0].get("durability", "")).lower()
-        if r in ("best_effort", "2"):
-            reliability = ReliabilityPolicy.BEST_EFFORT
-        if d in ("transient_local", "1"):
-            durability = DurabilityPolicy.TRANSIENT_LOCAL
+        reliability = _policy(ReliabilityPolicy, profiles[0].get("reliability"),
+                              (ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT), reliability)
+        durability = _policy(DurabilityPolicy, profiles[0].get("durability"),
+                             (DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL), durability)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=reliability,
                       durability=durability)
 
@@ -171,24 +181,19 @@ class Player(Node):
             f"{', loop' if v['loop'] else ''}{', paused' if v['start_paused'] else ''}")
 
     def _scan(self) -> None:
-        """Topics and types of the bag; checks the selection against them."""
-        self.bag_topics: dict[str, tuple[str, str]] = {}
-        self.first_ns: int | None = None
-        self.last_ns: int | None = None
-        for schema, channel, message in iter_records(self.params["bag"]):
-            if channel.topic not in self.bag_topics:
-                if schema is None:
-                    raise BagError(f"{channel.topic}: no schema in the bag")
-                if channel.message_encoding != "cdr":
-                    raise BagError(f"{channel.topic}: message encoding {channel.message_encoding!r}, "
-                                   "only cdr can be published")
-                self.bag_topics[channel.topic] = (schema.name, channel.metadata.get("offered_qos_profiles", ""))
-            if self.first_ns is None or message.log_time < self.first_ns:
-                self.first_ns = message.log_time
-            if self.last_ns is None or message.log_time > self.last_ns:
-                self.last_ns = message.log_time
-        if self.first_ns is None:
+        """Topics, types and time range of the bag, from its summary (no message is read);
+        checks the selection against them."""
+        summary = summarize(self.params["bag"])
+        if summary.start_ns is None:
             raise BagError(f"{self.params['bag']}: the bag holds no messages")
+        for topic, info in summary.topics.items():
+            if info.type_name is None:
+                raise BagError(f"{topic}: no schema in the bag")
+            if info.message_encoding != "cdr":
+                raise BagError(f"{topic}: message encoding {info.message_encoding!r}, only cdr can be published")
+        self.bag_topics: dict[str, tuple[str, str]] = {t: (i.type_name, i.qos) for t, i in summary.topics.items()}
+        self.first_ns: int = summary.start_ns
+        self.last_ns: int = summary.end_ns
         if self._topics_wanted is not None:
             unknown = sorted(self._topics_wanted - set(self.bag_topics))
             if unknown:
@@ -253,9 +258,8 @@ class Player(Node):
     # -- playback ---------------------------------------------------------------------
     def _messages(self) -> Iterator[tuple[str, int, bytes]]:
         start = self.first_ns + int(self.params["start_offset"] * 1e9)
-        for _, channel, message in iter_records(self.params["bag"]):
-            if channel.topic in self._outputs and message.log_time >= start:
-                yield channel.topic, message.log_time, message.data
+        for _, channel, message in iter_records(self.params["bag"], set(self._outputs), start):
+            yield channel.topic, message.log_time, message.data
 
     def _play(self) -> None:
         failure = ""

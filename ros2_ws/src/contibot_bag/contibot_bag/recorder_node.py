@@ -24,8 +24,9 @@ from pathlib import Path
 
 import yaml
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration, Infinite
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
@@ -61,34 +62,46 @@ SPECS = [
 ]
 
 
-# rosbag2 metadata version 9 writes the policies as rmw's strings (rmw_qos_*_to_str).
-HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all"}
-RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 4: "best_available"}
-DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 4: "best_available"}
-LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 5: "best_available"}
-INFINITE = {"sec": 9223372036, "nsec": 854775807}   # RMW_DURATION_INFINITE
+def _policy(enum, value) -> str:
+    """A QoS policy as rosbag2 (metadata version 9) writes it: rmw's name (rmw_qos_*_to_str),
+    which is the rclpy enum's short key ("keep_last", "best_effort", ...)."""
+    try:
+        return enum(int(value)).short_key
+    except (ValueError, AttributeError):
+        return "unknown"
 
 
-def _duration(d) -> dict:
+def _duration(d: Duration) -> dict:
+    """rmw's {sec, nsec}; unset (0) and infinite durations are written as RMW_DURATION_INFINITE."""
     ns = int(getattr(d, "nanoseconds", 0) or 0)
-    if ns <= 0 or ns >= 9223372036854775807:
-        return dict(INFINITE)
+    if ns <= 0 or ns >= Infinite.nanoseconds:
+        ns = Infinite.nanoseconds
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
 def qos_yaml(infos) -> str:
-    """offered_qos_profiles as rosbag2 (metadata version 9) writes it."""
+    """offered_qos_profiles as rosbag2 (metadata version 9) writes it: one entry per publisher."""
     out = []
     for info in infos:
         q = info.qos_profile
-        out.append({"history": HISTORY.get(int(q.history), "unknown"), "depth": int(q.depth),
-                    "reliability": RELIABILITY.get(int(q.reliability), "unknown"),
-                    "durability": DURABILITY.get(int(q.durability), "unknown"),
+        out.append({"history": _policy(HistoryPolicy, q.history), "depth": int(q.depth),
+                    "reliability": _policy(ReliabilityPolicy, q.reliability),
+                    "durability": _policy(DurabilityPolicy, q.durability),
                     "deadline": _duration(q.deadline), "lifespan": _duration(q.lifespan),
-                    "liveliness": LIVELINESS.get(int(q.liveliness), "unknown"),
+                    "liveliness": _policy(LivelinessPolicy, q.liveliness),
                     "liveliness_lease_duration": _duration(q.liveliness_lease_duration),
                     "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions)})
     return yaml.safe_dump(out, sort_keys=False)
+
+
+def offered_type_hash(infos) -> str | None:
+    """The type hash the publishers announce (RIHS01_...), as rosbag2 records it; None when
+    none announces a valid one (then the bag takes the installed type's)."""
+    for info in infos:
+        text = str(getattr(info, "topic_type_hash", ""))
+        if text.startswith("RIHS"):
+            return text
+    return None
 
 
 class Recorder(Node):
@@ -144,7 +157,8 @@ class Recorder(Node):
             qos = QoSProfile(depth=self.params["depth"], reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             try:
-                self.writer.add_topic(topic, type_name, qos_yaml(infos))
+                self.writer.add_topic(topic, type_name, qos_yaml(infos),
+                                       type_hash_text=offered_type_hash(infos))
                 pkg, kind, name = type_name.split("/")
                 msg_type = getattr(importlib.import_module(f"{pkg}.{kind}"), name)
             except Exception as exc:
