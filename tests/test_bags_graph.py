@@ -1,12 +1,15 @@
 """Recorder and player over DDS: round trip, compatibility, splitting, SIGKILL, timing, replay."""
+import json
 import signal
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import yaml
+from ament_index_python.packages import get_package_share_directory
 from mcap.reader import make_reader
 from mcap_ros2.reader import read_ros2_messages
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -15,7 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from contibot_bag.bag import BagWriter, bag_files, iter_records, type_hash
+from contibot_bag.bag import BagWriter, bag_files, iter_records
 from contibot_bag.player_node import message_class
 from contibot_common.conversions import joint_state_msg, stamp_key
 from contibot_common.stamps import seconds as stamp_seconds
@@ -23,6 +26,16 @@ from contibot_msgs.msg import ActuatorForces, Reference
 from graph import wait_for
 
 PERIOD_NS = 2_000_000
+
+
+def installed_type_hash(type_name: str) -> str:
+    """The RIHS01 hash rosidl wrote into the type's installed description
+    (share/<pkg>/msg/<Type>.json, found through the ament index)."""
+    pkg, kind, name = type_name.split("/")
+    path = Path(get_package_share_directory(pkg)) / kind / f"{name}.json"
+    hashes = {h["type_name"]: h["hash_string"] for h in json.loads(path.read_text())["type_hashes"]}
+    assert hashes[type_name].startswith("RIHS01_"), hashes
+    return hashes[type_name]
 
 
 def record_loop(procs, probe, bag, sim_duration=2.0, **recorder):
@@ -84,6 +97,9 @@ def test_round_trip_no_loss_and_an_independent_reader(procs, probe, tmp_path):
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
     for topic in topics:
         assert counts[topic] == sum(1 for _, c, _ in records if c.topic == topic)
+    for entry in meta["topics_with_message_count"]:
+        topic = entry["topic_metadata"]
+        assert topic["type_description_hash"] == installed_type_hash(topic["type"]), topic
 
     # Independent reader of the ros2 MCAP profile (Foxglove's mcap / mcap_ros2).
     for file in bag_files(bag):
@@ -106,8 +122,8 @@ def test_round_trip_no_loss_and_an_independent_reader(procs, probe, tmp_path):
                                       set(o["deadline"]) == {"sec", "nsec"} for o in offers), offers
                 if channel.topic == "/controller_switch":
                     assert offers[0]["durability"] == "transient_local"
-                assert channel.metadata["topic_type_hash"] == type_hash(schema.name)
-                assert channel.metadata["topic_type_hash"].startswith("RIHS01_")
+                # the hash the recorder wrote is rosidl's, as installed with the type
+                assert channel.metadata["topic_type_hash"] == installed_type_hash(schema.name), channel.topic
             rosbag2 = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
             assert rosbag2 and "serialized_metadata" in rosbag2[0].metadata
         with open(file, "rb") as stream:
@@ -218,9 +234,9 @@ def stamps_of(got):
 
 
 def test_player_order_counts_rate_loop_and_remap(procs, probe, tmp_path):
-    """What load cannot break. The timing figures (error p50/p99 against the recorded
-    times at rate 1, the span at rate 4) are measured in bench/bench.py, not asserted here:
-    on a busy machine rate 4 took 1.73 s for 0.5 s of schedule."""
+    """What load cannot break: order, counts, rate, loop, remap. The timing of each message
+    is asserted on an unevenly spaced bag below (test_player_keeps_uneven_timing); the
+    figures on a quiet machine are measured in bench/bench.py."""
     bag = tmp_path / "synthetic"
     synthetic_bag(bag)                                       # 2 s at 500 Hz
     expected = [k * 2_000_000 for k in range(1000)]
@@ -259,6 +275,56 @@ def test_player_order_counts_rate_loop_and_remap(procs, probe, tmp_path):
     one_pass = [k for k in expected if k >= 400_000_000]    # the offset skips the first 0.4 s
     assert keys[:3 * len(one_pass)] == 3 * one_pass
     assert procs.stop(player) == 0
+
+
+# An unevenly spaced bag: gaps of 1 ms, 20 ms and 200 ms, shuffled (2.46 s of bag time).
+UNEVEN_GAPS_MS = [1] * 60 + [20] * 40 + [200] * 8
+TIMING_P50_MS, TIMING_P99_MS = 15.0, 60.0       # bounds on |timing error| (busy 2-core machine)
+
+
+def uneven_log_times() -> np.ndarray:
+    gaps = np.array(UNEVEN_GAPS_MS, dtype=np.int64) * 1_000_000
+    np.random.default_rng(12).shuffle(gaps)
+    return np.concatenate([[0], np.cumsum(gaps)])
+
+
+def timing_errors_ms(sent_s: np.ndarray, log_ns: np.ndarray, rate: float) -> np.ndarray:
+    """|publish time - due time| per message [ms]; due = (log time - first) / rate after
+    the first message's publish time."""
+    due = (log_ns - log_ns[0]) * 1e-9 / rate
+    return np.abs((sent_s - sent_s[0]) - due) * 1e3
+
+
+def test_player_keeps_uneven_timing(procs, probe, tmp_path):
+    """Each message goes out at its recorded log time scaled by the rate, gaps kept: p50 and
+    p99 of the timing error, measured at the receiver (DDS latency included), within bounds
+    that a player publishing at a fixed rate, ignoring the gaps or the rate, would exceed
+    several times over on this bag (checked first, on the bag's own times)."""
+    rate = 2.0
+    offsets = uneven_log_times()
+    for name, schedule in (("fixed rate", np.linspace(0, offsets[-1] * 1e-9 / rate, len(offsets))),
+                           ("gaps ignored", np.arange(len(offsets)) * 0.0005),
+                           ("rate ignored", offsets * 1e-9)):
+        wrong = timing_errors_ms(schedule, offsets, rate)
+        assert np.percentile(wrong, 50) > 3 * TIMING_P50_MS and np.percentile(wrong, 99) > 3 * TIMING_P99_MS, name
+    bag = tmp_path / "uneven"
+    writer = BagWriter(bag)
+    writer.add_topic("/joint_states", "sensor_msgs/msg/JointState", "")
+    for offset in offsets:
+        t = int(offset) * 1e-9
+        data = serialize_message(joint_state_msg(t, [0.3] * 6, [0.0] * 6, [0.0] * 6))
+        writer.write("/joint_states", data, 5_000_000_000 + int(offset), 5_000_000_000 + int(offset))
+    writer.close()
+    player, got = play(procs, probe, {"bag": str(bag), "rate": rate})
+    assert player.wait(60) == 0, procs.log(player)
+    wait_for(lambda: len(got) >= len(offsets), 10, f"the {len(offsets)} played messages")
+    keys = stamps_of(got)
+    assert keys == [int(o) for o in offsets], "messages lost or reordered"
+    errors = timing_errors_ms(np.array([t for t, _ in got]), offsets, rate)
+    p50, p99 = np.percentile(errors, 50), np.percentile(errors, 99)
+    print(f"timing error at rate {rate}: p50 {p50:.2f} ms, p99 {p99:.2f} ms, max {errors.max():.2f} ms")
+    assert p50 <= TIMING_P50_MS and p99 <= TIMING_P99_MS, \
+        f"timing error p50 {p50:.2f} ms (bound {TIMING_P50_MS}), p99 {p99:.2f} ms (bound {TIMING_P99_MS})"
 
 
 def test_player_publishes_clock(procs, probe, tmp_path):
