@@ -26,7 +26,7 @@ A bag that is not intact is refused at start (code 2, one line); one that fails 
 playing (changed or removed meanwhile) ends the node with ``player: playback failed: ...``
 and code 1.
 
-    ros2 run contibot_sim player --ros-args -p bag:=results/.../pd_dist0.0 -p rate:=2.0
+    ros2 run contibot_bag player --ros-args -p bag:=results/.../pd_dist0.0 -p rate:=2.0
 
 Topics, types and the time range come from the bag's summary (mcap's get_summary); the
 messages are read as a stream (memory stays flat for long bags), split files in order.

@@ -1,13 +1,11 @@
 """Reading a bag: its summary and its messages, checked (mcap's reader for intact files)."""
 from __future__ import annotations
 
-import struct
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from mcap.summary import Summary
@@ -16,9 +14,12 @@ from .errors import RECOVER_HINT, BagError, one_line
 from .layout import BagLayout, bag_layout
 from .records import Cut, Damage, FileEnd, FileReader, check_file, walk
 
-# mcap raises what it meets on bytes it cannot parse (its own errors, struct, zstd, lz4,
-# a channel or schema id missing from the summary): all of it means a damaged file here.
-_MCAP_ERRORS = (McapError, struct.error, KeyError, IndexError, ValueError, RuntimeError, EOFError, OSError)
+
+def _damage(exc: Exception) -> Damage:
+    """What mcap raised on a file, as damage: mcap raises what it meets on bytes it cannot
+    parse (its own errors, struct's, zstd's, lz4's, a channel or schema id missing from
+    the summary), and all of it means the same here."""
+    return Damage(f"mcap cannot read it ({type(exc).__name__}: {one_line(exc)})")
 
 
 def _library_messages(path: Path, topics: set[str] | None, starting_at: int | None):
@@ -31,15 +32,15 @@ def _library_messages(path: Path, topics: set[str] | None, starting_at: int | No
             reader = make_reader(stream, validate_crcs=True)
             messages = iter(reader.iter_messages(topics=sorted(topics) if topics is not None else None,
                                                  log_time_order=False, starting_at=starting_at))
-        except _MCAP_ERRORS as exc:
-            raise Damage(f"mcap cannot read it ({one_line(exc)})") from None
+        except Exception as exc:  # noqa: BLE001 - see _damage
+            raise _damage(exc) from None
         while True:
             try:
                 item = next(messages)
             except StopIteration:
                 return
-            except Exception as exc:  # noqa: BLE001 - zstd's and lz4's errors too: see _MCAP_ERRORS
-                raise Damage(f"mcap cannot read it ({type(exc).__name__}: {one_line(exc)})") from None
+            except Exception as exc:  # noqa: BLE001 - see _damage
+                raise _damage(exc) from None
             yield item
 
 
@@ -156,8 +157,8 @@ def _summary_of(path: Path) -> Summary | None:
     with open(path, "rb") as stream:
         try:
             summary = make_reader(stream).get_summary()
-        except _MCAP_ERRORS as exc:
-            raise Damage(f"mcap cannot read its summary ({one_line(exc)})") from None
+        except Exception as exc:  # noqa: BLE001 - see _damage
+            raise _damage(exc) from None
     return summary if summary is not None and summary.statistics is not None else None
 
 
@@ -251,7 +252,9 @@ def _check_against_metadata(layout: BagLayout, per_file, per_topic: Counter) -> 
 
 
 def read_messages(path: Path | str, topics: set[str] | None = None):
-    """Decoded (topic, log_time_ns, message) for the given topics, via mcap_ros2."""
+    """Decoded (topic, log_time_ns, message) for the given topics, checked as iter_records
+    checks them, decoded by mcap_ros2's DecoderFactory with one decoder per topic (what mcap's
+    ``iter_decoded_messages`` caches per channel; a split bag numbers its channels per file)."""
     from mcap_ros2.decoder import DecoderFactory
     factory = DecoderFactory()
     decoders: dict[str, object] = {}   # by topic: channel ids are per file
