@@ -23,7 +23,8 @@ def ros_context():
 def procs(tmp_path: Path):
     p = Processes(tmp_path)
     yield p
-    p.close()
+    left = p.close()
+    assert not left, f"left behind: {[str(x) for x in left]}"
 
 
 @pytest.fixture

@@ -195,7 +195,7 @@ def test_pausing_the_plant_is_not_a_controller_fault(procs, probe, tmp_path):
     switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
     start_graph(procs, probe, active="smc", laws=("pd", "smc"), fallback="pd")
     wait_for(lambda: len(relayed) > 100, 60, "the loop under smc")
-    manager = next(p for label, p in procs.procs if label == "controller_manager")
+    manager = next(p for p in procs.procs if p.label == "controller_manager")
     before_pause = len(procs.log(manager))      # (start-up, before the loop ran, may complain)
     assert call(probe, Trigger, "plant/pause", Trigger.Request()).success
     import time

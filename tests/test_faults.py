@@ -4,11 +4,12 @@ processes on this test run's own ROS_DOMAIN_ID (conftest). The campaign makes th
 (PASS/FAIL in its table); here: that it ran them all, passed, and left no process.
 """
 import os
-import re
 import signal
 import subprocess
 import time
 from pathlib import Path
+
+from graph import alive, kill_marked, marked_env, new_marker, started_pids
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTS = str(ROOT / "scripts" / "faults.sh")
@@ -45,18 +46,6 @@ def table_rows(stdout: str) -> list[list[str]]:
     return rows
 
 
-def started_pids(stdout: str) -> list[int]:
-    return [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", stdout)]
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state != "Z"
-
-
 def test_every_argument_is_checked_with_one_line():
     for args, words in ((["--rate", "5"], "--rate"), (["--drop", "x"], "--drop"),
                         (["--only", "foo"], "--only"), (["--bogus"], "--bogus"),
@@ -74,14 +63,17 @@ def test_every_argument_is_checked_with_one_line():
 def test_quick_campaign_passes_and_leaves_no_process(tmp_path):
     out = tmp_path / "out"
     start = time.monotonic()
+    marker = new_marker()
     proc = subprocess.Popen([FAULTS, "--quick", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True, env=marked_env(marker))
     try:
         stdout, _ = proc.communicate(timeout=150)
     finally:
         if proc.poll() is None:       # the campaign hung: stop it (it stops its nodes)
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(20)
+        stray = kill_marked(marker)     # every process the campaign started, or theirs
     elapsed = time.monotonic() - start
     print(stdout[-6000:])
     rows = table_rows(stdout)
@@ -93,15 +85,17 @@ def test_quick_campaign_passes_and_leaves_no_process(tmp_path):
     assert len(pids) >= 20, pids          # 6 + 7 + 14 node processes
     left = [p for p in pids if alive(p)]
     assert not left, left
+    assert not stray, stray
     assert (out / "faults.md").read_text().count("| PASS") == sum(r[3] == "PASS" for r in rows)
     assert (out / "bags" / "rec0-recovered" / "metadata.yaml").exists()
     print(f"quick campaign: {len(rows)} rows in {elapsed:.0f} s")
 
 
 def test_sigterm_stops_every_node_it_started(tmp_path):
+    marker = new_marker()
     proc = subprocess.Popen([FAULTS, "--quick", "--only", "kills", "--out", str(tmp_path / "out")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+                            start_new_session=True, env=marked_env(marker))
     lines = []
     try:
         deadline = time.monotonic() + 60
@@ -121,7 +115,9 @@ def test_sigterm_stops_every_node_it_started(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(10)
+        stray = kill_marked(marker)     # every process the campaign started, or theirs
     assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, rest[-2000:])
     assert "interrupted by SIGTERM" in rest
     left = [p for p in pids if alive(p)]
     assert not left, left
+    assert not stray, stray

@@ -7,10 +7,9 @@ import signal
 import subprocess
 import sys
 import time
-import uuid
 from pathlib import Path
 
-from graph import ROOT, executable, wait_for
+from graph import ROOT, Processes, kill_marked, marked, marked_env, new_marker, wait_for
 
 HOG = "import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass\n"
 NODES = [("contibot_sim", "plant"), ("contibot_control", "reference"),
@@ -32,35 +31,6 @@ class Hogs:
             p.wait()
 
 
-def marked_env(marker: str) -> dict:
-    return {**os.environ, "CONTIBOT_TEST_MARK": marker}
-
-
-def processes_with(marker: str) -> list[int]:
-    """Pids of live processes whose environment carries the marker (however started)."""
-    found = []
-    needle = f"CONTIBOT_TEST_MARK={marker}".encode()
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            if needle in (entry / "environ").read_bytes().split(b"\0"):
-                state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-                if state != "Z":
-                    found.append(int(entry.name))
-        except OSError:
-            continue
-    return found
-
-
-def kill_marked(marker: str) -> None:
-    for pid in processes_with(marker):
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-
-
 def test_lockstep_starts_in_any_order_with_every_core_busy(tmp_path):
     """20 lockstep graphs, nodes started in a shuffled order with random delays 0-2 s,
     with every core busy: each reaches its end time, without a lockstep timeout."""
@@ -73,25 +43,22 @@ def test_lockstep_starts_in_any_order_with_every_core_busy(tmp_path):
             order = NODES[:]
             rng.shuffle(order)
             delays = sorted(rng.uniform(0.0, 2.0) for _ in order)
-            procs = []
+            procs = Processes(tmp_path / f"run{run}", echo=lambda _: None)
             t0 = time.monotonic()
             try:
                 for (pkg, exe), delay in zip(order, delays):
                     time.sleep(max(0.0, t0 + delay - time.monotonic()))
-                    params = ["-p", "mode:=lockstep", "-p", f"end_time:={end_time}"] if exe == "plant" else []
-                    log = open(tmp_path / f"run{run}-{exe}.log", "w")
-                    procs.append((exe, subprocess.Popen([executable(pkg, exe), "--ros-args", *params],
-                                                        stdout=log, stderr=subprocess.STDOUT,
-                                                        start_new_session=True)))
-                plant = next(p for exe, p in procs if exe == "plant")
+                    params = {"mode": "lockstep", "end_time": end_time} if exe == "plant" else {}
+                    procs.start(pkg, exe, params)
+                plant = next(p for p in procs.procs if p.label == "plant")
                 try:
                     code = plant.wait(90)
                 except subprocess.TimeoutExpired:
                     raise AssertionError(f"run {run} (order {[e for _, e in order]}): the plant did "
                                          f"not reach t={end_time} s within 90 s; its log:\n"
-                                         + (tmp_path / f"run{run}-plant.log").read_text()[-2000:])
-                assert code == 0, (tmp_path / f"run{run}-plant.log").read_text()[-2000:]
-                log = (tmp_path / f"run{run}-plant.log").read_text()
+                                         + procs.log(plant)[-2000:])
+                log = procs.log(plant)
+                assert code == 0, log[-2000:]
                 end = re.search(r"end_time \S+ s reached: stopping; .*lockstep timeouts (\d+), "
                                 r"lockstep resends (\d+).*final (q=.*)$", log, re.M)
                 assert end, log[-2000:]
@@ -102,15 +69,8 @@ def test_lockstep_starts_in_any_order_with_every_core_busy(tmp_path):
                 print(f"run {run}: {time.monotonic() - t0:.1f} s, order {[e for _, e in order]}, "
                       f"re-sent {end.group(2)}")
             finally:
-                for _, p in procs:
-                    if p.poll() is None:
-                        os.killpg(p.pid, signal.SIGINT)
-                for _, p in procs:
-                    try:
-                        p.wait(5)
-                    except subprocess.TimeoutExpired:
-                        os.killpg(p.pid, signal.SIGKILL)
-                        p.wait()
+                left = procs.close()
+            assert not left, left
     finally:
         hogs.stop()
 
@@ -126,7 +86,7 @@ def output(tmp_path: Path) -> str:
 
 
 def test_sigterm_to_launch_sh_leaves_no_process(tmp_path):
-    marker = uuid.uuid4().hex
+    marker = new_marker()
     proc = launch(tmp_path, marker, "--mode", "realtime", "--rate", "200", "--record", str(tmp_path / "bag"))
     try:
         wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
@@ -134,7 +94,7 @@ def test_sigterm_to_launch_sh_leaves_no_process(tmp_path):
         assert proc.poll() is None, output(tmp_path)
         time.sleep(1.0)
         proc.send_signal(signal.SIGTERM)         # to launch.sh alone, as `timeout` does
-        wait_for(lambda: not processes_with(marker), 10, "every process of the graph to end")
+        wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
         assert proc.wait(1) == 128 + signal.SIGTERM
         out = output(tmp_path)
         assert "summary (stopped by SIGTERM)" in out and "recorder: " in out, out
@@ -144,14 +104,14 @@ def test_sigterm_to_launch_sh_leaves_no_process(tmp_path):
 
 
 def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
-    marker = uuid.uuid4().hex
+    marker = new_marker()
     proc = subprocess.Popen([str(ROOT / "scripts" / "run.sh"), "--sim-duration", "3"],
                             stdout=open(tmp_path / "run.out", "w"), stderr=subprocess.STDOUT,
                             env=marked_env(marker), start_new_session=True)
     try:
         # Mid-run: the first launch's plant is up.
         def plant_up():
-            for pid in processes_with(marker):
+            for pid in marked(marker):
                 try:
                     if b"/plant" in Path(f"/proc/{pid}/cmdline").read_bytes():
                         return True
@@ -162,7 +122,7 @@ def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
         assert proc.poll() is None, (tmp_path / "run.out").read_text()
         time.sleep(2.0)
         proc.send_signal(signal.SIGTERM)         # to run.sh alone
-        wait_for(lambda: not processes_with(marker), 10, "every process run.sh started to end")
+        wait_for(lambda: not marked(marker), 10, "every process run.sh started to end")
         assert proc.wait(1) == 128 + signal.SIGTERM
     finally:
         kill_marked(marker)
@@ -172,7 +132,7 @@ def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
 
 
 def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
-    marker = uuid.uuid4().hex
+    marker = new_marker()
     proc = launch(tmp_path, marker, "--mode", "realtime", "--rate", "200")
     try:
         wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
@@ -190,13 +150,13 @@ def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
         out = output(tmp_path)
         assert "node reference exited with code -9" in out, out
         assert "result: FAILED" in out and "switch t=" in out, out
-        wait_for(lambda: not processes_with(marker), 10, "every process of the graph to end")
+        wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
     finally:
         kill_marked(marker)
 
 
 def test_launch_sh_reports_a_plant_that_fails_at_start(tmp_path):
-    marker = uuid.uuid4().hex
+    marker = new_marker()
     params = tmp_path / "bad.yaml"
     params.write_text("plant:\n  ros__parameters:\n    max_force: -5.0\n")
     proc = launch(tmp_path, marker, "--params-file", str(params), "--duration", "30")
@@ -204,7 +164,7 @@ def test_launch_sh_reports_a_plant_that_fails_at_start(tmp_path):
         assert proc.wait(60) == 1
         out = output(tmp_path)
         assert "node plant exited with code 2" in out and "max_force" in out, out
-        wait_for(lambda: not processes_with(marker), 10, "every process of the graph to end")
+        wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
     finally:
         kill_marked(marker)
 

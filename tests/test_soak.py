@@ -9,21 +9,11 @@ import subprocess
 import time
 from pathlib import Path
 
+from graph import alive, kill_marked, marked_env, new_marker, started_pids
+
 ROOT = Path(__file__).resolve().parents[1]
 SOAK = str(ROOT / "scripts" / "soak.sh")
 NODES = ["recorder", "plant", "reference", "pd", "smc", "pd_fsmc", "ctc", "manager"]
-
-
-def started_pids(stdout: str) -> list[int]:
-    return [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", stdout)]
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state != "Z"
 
 
 def tables(stdout: str) -> tuple[dict[str, list[str]], dict[str, str]]:
@@ -59,14 +49,17 @@ def test_every_argument_is_checked_with_one_line():
 
 def test_one_minute_soak_figures_are_sane_and_nothing_is_left(tmp_path):
     out = tmp_path / "soak"
+    marker = new_marker()
     proc = subprocess.Popen([SOAK, "--minutes", "1", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True, env=marked_env(marker))
     try:
         stdout, _ = proc.communicate(timeout=240)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(30)
+        stray = kill_marked(marker)     # every process the campaign started, or theirs
     print(stdout[-5000:])
     assert proc.returncode == 0, stdout[-3000:]
     assert "soak: clean" in stdout
@@ -101,12 +94,15 @@ def test_one_minute_soak_figures_are_sane_and_nothing_is_left(tmp_path):
     assert (out / "bag" / "metadata.yaml").exists() and (out / "summary.md").exists()
     pids = started_pids(stdout)
     assert len(pids) == 8 and not [p for p in pids if alive(p)]
+    assert not stray, stray
 
 
 def test_sigterm_mid_soak_stops_everything_and_closes_the_bag(tmp_path):
     out = tmp_path / "soak"
+    marker = new_marker()
     proc = subprocess.Popen([SOAK, "--minutes", "5", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True, env=marked_env(marker))
     lines = []
     try:
         deadline = time.monotonic() + 90
@@ -126,8 +122,10 @@ def test_sigterm_mid_soak_stops_everything_and_closes_the_bag(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(10)
+        stray = kill_marked(marker)     # every process the campaign started, or theirs
     assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, rest[-2000:])
     assert "interrupted by SIGTERM" in rest
     assert not [p for p in pids if alive(p)]
+    assert not stray, stray
     # the recorder was stopped with SIGINT: its bag is complete
     assert (out / "bag" / "metadata.yaml").exists()

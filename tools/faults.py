@@ -68,8 +68,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import (  # noqa: E402
+from contibot_common.stamps import seconds as stamp_seconds
+from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
     Probe,
     Processes,
@@ -80,12 +80,9 @@ from harness import (  # noqa: E402
     dump_json,
     ignore_signals,
     install_signal_handlers,
-    pid_exists,
     table,
     wait_for,
 )
-
-from contibot_common.stamps import seconds as stamp_seconds  # noqa: E402
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 # Realtime at 200 Hz answers one period late (two at p99): SMC and CTC hold with that
@@ -301,7 +298,7 @@ def lockstep_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
             raise WaitTimeout(f"/plant/resume refused: {resp.message}")
         bound = 60.0 + s.lockstep_end * s.lockstep_rate / 50.0
         try:
-            plant.popen.wait(bound)
+            plant.wait(bound)
         except subprocess.TimeoutExpired:
             raise WaitTimeout(f"timed out after {bound:g} s waiting for the lockstep plant to reach "
                               f"end_time {s.lockstep_end} s and exit") from None
@@ -311,7 +308,7 @@ def lockstep_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
         left = procs.close()
         probe.drop(states)
         probe.drop(status)
-    counts = {k: relay_counts(procs.log_text(p)) for k, p in relays.items()}
+    counts = {k: relay_counts(procs.log(p)) for k, p in relays.items()}
     by_stamp: dict[int, bytes] = {}
     differing_resends = 0
     for _, data, _, _ in states.items:
@@ -321,7 +318,7 @@ def lockstep_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
         by_stamp.setdefault(key, data)
     last_status = decode(status.items[-1][1], T["PlantStatus"]) if status.items else None
     return dict(states=by_stamp, received=len(states.items), status=last_status, wall=wall,
-                relays=counts, plant_rc=plant.popen.returncode, differing_resends=differing_resends,
+                relays=counts, plant_rc=plant.returncode, differing_resends=differing_resends,
                 left=left)
 
 
@@ -403,7 +400,7 @@ def realtime_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
         time.sleep(s.realtime_duration)
         n = len(status.items)
         wait_for(lambda: len(status.items) > n, 5, "a fresh plant status")
-        active = probe.get_parameter("/controller_manager", "active_controller")
+        active = probe.get_parameters("/controller_manager", ["active_controller"], 5.0)["active_controller"]
         died = [p.label for p in procs.procs if not p.alive()]
     finally:
         left = procs.close()
@@ -413,7 +410,7 @@ def realtime_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
     fallbacks = [m for m in (decode(d, T["ControllerSwitch"]) for _, d, _, _ in switches.items)
                  if m.reason == "fallback"]
     total, bad = finite_states(states, T["JointState"])
-    counts = {k: relay_counts(procs.log_text(p)) for k, p in relays.items()}
+    counts = {k: relay_counts(procs.log(p)) for k, p in relays.items()}
     return dict(status=last, active=active, fallbacks=len(fallbacks), died=died, states=total,
                 nonfinite=bad, relays=counts, left=left, wall=time.monotonic() - t_start)
 
@@ -574,7 +571,7 @@ class KillCampaign:
         return [decode(d, self.T["ControllerSwitch"]) for _, d, _, _ in self.switches.since(t)]
 
     def active_param(self) -> str:
-        return self.probe.get_parameter("/controller_manager", "active_controller")
+        return self.probe.get_parameters("/controller_manager", ["active_controller"], 5.0)["active_controller"]
 
     def zero_force(self, subject: str, t_kill: float, t_until: float, p99: float,
                    before_stamp: int | None = None, after_stamp: int | None = None) -> None:
@@ -678,7 +675,7 @@ class KillCampaign:
                 self.active = law
                 return
             wait_for(lambda: (lambda r: r if r.successful else None)(
-                self.probe.set_parameter("/controller_manager", "active_controller", law)),
+                self.probe.set_parameters("/controller_manager", {"active_controller": law}, 5.0)[0]),
                 10, f"the manager to accept active_controller {law}", poll=0.5)
             wait_for(lambda: self.active_param() == law, 10,
                      f"active_controller {law} read back (GetParameters)", poll=0.2)
@@ -1014,7 +1011,7 @@ class KillCampaign:
         self.probe_loss()
         self.cpu()
         subject = "end"
-        died = [f"{k} (pid {p.pid}, exit {p.popen.returncode})" for k, p in self.nodes.items() if not p.alive()]
+        died = [f"{k} (pid {p.pid}, exit {p.returncode})" for k, p in self.nodes.items() if not p.alive()]
         self.add(subject, "every node alive at the end", not died, f"dead: {died or 'none'}")
         faults = set()
         for _, data, _, _ in self.status.items:
@@ -1073,10 +1070,10 @@ def phase_kills(s, report: Report, probe: Probe) -> None:
             campaign.dump()
         except Exception as exc:      # a post-mortem aid only
             report.say(f"(probe dump failed: {exc!r})")
-        gone = [p for p in campaign.procs.procs if pid_exists(p.pid)]
+        gone = [x for x in campaign.procs.left_behind() if x not in left]
         killed = [p.label for p in campaign.procs.procs if p.escalated]
-        unclean = [f"{p.label} ({p.popen.returncode})" for p in campaign.procs.procs
-                   if p.popen.returncode not in (0, -9, None) and not p.escalated]
+        unclean = [f"{p.label} ({p.returncode})" for p in campaign.procs.procs
+                   if p.returncode not in (0, -9, None) and not p.escalated]
         report.add("kills", "end", "exit codes at SIGINT", None,
                    f"not 0: {unclean or 'none'} (see their logs)")
         slow = max((p.stopped_in or 0.0 for p in campaign.procs.procs), default=0.0)

@@ -1,22 +1,36 @@
-"""What tools/faults.py and tools/soak.py share: node processes, a probe node, waits.
+"""The one process supervisor of the tests and tools: node processes, a probe node,
+bounded waits, and the check that nothing was left behind.
 
-- :class:`Processes` starts contibot nodes as real processes, each in its own session
-  (its own process group, so a Ctrl-C in the terminal reaches only the harness) and,
-  where util-linux ``setpriv`` is available, with a parent-death signal (SIGTERM) so
-  that even a SIGKILLed harness takes its nodes down. :meth:`Processes.close` stops
-  every process it started by pid: SIGINT, then SIGKILL after a bounded wait.
+Used by tools/faults.py and tools/soak.py (scripts/faults.sh, scripts/soak.sh) and, through
+``tests/graph.py`` (pytest.ini puts ``tools`` on the tests' path), by every graph test.
+
+- :class:`Processes` starts contibot nodes as real processes (:class:`Proc`, a
+  ``subprocess.Popen``), each in its own session (its own process group, so a Ctrl-C in
+  the terminal reaches only the harness) and, where util-linux ``setpriv`` is available
+  and the start is made from the main thread, with a parent-death signal (SIGTERM) so
+  that even a SIGKILLed harness takes its nodes down (the kernel sends it when the
+  *thread* that started the child ends, hence main thread only). Every process it starts
+  carries the environment marker of its :class:`Processes` (:func:`marked_env`), which
+  its own children inherit. :meth:`Processes.close` stops every process it started by
+  pid (SIGINT, then SIGKILL after a bounded wait) and returns what is left behind.
+- Nothing left behind, one check for all: :func:`marked` lists the live processes whose
+  environment carries a marker, however they were started (a node, a node started by
+  launch.sh or run.sh, a node of a campaign run by a test); :func:`alive` is the check of
+  one pid (not a zombie).
 - :func:`install_signal_handlers` turns SIGINT, SIGTERM and SIGHUP into
   :class:`Interrupted` in the main thread, so that ``finally`` blocks stop the graph
   whatever way the harness ends; rclpy's own handlers are not installed.
-- :class:`Probe` is a node in the harness process, spun in a background thread, with raw
-  (serialized, undecoded) collectors that keep the receive time, the CDR bytes, the
-  publisher's sequence number and source timestamp of every message.
+- :class:`Probe` is a node in the harness process, spun in a background thread, with
+  decoded collectors (:meth:`Probe.collect`), raw (serialized, undecoded) collectors
+  (:meth:`Probe.stream`) that keep the receive time, the CDR bytes, the publisher's
+  sequence number and source timestamp of every message, service calls and parameters.
 - every wait is bounded and says what it waited for (:class:`WaitTimeout`).
 """
 from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import struct
@@ -24,12 +38,13 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+import uuid
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "ros2_ws" / "install"
+MARK = "CONTIBOT_MARK_"     # + marker: the environment variable that marks a process tree
 
 
 class Interrupted(Exception):
@@ -41,8 +56,8 @@ class Interrupted(Exception):
         self.code = 128 + signum
 
 
-class WaitTimeout(Exception):
-    pass
+class WaitTimeout(AssertionError):
+    """A bounded wait ended without what it waited for (to a test: a failed expectation)."""
 
 
 def install_signal_handlers() -> None:
@@ -75,13 +90,12 @@ def wait_for(predicate: Callable[[], Any], timeout: float, what: str, poll: floa
 
 
 def ros_value(value: Any) -> str:
+    """A parameter value as ``-p name:=value`` takes it."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
         return "[" + ",".join(ros_value(v) for v in value) + "]"
-    if isinstance(value, str):
-        return value
-    return repr(value)
+    return str(value)
 
 
 def executable(package: str, name: str) -> str:
@@ -102,28 +116,90 @@ def _pdeathsig_prefix() -> list[str]:
     return [exe, "--pdeathsig", "TERM", "--"] if "--pdeathsig" in text else []
 
 
-@dataclass
-class Proc:
-    label: str
-    popen: subprocess.Popen
-    log: Path
-    spec: dict
-    started: float = field(default_factory=time.monotonic)
-    escalated: bool = False     # SIGINT was not enough: SIGKILLed at close/stop
-    stopped_in: float | None = None   # seconds from SIGINT to exit
+# -- nothing left behind ----------------------------------------------------------------
 
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
+def new_marker() -> str:
+    return uuid.uuid4().hex
+
+
+def marked_env(marker: str, env: dict[str, str] | None = None) -> dict[str, str]:
+    """``env`` (default: this process's environment) with the marker set: whatever runs in
+    it, and whatever that starts, is found by :func:`marked`."""
+    return {**(os.environ if env is None else env), MARK + marker: "1"}
+
+
+def alive(pid: int) -> bool:
+    """A live (not zombie) process with this pid."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+def marked(marker: str) -> list[int]:
+    """Pids of the live processes whose environment carries the marker (however started)."""
+    needle = f"{MARK}{marker}=".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            env = (entry / "environ").read_bytes()
+        except OSError:
+            continue
+        if any(var.startswith(needle) for var in env.split(b"\0")) and alive(int(entry.name)):
+            found.append(int(entry.name))
+    return found
+
+
+def kill_marked(marker: str) -> list[int]:
+    """SIGKILL to every live process with the marker (the last line of defence); their pids."""
+    pids = marked(marker)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return pids
+
+
+def started_pids(output: str) -> list[int]:
+    """The pids a harness said it started (its ``started LABEL (pid N)`` lines)."""
+    return [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", output)]
+
+
+class Left(NamedTuple):
+    """A process still there after a stop."""
+    label: str
+    pid: int
+
+    def __str__(self) -> str:
+        return f"{self.label} (pid {self.pid})"
+
+
+# -- node processes ---------------------------------------------------------------------
+
+class Proc(subprocess.Popen):
+    """A node process: a Popen with its label, log file and how it was started."""
+
+    def __init__(self, cmd: list[str], label: str, log: Path, spec: dict, **popen: Any) -> None:
+        self.label = label
+        self.log_path = log
+        self.spec = spec
+        self.started = time.monotonic()
+        self.escalated = False            # SIGINT was not enough: SIGKILLed at close/stop
+        self.stopped_in: float | None = None   # seconds from SIGINT to exit
+        super().__init__(cmd, **popen)
 
     def alive(self) -> bool:
-        return self.popen.poll() is None
+        return self.poll() is None
 
 
 REGISTRY: list["Processes"] = []
 
 
-def close_all() -> list["Proc"]:
+def close_all() -> list[Left]:
     """Stop what every Processes of this program started (the last line of defence)."""
     left = []
     for procs in REGISTRY:
@@ -132,105 +208,131 @@ def close_all() -> list["Proc"]:
 
 
 class Processes:
-    """Starts node processes and stops every one of them by pid."""
+    """Starts node processes and stops every one of them by pid.
+
+    Parameters
+    ----------
+    log_dir
+        Each process's output goes to a file here (created); it is also their working folder.
+    echo
+        Says what was started and what had to be SIGKILLed.
+    """
 
     def __init__(self, log_dir: Path, echo: Callable[[str], None] = print) -> None:
         REGISTRY.append(self)
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.echo = echo
+        self.marker = new_marker()
         self.procs: list[Proc] = []
         self._prefix = _pdeathsig_prefix()
 
-    def start(self, package: str, exe: str, label: str | None = None,
-              params: dict[str, Any] | None = None, remaps: dict[str, str] | None = None,
-              node_name: str | None = None) -> Proc:
-        cmd = self._prefix + [executable(package, exe), "--ros-args"]
+    def start(self, package: str, exe: str, params: dict[str, Any] | None = None, *,
+              node_name: str | None = None, namespace: str | None = None,
+              remaps: dict[str, str] | None = None, extra: list[str] | None = None,
+              label: str | None = None) -> Proc:
+        """``exe`` of ``package`` with ``-p`` params, ``__node``/``__ns`` and other remaps
+        and ``extra`` ROS arguments."""
+        cmd = [executable(package, exe), "--ros-args"]
         for key, value in (params or {}).items():
             cmd += ["-p", f"{key}:={ros_value(value)}"]
         if node_name:
             cmd += ["-r", f"__node:={node_name}"]
+        if namespace:
+            cmd += ["-r", f"__ns:={namespace}"]
         for src, dst in (remaps or {}).items():
             cmd += ["-r", f"{src}:={dst}"]
+        cmd += extra or []
+        if threading.current_thread() is threading.main_thread():
+            cmd = self._prefix + cmd
         label = label or node_name or exe
         log = self.log_dir / f"{len(self.procs):03d}-{label}.log"
+        spec = dict(package=package, exe=exe, params=dict(params or {}), node_name=node_name,
+                    namespace=namespace, remaps=dict(remaps or {}), extra=list(extra or []))
         with open(log, "w") as out:
-            popen = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True, cwd=self.log_dir)
-        proc = Proc(label, popen, log, dict(package=package, exe=exe, params=dict(params or {}),
-                                            remaps=dict(remaps or {}), node_name=node_name))
+            proc = Proc(cmd, label, log, spec, stdout=out, stderr=subprocess.STDOUT,
+                        stdin=subprocess.DEVNULL, start_new_session=True, cwd=self.log_dir,
+                        env=marked_env(self.marker))
         self.procs.append(proc)
-        self.echo(f"  started {label} (pid {popen.pid})")
+        self.echo(f"  started {label} (pid {proc.pid})")      # read back by started_pids
         return proc
 
-    def restart(self, proc: Proc, **changes) -> Proc:
+    def restart(self, proc: Proc, **changes: Any) -> Proc:
         """The same node again (params updated with ``changes``), as a new process."""
         spec = proc.spec
-        params = {**spec["params"], **changes}
-        return self.start(spec["package"], spec["exe"], proc.label, params, spec["remaps"],
-                          spec["node_name"])
+        return self.start(spec["package"], spec["exe"], {**spec["params"], **changes},
+                          node_name=spec["node_name"], namespace=spec["namespace"], remaps=spec["remaps"],
+                          extra=spec["extra"], label=proc.label)
 
     def kill(self, proc: Proc, timeout: float = 5.0) -> float:
         """SIGKILL; returns the monotonic time the signal was sent."""
         t = time.monotonic()
         if proc.alive():
-            proc.popen.send_signal(signal.SIGKILL)
+            proc.send_signal(signal.SIGKILL)
         try:
-            proc.popen.wait(timeout)
+            proc.wait(timeout)
         except subprocess.TimeoutExpired:
-            raise WaitTimeout(f"{proc.label} (pid {proc.pid}) still there {timeout} s after SIGKILL")
+            raise WaitTimeout(f"{proc.label} (pid {proc.pid}) still there {timeout} s after SIGKILL") from None
         self.echo(f"  SIGKILLed {proc.label} (pid {proc.pid})")
         return t
 
-    def stop(self, proc: Proc, timeout: float = 5.0) -> int:
-        """SIGINT, then SIGKILL after ``timeout`` s; the exit code."""
+    def stop(self, proc: Proc, sig: int = signal.SIGINT, timeout: float = 5.0) -> int:
+        """``sig`` (SIGINT), then SIGKILL after ``timeout`` s; the exit code."""
         if proc.alive():
             t = time.monotonic()
-            proc.popen.send_signal(signal.SIGINT)
+            proc.send_signal(sig)
             try:
-                proc.popen.wait(timeout)
+                proc.wait(timeout)
                 proc.stopped_in = time.monotonic() - t
             except subprocess.TimeoutExpired:
-                self.echo(f"  {proc.label} (pid {proc.pid}) ignored SIGINT for {timeout} s: SIGKILL")
+                self.echo(f"  {proc.label} (pid {proc.pid}) ignored {signal.Signals(sig).name} for "
+                          f"{timeout} s: SIGKILL")
                 proc.escalated = True
-                proc.popen.kill()
-                proc.popen.wait(5.0)
-        return proc.popen.returncode
+                proc.kill()
+                proc.wait(5.0)
+        return proc.returncode
 
-    def close(self, timeout: float = 5.0) -> list[Proc]:
+    def close(self, timeout: float = 5.0) -> list[Left]:
         """Stop every process still running: SIGINT to all (newest first), then SIGKILL
-        to whatever is left after ``timeout`` s. Returns the processes still there
-        afterwards (none, unless the kernel refuses to reap them)."""
+        to whatever is left after ``timeout`` s. Returns what is left behind afterwards
+        (:meth:`left_behind`: none, unless the kernel refuses to reap them)."""
         running = [p for p in reversed(self.procs) if p.alive()]
         t = time.monotonic()
         for p in running:
             try:
-                p.popen.send_signal(signal.SIGINT)
+                p.send_signal(signal.SIGINT)
             except ProcessLookupError:
                 pass
         deadline = t + timeout
         for p in running:
             try:
-                p.popen.wait(max(0.0, deadline - time.monotonic()))
+                p.wait(max(0.0, deadline - time.monotonic()))
                 p.stopped_in = time.monotonic() - t
             except subprocess.TimeoutExpired:
                 self.echo(f"  {p.label} (pid {p.pid}) ignored SIGINT for {timeout} s: SIGKILL")
                 p.escalated = True
-                p.popen.kill()
-        left = []
+                p.kill()
         for p in self.procs:
             try:
-                p.popen.wait(5.0)
+                p.wait(5.0)
             except subprocess.TimeoutExpired:
-                left.append(p)
-        return left
+                pass
+        for pid in kill_marked(self.marker):      # a child of a node, if any
+            self.echo(f"  SIGKILLed pid {pid}, left behind by a node")
+        return self.left_behind()
+
+    def left_behind(self) -> list[Left]:
+        """Every live process this Processes started, or that one of them started."""
+        labels = {p.pid: p.label for p in self.procs}
+        return [Left(labels.get(pid, "?"), pid) for pid in marked(self.marker)]
 
     def pids(self) -> list[int]:
         return [p.pid for p in self.procs]
 
-    def log_text(self, proc: Proc) -> str:
+    def log(self, proc: Proc) -> str:
+        """What the process wrote (stdout and stderr) so far."""
         try:
-            return proc.log.read_text(errors="replace")
+            return proc.log_path.read_text(errors="replace")
         except OSError:
             return ""
 
@@ -277,13 +379,16 @@ class Stream:
 
 
 class Probe:
-    def __init__(self, name: str) -> None:
+    """A node in this process, spun in a background thread (``name``: its node name)."""
+
+    def __init__(self, name: str = "probe") -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         self.rclpy = rclpy
         self.node = rclpy.create_node(name)
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
+        self.topics: list[str] = []
         self._stop = False
         self._thread = threading.Thread(target=self._spin, name="probe-spin", daemon=True)
         self._thread.start()
@@ -296,6 +401,19 @@ class Probe:
                 if self._stop or not self.rclpy.ok():
                     return
                 print(f"probe: callback failed: {exc!r}", file=sys.stderr, flush=True)
+
+    def collect(self, msg_type, topic: str, qos: int = 10) -> list:
+        """Subscribe; the list the decoded messages land in, as (receive time, message)."""
+        box: list = []
+        self.node.create_subscription(msg_type, topic, lambda m: box.append((time.monotonic(), m)), qos)
+        self.topics.append(topic)
+        return box
+
+    def wait_discovered(self, timeout: float = 30.0) -> None:
+        """Until every collected topic has a publisher known to this node (so that a
+        paused plant can be resumed without the probe missing the start)."""
+        wait_for(lambda: all(self.node.count_publishers(t) > 0 for t in self.topics), timeout,
+                 f"publishers of {self.topics}")
 
     def stream(self, msg_type, topic: str, depth: int = 1000, latched: bool = False) -> Stream:
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -335,18 +453,26 @@ class Probe:
                 self.node.destroy_client(client)
         raise WaitTimeout(f"{last} ({attempts} attempts)")
 
-    def get_parameter(self, node: str, name: str, timeout: float = 5.0):
+    def get_parameters(self, node: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
+        """Values by name, through the standard rcl_interfaces/srv/GetParameters service
+        (arrays as lists)."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
-        response = self.call(GetParameters, f"{node}/get_parameters",
-                             GetParameters.Request(names=[name]), timeout)
-        return parameter_value_to_python(response.values[0])
+        answer = self.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=names), timeout)
+        values = {}
+        for name, value in zip(names, answer.values):
+            v = parameter_value_to_python(value)
+            values[name] = v.tolist() if hasattr(v, "tolist") else list(v) if isinstance(v, (list, tuple)) else v
+        return values
 
-    def set_parameter(self, node: str, name: str, value, timeout: float = 5.0):
+    def set_parameters(self, node: str, values: dict[str, Any], timeout: float = 10.0) -> list:
+        """Through the standard rcl_interfaces/srv/SetParameters service, as `ros2 param set`;
+        one SetParametersResult per value."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
-        request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-        return self.call(SetParameters, f"{node}/set_parameters", request, timeout).results[0]
+        request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                    for k, v in values.items()])
+        return self.call(SetParameters, f"{node}/set_parameters", request, timeout).results
 
     def trigger(self, name: str, timeout: float = 10.0):
         from std_srvs.srv import Trigger
@@ -393,15 +519,6 @@ def cpu_seconds(pid: int) -> float | None:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, ValueError, IndexError):
         return None
-
-
-def pid_exists(pid: int) -> bool:
-    """A live (not zombie) process with this pid."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state != "Z"
 
 
 def table(rows: list[list[str]], header: list[str]) -> str:

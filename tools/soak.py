@@ -30,9 +30,7 @@ import time
 from pathlib import Path
 
 from contibot_common.stamps import seconds as stamp_seconds
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import (  # noqa: E402
+from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
     Probe,
     Processes,
@@ -44,7 +42,6 @@ from harness import (  # noqa: E402
     ignore_signals,
     install_signal_handlers,
     open_fds,
-    pid_exists,
     rss_kib,
     table,
     wait_for,
@@ -161,7 +158,7 @@ class Soak:
                               f"{ {t: n for t, n in short().items() if n} }") from None
         for key, p in self.nodes.items():
             if not p.alive():
-                raise WaitTimeout(f"{key} exited at start (code {p.popen.returncode}); log {p.log}")
+                raise WaitTimeout(f"{key} exited at start (code {p.returncode}); log {p.log}")
         if not probe.trigger("/plant/resume").success:
             raise WaitTimeout("/plant/resume refused")
         self.t_start = time.monotonic()
@@ -183,14 +180,14 @@ class Soak:
         return sorted(found)
 
     def died(self) -> list[str]:
-        return [f"{k} (exit {p.popen.returncode})" for k, p in self.nodes.items() if not p.alive()]
+        return [f"{k} (exit {p.returncode})" for k, p in self.nodes.items() if not p.alive()]
 
     def bag_bytes(self) -> int:
         return sum(f.stat().st_size for f in self.bag.glob("*.mcap")) if self.bag.exists() else 0
 
     def sample(self, label: str) -> dict:
         st = self.plant_status()
-        rec_log = self.procs.log_text(self.nodes["recorder"])
+        rec_log = self.procs.log(self.nodes["recorder"])
         s = dict(label=label, t=time.monotonic() - self.t_start,
                  nodes={k: dict(pid=p.pid, rss=rss_kib(p.pid), fds=open_fds(p.pid), cpu=cpu_seconds(p.pid))
                         for k, p in self.nodes.items()},
@@ -245,9 +242,9 @@ class Soak:
     def stop(self) -> dict:
         """The recorder first (its closing line has the exact losses), then the rest."""
         rc = self.procs.stop(self.nodes["recorder"], timeout=20.0)
-        closing = recorder_closing(self.procs.log_text(self.nodes["recorder"]))
+        closing = recorder_closing(self.procs.log(self.nodes["recorder"]))
         left = self.procs.close()
-        codes = {k: p.popen.returncode for k, p in self.nodes.items()}
+        codes = {k: p.returncode for k, p in self.nodes.items()}
         return dict(recorder_rc=rc, closing=closing, left=left, codes=codes)
 
 
@@ -271,7 +268,7 @@ def summary(soak: Soak, stopped: dict) -> tuple[str, list[str]]:
     # raises KeyboardInterrupt wherever its main thread is, which can be inside
     # BagWriter.write between counting a message received and writing it: one message
     # "lost" at the stop, not during the run. So: warnings = losses during the run.
-    warned = recorder_warned_losses(soak.procs.log_text(soak.nodes["recorder"]))
+    warned = recorder_warned_losses(soak.procs.log(soak.nodes["recorder"]))
     closing_lost = sum(closing["lost"].values()) if closing else 0
     at_stop = closing_lost if not warned else 0
     if closing is None:
@@ -317,7 +314,7 @@ def summary(soak: Soak, stopped: dict) -> tuple[str, list[str]]:
                  "stopped (SIGINT's KeyboardInterrupt inside BagWriter.write), not a loss during the run")
     if stopped["recorder_rc"] != 0:
         problems.append(f"the recorder exited with {stopped['recorder_rc']}")
-    if stopped["left"] or any(pid_exists(p.pid) for p in soak.procs.procs):
+    if stopped["left"] or soak.procs.left_behind():
         problems.append("processes left after the stop")
     unclean = [f"{k} ({c})" for k, c in stopped["codes"].items() if c != 0]
     if unclean:      # reported, not failed: the run itself was not affected
