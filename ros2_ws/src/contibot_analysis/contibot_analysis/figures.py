@@ -7,6 +7,7 @@ is drawn clipped and marked "(diverged, clipped)" in the legend.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -35,14 +36,43 @@ def _label(name: str, clipped: bool) -> str:
     return f"{name} (diverged, clipped)" if clipped else name
 
 
+def _save(plt, fig, path: Path, title: str) -> None:
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def coordinate_axis(j: int) -> tuple[str, str]:
+    """Title and y label of the panel of coordinate j (its name and unit)."""
+    return JOINT_NAMES[j], f"{JOINT_NAMES[j]} [{UNITS[j]}]"
+
+
+def joint_figure(path: Path, title: str, draw: Callable[[int, object], tuple[str, str]]) -> None:
+    """One panel per coordinate (3 x 2, column by column, time axis shared), saved to path.
+
+    draw(j, ax) plots panel j and returns its (title, y label); the grid, the time label of
+    the bottom row and the legend (of the first panel) are added here.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    for j, ax in enumerate(axes.T.flat):
+        name, ylabel = draw(j, ax)
+        ax.set_title(name)
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=7)
+    _save(plt, fig, path, title)
+
+
 def trajectories(runs: list[dict], path: Path, title: str, zoom: tuple[float, float] | None = None) -> None:
     """Six coordinates against the reference (the paper's Figs. 6 and 7), optionally zoomed.
 
     runs: dicts with label, t, q, ref, diverged.
     """
-    plt = _plt()
-    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
-    for j, ax in enumerate(axes.T.flat):
+    def draw(j: int, ax) -> tuple[str, str]:
         base = runs[0]
         sel = np.ones_like(base["t"], bool) if zoom is None else (base["t"] >= zoom[0]) & (base["t"] <= zoom[1])
         ax.plot(base["t"][sel], base["ref"][sel, j], "k--", lw=1.2, label="reference")
@@ -55,23 +85,14 @@ def trajectories(runs: list[dict], path: Path, title: str, zoom: tuple[float, fl
             clipped = bool(np.any((y < lo) | (y > hi)))
             ax.plot(r["t"][m], np.clip(y, lo, hi), lw=1, label=_label(r["label"], clipped))
         ax.set_ylim(lo, hi)
-        ax.set_title(JOINT_NAMES[j])
-        ax.set_ylabel(f"{JOINT_NAMES[j]} [{UNITS[j]}]")
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+        return coordinate_axis(j)
+
+    joint_figure(path, title, draw)
 
 
 def signals(runs: list[dict], path: Path, title: str, kind: str) -> None:
     """Errors relative to the amplitude (kind 'errors', in %) or actuator forces ('forces', N)."""
-    plt = _plt()
-    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
-    for j, ax in enumerate(axes.T.flat):
+    def draw(j: int, ax) -> tuple[str, str]:
         ys = []
         for r in runs:
             if kind == "errors":
@@ -85,19 +106,10 @@ def signals(runs: list[dict], path: Path, title: str, kind: str) -> None:
             ax.plot(r["t"], np.clip(y, lo, hi), lw=0.7, label=_label(r["label"], clipped))
         ax.set_ylim(lo, hi)
         if kind == "errors":
-            ax.set_title(f"error of {JOINT_NAMES[j]}")
-            ax.set_ylabel("e / |A| [%]")
-        else:
-            ax.set_title(FORCE_NAMES[j])
-            ax.set_ylabel(f"{FORCE_NAMES[j]} [N]")
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+            return f"error of {JOINT_NAMES[j]}", "e / |A| [%]"
+        return FORCE_NAMES[j], f"{FORCE_NAMES[j]} [N]"
+
+    joint_figure(path, title, draw)
 
 
 def chattering(runs: list[dict], path: Path, title: str, window: tuple[float, float],
@@ -127,10 +139,7 @@ def chattering(runs: list[dict], path: Path, title: str, window: tuple[float, fl
         for a in (ax, sp):
             a.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(plt, fig, path, title)
 
 
 def curves(panels: list[dict], path: Path, title: str) -> None:
@@ -153,7 +162,4 @@ def curves(panels: list[dict], path: Path, title: str) -> None:
         ax.set_ylabel(panel["ylabel"])
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(plt, fig, path, title)

@@ -8,12 +8,11 @@ import numpy as np
 from contibot_bag.bag import BagError, bag_file, one_line, read_messages
 from contibot_common.joints import JOINT_NAMES
 
-from .figures import UNITS, _plt
+from .figures import coordinate_axis, joint_figure
 
 
 def switch_figure(path: Path, out: Path) -> tuple[str, list[str]]:
     """Trajectories of a run with runtime switches, the switches marked. (file, notes)"""
-    plt = _plt()
     states, refs, switches = [], {}, []
     bag_file(path)
     for topic, _, msg in read_messages(path):
@@ -35,25 +34,19 @@ def switch_figure(path: Path, out: Path) -> tuple[str, list[str]]:
         raise BagError(f"{path}: no joint_states, reference or controller switch in this bag")
     t = np.array([s[0] for s in states])
     q = np.array([s[1] for s in states])
-    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
     ref_t = sorted(refs)
     rt = np.array([a + b * 1e-9 for a, b in ref_t])
     rq = np.array([refs[k] for k in ref_t])
-    for j, ax in enumerate(axes.T.flat):
+
+    def draw(j: int, ax) -> tuple[str, str]:
         ax.plot(rt, rq[:, j], "k--", lw=1.0, label="reference")
         ax.plot(t, q[:, j], lw=1.0, label="robot")
         for ts, _ in switches:
             ax.axvline(ts, color="r", lw=0.8)
-        ax.set_title(JOINT_NAMES[j])
-        ax.set_ylabel(f"{JOINT_NAMES[j]} [{UNITS[j]}]")
-        ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("time [s]")
-    axes[0, 0].legend(fontsize=7)
-    fig.suptitle("Runtime switch: " + ", ".join(f"{m.previous} -> {m.active} at {ts:.2f} s" for ts, m in switches))
-    fig.tight_layout()
-    fig.savefig(out / "switch_demo.png", dpi=90)
-    plt.close(fig)
+        return coordinate_axis(j)
+
+    joint_figure(out / "switch_demo.png", "Runtime switch: " + ", ".join(
+        f"{m.previous} -> {m.active} at {ts:.2f} s" for ts, m in switches), draw)
     notes = [f"- {m.previous} -> {m.active} ({m.reason}) at t = {ts:.3f} s: the two outputs were "
              f"{m.force_gap:.3f} N apart; over the {m.blend_time:g} s blend the relayed forces moved by at "
              f"most {m.force_jump:.3f} N per period." for ts, m in switches]
