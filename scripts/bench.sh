@@ -6,5 +6,8 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 200 + $$ % 30 ))}"
 # shellcheck disable=SC1091
-. "$root/scripts/prepare.sh"
+case " $* " in
+  *" -h "*|*" --help "*) . "$root/scripts/env.sh";;   # the usage only: no set-up, no build
+  *) . "$root/scripts/prepare.sh";;
+esac
 exec python "$root/bench/bench.py" "$@"

@@ -5,6 +5,9 @@
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 # shellcheck disable=SC1091
-. "$root/scripts/prepare.sh"
+case " $* " in
+  *" -h "*|*" --help "*) . "$root/scripts/env.sh";;   # the usage only: no set-up, no build
+  *) . "$root/scripts/prepare.sh";;
+esac
 cd "$root"
 exec python -m contibot_analysis.sweep "$@"

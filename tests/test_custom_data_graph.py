@@ -2,7 +2,6 @@
 and the comparison reads the run from it (no run.yaml)."""
 import json
 import subprocess
-import sys
 
 from contibot_bag.bag import read_metadata
 from graph import ROOT
@@ -26,7 +25,7 @@ def test_launch_records_custom_data_and_compare_reads_it(tmp_path):
     assert custom == {"controller": "pd_fsmc", "disturbance_level": "0.4", "seed": "3",
                       "note": 'a "quoted", {braced} text'}
     out = tmp_path / "out"
-    done = subprocess.run([sys.executable, "-m", "contibot_analysis.compare", "--out", str(out), str(bag)],
+    done = subprocess.run([str(ROOT / "scripts" / "compare.sh"), "--out", str(out), str(bag)],   # as the README
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     case = json.loads((out / "metrics.json").read_text())[0]

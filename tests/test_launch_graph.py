@@ -185,3 +185,57 @@ def test_launch_sh_and_run_sh_check_their_arguments_first(tmp_path):
     assert (set(results.iterdir()) if results.exists() else set()) == before   # nothing started
     done = subprocess.run([str(ROOT / "scripts" / "run.sh"), "--help"], capture_output=True, text=True, timeout=30)
     assert done.returncode == 0 and "usage: run.sh" in done.stdout
+
+
+def readme_cli(*argv: str) -> subprocess.CompletedProcess:
+    """A README command against the running graph: a script of scripts/, or ros_cli."""
+    cmd = ([str(ROOT / "scripts" / argv[0]), *argv[1:]] if argv[0].endswith(".sh")
+           else [sys.executable, "-m", "contibot_common.ros_cli", *argv])
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+
+def test_readme_realtime_launch_switch_and_trigger(tmp_path):
+    """The README's realtime launch, as written, and the commands it shows against a
+    running graph: ./scripts/switch_controller.sh smc, ros_cli param-get
+    /controller_manager active_controller, ros_cli trigger /plant/pause and /plant/resume.
+    The launch ends by itself after --duration and exits 0."""
+    marker = new_marker()
+    proc = launch(tmp_path, marker, "--controller", "smc", "--mode", "realtime", "--rate", "200",
+                  "--duration", "30")
+    try:
+        wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
+                 "launch.sh: ready")
+        assert proc.poll() is None, output(tmp_path)
+        done = readme_cli("switch_controller.sh", "ctc")
+        assert done.returncode == 0, done.stdout + done.stderr
+        done = readme_cli("param-get", "/controller_manager", "active_controller")
+        assert done.returncode == 0 and "ctc" in done.stdout, done.stdout + done.stderr
+        done = readme_cli("switch_controller.sh", "smc")
+        assert done.returncode == 0, done.stdout + done.stderr
+        for service in ("/plant/pause", "/plant/resume"):
+            done = readme_cli("trigger", service)
+            assert done.returncode == 0, (service, done.stdout + done.stderr)
+        assert proc.wait(90) == 0, output(tmp_path)
+        out = output(tmp_path)
+        assert "switch t=" in out and "result: FAILED" not in out, out
+        wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
+    finally:
+        kill_marked(marker)
+
+
+def test_launch_sh_robots_records_every_robot(tmp_path):
+    """launch.sh --robots K --rate R --duration D --record BAG (the README's fleet, with
+    two robots for a few seconds): each robot's topics under /robotk in one bag; exit 0."""
+    from contibot_bag.bag import iter_records
+    marker = new_marker()
+    bag = tmp_path / "fleet"
+    proc = launch(tmp_path, marker, "--robots", "2", "--controller", "smc", "--rate", "200", "--duration", "8",
+                  "--record", str(bag))
+    try:
+        assert proc.wait(150) == 0, output(tmp_path)
+        topics = {channel.topic for _, channel, _ in iter_records(bag)}
+        assert {"/robot1/joint_states", "/robot2/joint_states", "/robot1/actuator_forces",
+                "/robot2/actuator_forces"} <= topics, sorted(topics)
+        wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
+    finally:
+        kill_marked(marker)
