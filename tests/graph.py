@@ -1,10 +1,10 @@
 """Helpers for graph tests: real node processes over DDS, and a probe node in the test.
 
-The supervisor itself is ``tools/harness.py``, shared with the fault campaign and the
-soak (pytest.ini puts ``tools`` on the tests' path): :class:`Processes`, :class:`Probe`,
-:func:`wait_for` (a :class:`WaitTimeout` is an AssertionError) and the "nothing left
-behind" check (:func:`marked`, :func:`alive`). Here: the spelling the tests use for the
-probe's service and parameter calls.
+The supervisor itself is ``tools/harness.py`` (:class:`Processes`, :func:`wait_for`, whose
+:class:`WaitTimeout` is an AssertionError, and the "nothing left behind" check
+:func:`marked` / :func:`alive`) with its probe ``tools/probe.py`` (:class:`Probe`), shared
+with the fault campaign and the soak (pytest.ini puts ``tools`` on the tests' path). Here:
+the spelling the tests use for the probe's service and parameter calls.
 
 Every test run gets its own ROS_DOMAIN_ID (conftest sets it before rclpy starts) and
 every process started here is stopped by its pid when the test ends, pass or fail.
@@ -16,7 +16,6 @@ from typing import Any
 from harness import (  # noqa: F401  (re-exported for the tests)
     INSTALL,
     ROOT,
-    Probe,
     Proc,
     Processes,
     WaitTimeout,
@@ -29,6 +28,7 @@ from harness import (  # noqa: F401  (re-exported for the tests)
     started_pids,
     wait_for,
 )
+from probe import Probe  # noqa: F401
 
 
 def call(probe: Probe, srv_type, name: str, request, timeout: float = 10.0):

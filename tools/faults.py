@@ -71,18 +71,16 @@ from pathlib import Path
 from contibot_common.stamps import seconds as stamp_seconds
 from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
-    Probe,
     Processes,
     WaitTimeout,
-    cdr_stamp,
     close_all,
-    decode,
     dump_json,
     ignore_signals,
     install_signal_handlers,
     table,
     wait_for,
 )
+from probe import Probe, cdr_stamp, decode
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 # Realtime at 200 Hz answers one period late (two at p99): SMC and CTC hold with that

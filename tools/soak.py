@@ -32,12 +32,10 @@ from pathlib import Path
 from contibot_common.stamps import seconds as stamp_seconds
 from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
-    Probe,
     Processes,
     WaitTimeout,
     close_all,
     cpu_seconds,
-    decode,
     dump_json,
     ignore_signals,
     install_signal_handlers,
@@ -46,6 +44,7 @@ from harness import (  # tools/ is on sys.path: the script's own folder
     table,
     wait_for,
 )
+from probe import Probe, decode
 
 LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 WARM_UP = 10.0   # s after the resume before the start figures
