@@ -4,14 +4,19 @@ The supervisor itself is ``tools/harness.py`` (:class:`Processes`, :func:`wait_f
 :class:`WaitTimeout` is an AssertionError, and the "nothing left behind" check
 :func:`marked` / :func:`alive`) with its probe ``tools/probe.py`` (:class:`Probe`), shared
 with the fault campaign and the soak (pytest.ini puts ``tools`` on the tests' path). Here:
-the spelling the tests use for the probe's service and parameter calls.
+the spelling the tests use for the probe's service and parameter calls, and the runs of a
+tool (faults.sh, soak.sh) with the same check that it left nothing behind.
 
 Every test run gets its own ROS_DOMAIN_ID (conftest sets it before rclpy starts) and
 every process started here is stopped by its pid when the test ends, pass or fail.
 """
 from __future__ import annotations
 
-from typing import Any
+import os
+import signal
+import subprocess
+import time
+from typing import Any, Callable
 
 from harness import (  # noqa: F401  (re-exported for the tests)
     INSTALL,
@@ -44,3 +49,53 @@ def set_parameters(probe: Probe, node: str, **values: Any) -> list:
 def get_parameters(probe: Probe, node: str, names: list[str]) -> dict[str, Any]:
     """Values by name, through the standard rcl_interfaces/srv/GetParameters service."""
     return probe.get_parameters(node, names)
+
+
+def run_marked(argv: list[str], timeout: float, stop_wait: float = 30.0) -> tuple[int | None, str, list[int]]:
+    """Runs a tool (scripts/faults.sh, soak.sh) to its end, in its own session and marked;
+    one that hangs is sent SIGTERM (its process group) after ``timeout`` s. Returns its exit
+    code, its output and the pids of what it left behind (SIGKILLed here)."""
+    marker = new_marker()
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True, env=marked_env(marker))
+    stdout = ""
+    try:
+        stdout, _ = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:       # it hung: stop it (it stops its nodes)
+            os.killpg(proc.pid, signal.SIGTERM)
+            stdout += proc.communicate(timeout=stop_wait)[0] or ""
+        stray = kill_marked(marker)   # every process it started, or theirs
+    return proc.returncode, stdout, stray
+
+
+def sigterm_when(argv: list[str], ready: str, within: float, then: float,
+                 check: Callable[[str], None] = lambda before: None) -> tuple[int | None, str, str, list[int]]:
+    """Starts a tool as :func:`run_marked` does, reads its output until a line holds
+    ``ready`` (at most ``within`` s), runs ``check(output so far)``, sends SIGTERM to the
+    tool alone and reads the rest (at most ``then`` s; SIGKILL to its group after that).
+    Returns its exit code, the output before and after the signal, and what was left."""
+    marker = new_marker()
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True, env=marked_env(marker))
+    lines: list[str] = []
+    rest = ""
+    try:
+        deadline = time.monotonic() + within
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if ready in line:
+                break
+        assert any(ready in x for x in lines), "".join(lines)
+        check("".join(lines))
+        proc.send_signal(signal.SIGTERM)
+        rest, _ = proc.communicate(timeout=then)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+        stray = kill_marked(marker)
+    return proc.returncode, "".join(lines), rest, stray

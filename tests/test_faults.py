@@ -3,13 +3,12 @@ realtime robot, and lockstep and realtime loops through lossy relays, over real 
 processes on this test run's own ROS_DOMAIN_ID (conftest). The campaign makes the checks
 (PASS/FAIL in its table); here: that it ran them all, passed, and left no process.
 """
-import os
 import signal
 import subprocess
 import time
 from pathlib import Path
 
-from graph import alive, kill_marked, marked_env, new_marker, started_pids
+from graph import alive, run_marked, sigterm_when, started_pids
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTS = str(ROOT / "scripts" / "faults.sh")
@@ -63,22 +62,12 @@ def test_every_argument_is_checked_with_one_line():
 def test_quick_campaign_passes_and_leaves_no_process(tmp_path):
     out = tmp_path / "out"
     start = time.monotonic()
-    marker = new_marker()
-    proc = subprocess.Popen([FAULTS, "--quick", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True, env=marked_env(marker))
-    try:
-        stdout, _ = proc.communicate(timeout=150)
-    finally:
-        if proc.poll() is None:       # the campaign hung: stop it (it stops its nodes)
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(20)
-        stray = kill_marked(marker)     # every process the campaign started, or theirs
+    returncode, stdout, stray = run_marked([FAULTS, "--quick", "--out", str(out)], timeout=150, stop_wait=20)
     elapsed = time.monotonic() - start
     print(stdout[-6000:])
     rows = table_rows(stdout)
     failed = [r for r in rows if len(r) == 5 and r[3] == "FAIL"]
-    assert proc.returncode == 0 and not failed, failed or stdout[-3000:]
+    assert returncode == 0 and not failed, failed or stdout[-3000:]
     for phase, check in REQUIRED:
         assert any(r[0] == phase and check in r[2] and r[3] == "PASS" for r in rows), (phase, check)
     pids = started_pids(stdout)
@@ -92,32 +81,13 @@ def test_quick_campaign_passes_and_leaves_no_process(tmp_path):
 
 
 def test_sigterm_stops_every_node_it_started(tmp_path):
-    marker = new_marker()
-    proc = subprocess.Popen([FAULTS, "--quick", "--only", "kills", "--out", str(tmp_path / "out")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True, env=marked_env(marker))
-    lines = []
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "graph up" in line:
-                break
-        assert any("graph up" in x for x in lines), "".join(lines)
-        pids = started_pids("".join(lines))
+    def up(before: str) -> None:
+        pids = started_pids(before)
         assert len(pids) == 8 and all(alive(p) for p in pids), pids
-        proc.send_signal(signal.SIGTERM)
-        rest, _ = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
-        stray = kill_marked(marker)     # every process the campaign started, or theirs
-    assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, rest[-2000:])
+    returncode, before, rest, stray = sigterm_when(
+        [FAULTS, "--quick", "--only", "kills", "--out", str(tmp_path / "out")], "graph up", 60, 30, up)
+    assert returncode == 128 + signal.SIGTERM, (returncode, rest[-2000:])
     assert "interrupted by SIGTERM" in rest
-    left = [p for p in pids if alive(p)]
+    left = [p for p in started_pids(before) if alive(p)]
     assert not left, left
     assert not stray, stray

@@ -2,14 +2,12 @@
 real node processes on this test run's own ROS_DOMAIN_ID (conftest); the printed figures
 must be sane and no process may be left, also when the soak is stopped by SIGTERM.
 """
-import os
 import re
 import signal
 import subprocess
-import time
 from pathlib import Path
 
-from graph import alive, kill_marked, marked_env, new_marker, started_pids
+from graph import alive, run_marked, sigterm_when, started_pids
 
 ROOT = Path(__file__).resolve().parents[1]
 SOAK = str(ROOT / "scripts" / "soak.sh")
@@ -49,19 +47,9 @@ def test_every_argument_is_checked_with_one_line():
 
 def test_one_minute_soak_figures_are_sane_and_nothing_is_left(tmp_path):
     out = tmp_path / "soak"
-    marker = new_marker()
-    proc = subprocess.Popen([SOAK, "--minutes", "1", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True, env=marked_env(marker))
-    try:
-        stdout, _ = proc.communicate(timeout=240)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(30)
-        stray = kill_marked(marker)     # every process the campaign started, or theirs
+    returncode, stdout, stray = run_marked([SOAK, "--minutes", "1", "--out", str(out)], timeout=240)
     print(stdout[-5000:])
-    assert proc.returncode == 0, stdout[-3000:]
+    assert returncode == 0, stdout[-3000:]
     assert "soak: clean" in stdout
     # start and end figures, with RSS and fds of every node
     for label in ("start (t = ", "end (t = "):
@@ -99,33 +87,15 @@ def test_one_minute_soak_figures_are_sane_and_nothing_is_left(tmp_path):
 
 def test_sigterm_mid_soak_stops_everything_and_closes_the_bag(tmp_path):
     out = tmp_path / "soak"
-    marker = new_marker()
-    proc = subprocess.Popen([SOAK, "--minutes", "5", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True, env=marked_env(marker))
-    lines = []
-    try:
-        deadline = time.monotonic() + 90
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "start (t = " in line:
-                break
-        assert any("start (t = " in x for x in lines), "".join(lines)
-        pids = started_pids("".join(lines))
+
+    def up(before: str) -> None:
+        pids = started_pids(before)
         assert len(pids) == 8 and all(alive(p) for p in pids), pids
-        proc.send_signal(signal.SIGTERM)
-        rest, _ = proc.communicate(timeout=40)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
-        stray = kill_marked(marker)     # every process the campaign started, or theirs
-    assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, rest[-2000:])
+    returncode, before, rest, stray = sigterm_when([SOAK, "--minutes", "5", "--out", str(out)],
+                                                   "start (t = ", 90, 40, up)
+    assert returncode == 128 + signal.SIGTERM, (returncode, rest[-2000:])
     assert "interrupted by SIGTERM" in rest
-    assert not [p for p in pids if alive(p)]
+    assert not [p for p in started_pids(before) if alive(p)]
     assert not stray, stray
     # the recorder was stopped with SIGINT: its bag is complete
     assert (out / "bag" / "metadata.yaml").exists()
