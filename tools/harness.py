@@ -34,6 +34,7 @@ import subprocess
 import threading
 import time
 import uuid
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
@@ -55,20 +56,44 @@ class WaitTimeout(AssertionError):
     """A bounded wait ended without what it waited for (to a test: a failed expectation)."""
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+_held = [0, None]       # depth of signals_held(), the signal that came meanwhile
+
+
 def install_signal_handlers() -> None:
     """The first SIGINT/SIGTERM/SIGHUP raises Interrupted; later ones are ignored, so that
     the (bounded) cleanup that follows is never cut short."""
     def handler(signum, frame):
+        if _held[0]:
+            _held[1] = _held[1] or signum
+            return
         ignore_signals()
         raise Interrupted(signum)
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    for sig in STOP_SIGNALS:
         signal.signal(sig, handler)
+
+
+@contextmanager
+def signals_held():
+    """Around a C call that calls back into Python (deserializing a message): an
+    Interrupted raised inside would come out of it as another error (pybind11's "Unable
+    to convert function return value", exit 1 instead of 128+N). A stop signal that comes
+    meanwhile is raised as Interrupted when the block ends."""
+    _held[0] += 1
+    try:
+        yield
+    finally:
+        _held[0] -= 1
+        if not _held[0] and _held[1]:
+            signum, _held[1] = _held[1], None
+            ignore_signals()
+            raise Interrupted(signum)
 
 
 def ignore_signals() -> None:
     """While stopping the graph: a second Ctrl-C must not cut the cleanup short (the
     cleanup itself is bounded)."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    for sig in STOP_SIGNALS:
         signal.signal(sig, signal.SIG_IGN)
 
 

@@ -15,7 +15,7 @@ import threading
 import time
 from typing import Any
 
-from harness import WaitTimeout, wait_for
+from harness import WaitTimeout, signals_held, wait_for
 
 # -- CDR helpers ----------------------------------------------------------------------
 
@@ -169,5 +169,7 @@ class Probe:
 
 
 def decode(data: bytes, msg_type):
+    """The message of CDR bytes (stop signals held meanwhile: :func:`harness.signals_held`)."""
     from rclpy.serialization import deserialize_message
-    return deserialize_message(data, msg_type)
+    with signals_held():
+        return deserialize_message(data, msg_type)
