@@ -9,8 +9,8 @@ command is in exactly one class, by the longest token prefix that matches it:
    repository's root after ``source scripts/env.sh`` (what the README assumes), with
    its placeholders (``BAG``, ``DIR``, ...) replaced by things this test makes in its
    own temporary folder, bounded timeouts, and this run's ROS_DOMAIN_ID (conftest).
-   Besides, every script the README shows answers ``--help`` (exit 0, its usage line)
-   unless ``NO_HELP`` says why not.
+   Besides, every script and ``python -m`` module the README shows answers ``--help``
+   (exit 0, a usage line) unless ``NO_HELP`` says why not.
 2. ``COVERED``: needs a running graph, or is the graph: the graph test named runs it.
    Checked here: that test exists, and its file names the program and every option
    (``--x``, ``-p name:=``) of the command (for a command without options, every word
@@ -366,3 +366,12 @@ def scripts_shown() -> list[str]:
 @pytest.mark.parametrize("script", scripts_shown())
 def test_every_script_shown_answers_help(script, tmp_path):
     run_help([f"./scripts/{script}", "--help"], tmp_path, None)
+
+
+def modules_shown() -> list[str]:
+    return sorted({tokens[2] for _, _, tokens in readme_commands() if tokens[:2] == ["python", "-m"]})
+
+
+@pytest.mark.parametrize("module", modules_shown())
+def test_every_module_shown_answers_help(module, tmp_path):
+    run_help(["python", "-m", module, "--help"], tmp_path, None)
