@@ -3,12 +3,12 @@ realtime robot, and lockstep and realtime loops through lossy relays, over real 
 processes on this test run's own ROS_DOMAIN_ID (conftest). The campaign makes the checks
 (PASS/FAIL in its table); here: that it ran them all, passed, and left no process.
 """
-import os
-import re
 import signal
 import subprocess
 import time
 from pathlib import Path
+
+from graph import alive, run_marked, sigterm_when, started_pids
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTS = str(ROOT / "scripts" / "faults.sh")
@@ -45,18 +45,6 @@ def table_rows(stdout: str) -> list[list[str]]:
     return rows
 
 
-def started_pids(stdout: str) -> list[int]:
-    return [int(p) for p in re.findall(r"started \S+ \(pid (\d+)\)", stdout)]
-
-
-def alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state != "Z"
-
-
 def test_every_argument_is_checked_with_one_line():
     for args, words in ((["--rate", "5"], "--rate"), (["--drop", "x"], "--drop"),
                         (["--only", "foo"], "--only"), (["--bogus"], "--bogus"),
@@ -74,54 +62,32 @@ def test_every_argument_is_checked_with_one_line():
 def test_quick_campaign_passes_and_leaves_no_process(tmp_path):
     out = tmp_path / "out"
     start = time.monotonic()
-    proc = subprocess.Popen([FAULTS, "--quick", "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    try:
-        stdout, _ = proc.communicate(timeout=150)
-    finally:
-        if proc.poll() is None:       # the campaign hung: stop it (it stops its nodes)
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(20)
+    returncode, stdout, stray = run_marked([FAULTS, "--quick", "--out", str(out)], timeout=150, stop_wait=20)
     elapsed = time.monotonic() - start
     print(stdout[-6000:])
     rows = table_rows(stdout)
     failed = [r for r in rows if len(r) == 5 and r[3] == "FAIL"]
-    assert proc.returncode == 0 and not failed, failed or stdout[-3000:]
+    assert returncode == 0 and not failed, failed or stdout[-3000:]
     for phase, check in REQUIRED:
         assert any(r[0] == phase and check in r[2] and r[3] == "PASS" for r in rows), (phase, check)
     pids = started_pids(stdout)
     assert len(pids) >= 20, pids          # 6 + 7 + 14 node processes
     left = [p for p in pids if alive(p)]
     assert not left, left
+    assert not stray, stray
     assert (out / "faults.md").read_text().count("| PASS") == sum(r[3] == "PASS" for r in rows)
     assert (out / "bags" / "rec0-recovered" / "metadata.yaml").exists()
     print(f"quick campaign: {len(rows)} rows in {elapsed:.0f} s")
 
 
 def test_sigterm_stops_every_node_it_started(tmp_path):
-    proc = subprocess.Popen([FAULTS, "--quick", "--only", "kills", "--out", str(tmp_path / "out")],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-    lines = []
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "graph up" in line:
-                break
-        assert any("graph up" in x for x in lines), "".join(lines)
-        pids = started_pids("".join(lines))
+    def up(before: str) -> None:
+        pids = started_pids(before)
         assert len(pids) == 8 and all(alive(p) for p in pids), pids
-        proc.send_signal(signal.SIGTERM)
-        rest, _ = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
-    assert proc.returncode == 128 + signal.SIGTERM, (proc.returncode, rest[-2000:])
+    returncode, before, rest, stray = sigterm_when(
+        [FAULTS, "--quick", "--only", "kills", "--out", str(tmp_path / "out")], "graph up", 60, 30, up)
+    assert returncode == 128 + signal.SIGTERM, (returncode, rest[-2000:])
     assert "interrupted by SIGTERM" in rest
-    left = [p for p in pids if alive(p)]
+    left = [p for p in started_pids(before) if alive(p)]
     assert not left, left
+    assert not stray, stray
