@@ -87,7 +87,9 @@ def output(tmp_path: Path) -> str:
 
 def test_sigterm_to_launch_sh_leaves_no_process(tmp_path):
     marker = new_marker()
-    proc = launch(tmp_path, marker, "--mode", "realtime", "--rate", "200", "--record", str(tmp_path / "bag"))
+    # SMC: it holds realtime's delay on a busy machine, where PD can leave the range (a fault).
+    proc = launch(tmp_path, marker, "--controller", "smc", "--mode", "realtime", "--rate", "200",
+                  "--record", str(tmp_path / "bag"))
     try:
         wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
                  "launch.sh: ready")
@@ -133,7 +135,9 @@ def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
 
 def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
     marker = new_marker()
-    proc = launch(tmp_path, marker, "--mode", "realtime", "--rate", "200")
+    # Lockstep: in realtime a busy machine can delay PD's forces until the arm leaves its
+    # range, and the run then fails on that plant fault before the node is killed.
+    proc = launch(tmp_path, marker, "--mode", "lockstep", "--rate", "200")
     try:
         wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
                  "launch.sh: ready")
