@@ -51,28 +51,10 @@ from std_srvs.srv import Trigger
 
 from contibot_common.conversions import time_to_msg
 from contibot_common.node_util import spin
-from contibot_common.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet
 
 from .bag import BagError, bag_files, iter_records, one_line, summarize
-
-SPECS = [
-    Spec("bag", "", "bag folder (or .mcap file) to play", runtime=False),
-    Spec("rate", 1.0, "playback speed factor", 0.01, 100.0, open_lo=True, runtime=False),
-    Spec("loop", False, "start again at the end", runtime=False),
-    Spec("topics", ["all"], "topics to play; 'all' plays every topic", runtime=False),
-    Spec("start_offset", 0.0, "skip this much bag time at the start [s]", 0.0, 1e9, runtime=False),
-    Spec("remap", "", "topic renames 'from:=to', comma separated (e.g. "
-         "'/joint_states:=/replay/joint_states')", runtime=False),
-    Spec("clock_rate", 0.0, "publish /clock from the bag time at this rate (0: off) [Hz]",
-         0.0, 1000.0, runtime=False),
-    Spec("start_paused", False, "wait for ~/resume before the first message", runtime=False),
-    Spec("wait_for_all_acked", 0.0, "after each publish, wait until every reliable subscriber "
-         "acknowledged it, at most this long; on expiry warn and go on (0: off) [s]",
-         0.0, 3600.0, runtime=False),
-    Spec("wait_for_subscribers", 0, "hold the first message until every played topic has this "
-         "many subscribers (0: off)", 0, 1000, runtime=False),
-]
-
+from .parameters import PLAYER
 
 _NO_WAIT = Duration(nanoseconds=0)     # wait_for_all_acked: check, do not block
 
@@ -134,7 +116,7 @@ def message_class(type_name: str):
 class Player(Node):
     def __init__(self) -> None:
         super().__init__("player")
-        self.params = ParameterSet(self, SPECS)
+        self.params = ParameterSet(self, PLAYER)
         v = self.params.values
         if not v["bag"]:
             raise ValueError("bag: give the bag folder or .mcap file to play (-p bag:=PATH)")

@@ -31,36 +31,13 @@ from std_srvs.srv import Trigger
 
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import spin
-from contibot_common.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet
 
 from .bag import BagError, BagWriter, parse_custom_data
+from .parameters import RECORDER
 from .writer_thread import InlineBagWriter, ThreadedBagWriter
 
 IGNORED = {"/rosout", "/parameter_events"}
-SPECS = [
-    Spec("output", "bag", "bag folder to create (must not exist or be empty)", runtime=False),
-    Spec("topics", ["all"], "topics to record; 'all' records every topic", runtime=False),
-    Spec("namespace", "/", "with 'all': only topics under this namespace (and /clock)", runtime=False),
-    Spec("compression", "zstd", "chunk compression", runtime=False, choices=("zstd", "lz4", "none")),
-    Spec("chunk_size", 262144, "chunk size [bytes]", 1024, 64 * 1024 * 1024, runtime=False),
-    Spec("max_bag_size", 0, "start a new file of the bag beyond this size (0: never) [bytes]",
-         0, 2**62, runtime=False),
-    Spec("max_bag_duration", 0.0, "start a new file after this much log time (0: never) [s]",
-         0.0, 1e9, runtime=False),
-    Spec("max_queue_bytes", 256 * 1024 * 1024, "bound on received bytes waiting to be written [bytes]",
-         1024, 2**40, runtime=False),
-    Spec("depth", 10000, "subscription history depth: messages DDS holds for the recorder while it "
-         "is not scheduled (the publishers' own depth bounds reliable re-delivery too)", 1, 1000000,
-         runtime=False),
-    Spec("take_batch", 1000, "most messages taken from one subscription per callback", 1, 100000,
-         runtime=False),
-    Spec("writer_thread", True, "write on a thread of its own (false: on the receiving thread, "
-         "the old recorder, kept as the bench's baseline)", runtime=False),
-    Spec("discovery_period", 0.2, "how often new topics are looked for [s]", 0.01, 10.0, runtime=False),
-    Spec("custom_data", "", "JSON or YAML mapping of strings written into metadata.yaml's custom_data "
-         "(what the run was started with, as ros2 bag record --custom-data does)", runtime=False),
-]
-
 
 def _policy(enum, value) -> str:
     """A QoS policy as rosbag2 (metadata version 9) writes it: rmw's name (rmw_qos_*_to_str),
@@ -107,7 +84,7 @@ def offered_type_hash(infos) -> str | None:
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
-        self.params = ParameterSet(self, SPECS)
+        self.params = ParameterSet(self, RECORDER)
         v = self.params.values
         custom = parse_custom_data(v["custom_data"])     # before the bag folder is made
         self.bag = BagWriter(Path(v["output"]), compression=v["compression"], chunk_size=v["chunk_size"],

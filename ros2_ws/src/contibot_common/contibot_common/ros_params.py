@@ -9,13 +9,20 @@ Who refuses what (rclpy checks the descriptor before any on-set callback runs):
 
 - read-only (``runtime=False``): rclpy, "Trying to set a read-only parameter: NAME.";
 - a scalar outside a closed range (``lo``..``hi``, NaN and Inf included): rclpy, from
-  the descriptor's range, "Parameter NAME out of range ...";
+  the descriptor's range, "Parameter NAME out of range ..." (such a spec is not checked
+  again here: rclpy refused everything ``check`` would find before any callback runs);
 - the wrong type: rclpy would say "Wrong parameter type, expected 'Type.DOUBLE' got
   'Type.STRING'" without naming the parameter, so a pre-set callback catches it first
   (for every declared parameter of the node, rclpy's own ``use_sim_time`` included) and
   the on-set callback refuses it with a reason that names it;
-- everything else (open ranges, arrays, lengths, choices, combinations): ``check`` and
-  the node's ``on_change``.
+- everything else (open ranges, arrays, lengths, choices): ``check``; combinations and
+  what only the node can judge: the node's ``validate``.
+
+Validation and side effects stay apart, as in ros2/demos ``set_parameters_callback.py``:
+the on-set callback only validates (``check``, then ``validate(changes)``, which returns
+a reason or '' and changes nothing); once rclpy has stored the values, a post-set
+callback updates ``values`` and calls ``apply(changes)``, which acts. A refused set
+therefore never acts, and an accepted one acts once.
 """
 from __future__ import annotations
 
@@ -27,7 +34,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from contibot_common.params import Spec, check  # noqa: F401 (re-exported)
+from contibot_common.params import Spec, check, constraints, is_number  # noqa: F401 (Spec re-exported)
 
 TYPE_NAMES = {
     Parameter.Type.NOT_SET: "not set", Parameter.Type.BOOL: "a bool",
@@ -55,44 +62,51 @@ def type_reason(name: str, expected: Parameter.Type, param: Parameter) -> str:
     return text
 
 
+def ranged_by_rclpy(spec: Spec) -> bool:
+    """A number with a closed range: the descriptor's range makes rclpy refuse, before any
+    callback, every value ``check`` would refuse (NaN and Inf included)."""
+    return is_number(spec.default) and spec.lo is not None and spec.hi is not None and not spec.open_lo
+
+
 def _descriptor(spec: Spec) -> ParameterDescriptor:
     desc = ParameterDescriptor(description=spec.description, read_only=not spec.runtime,
                                dynamic_typing=False)
-    is_number = isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool)
-    if is_number and spec.lo is not None and spec.hi is not None and not spec.open_lo:
+    if ranged_by_rclpy(spec):
         if isinstance(spec.default, int):
             desc.integer_range = [IntegerRange(from_value=int(spec.lo), to_value=int(spec.hi), step=0)]
         else:
             desc.floating_point_range = [FloatingPointRange(from_value=float(spec.lo),
                                                             to_value=float(spec.hi), step=0.0)]
-    # Read by people (`ros2 param describe`) and by the parameter tests: "6 values; each
-    # > 0.0 and <= 1000000000.0", ">= 0.0 and <= 5.0", "one of ['pd', 'smc']".
-    parts = []
-    if spec.length is not None:
-        parts.append(f"{spec.length} values" + (" or none" if spec.allow_empty else ""))
-    if spec.choices is not None:
-        parts.append(f"one of {list(spec.choices)}")
-    elif spec.lo is not None or spec.hi is not None:
-        lo = "" if spec.lo is None else (f"> {spec.lo}" if spec.open_lo else f">= {spec.lo}")
-        hi = "" if spec.hi is None else f"<= {spec.hi}"
-        each = "each " if isinstance(spec.default, list) else ""
-        parts.append(each + " and ".join(x for x in (lo, hi) if x))
-    desc.additional_constraints = "; ".join(parts)
+    # Read by people (`ros2 param describe`) and by the parameter tests.
+    desc.additional_constraints = constraints(spec)
     return desc
 
 
-class ParameterSet:
-    """Declares the specs on a node, checks every change, and keeps current values.
+def _plain(value: Any) -> Any:
+    """A parameter value as Python lists (rclpy gives arrays as array.array or tuples)."""
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return list(value) if isinstance(value, tuple) else value
 
-    ``on_change(name -> value)`` runs for an accepted set of changes and may still refuse
-    them by returning a reason (e.g. a combination that is invalid).
+
+class ParameterSet:
+    """Declares the specs on a node, checks every change, keeps current values, and acts
+    on accepted changes.
+
+    ``validate(changes)`` (name -> new value, only the parameters of this set) runs in
+    the on-set callback after ``check`` and returns why the set is refused, or ''; it may
+    read the node (``values`` still holds the old values) but must change nothing.
+    ``apply(changes)`` runs in the post-set callback, once rclpy has stored the accepted
+    values and ``values`` holds them; it does what the change means for the node.
     """
 
     def __init__(self, node: Node, specs: Sequence[Spec],
-                 on_change: Callable[[dict[str, Any]], str] | None = None) -> None:
+                 validate: Callable[[dict[str, Any]], str] | None = None,
+                 apply: Callable[[dict[str, Any]], None] | None = None) -> None:
         self._node = node
         self._specs = {s.name: s for s in specs}
-        self._on_change = on_change
+        self._validate_changes = validate
+        self._apply = apply
         self.values: dict[str, Any] = {}
         for s in specs:
             try:
@@ -110,15 +124,16 @@ class ParameterSet:
             except InvalidParameterValueException as exc:   # outside the descriptor's range
                 reason = str(exc).partition("Reason: ")[2].removesuffix(f": {s.name}")
                 raise ValueError(f"{reason or exc} (start-up value)") from None
-            value = param.value
-            reason = check(s, value)
+            value = _plain(param.value)
+            reason = "" if ranged_by_rclpy(s) else check(s, value)
             if reason:
                 raise ValueError(reason)
-            self.values[s.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+            self.values[s.name] = value
         # name -> reason, for the parameters of the set in progress whose type was wrong
         self._type_refusals: dict[str, str] = {}
         node.add_pre_set_parameters_callback(self._check_types)
         node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._after_set)
 
     def __getitem__(self, name: str) -> Any:
         return self.values[name]
@@ -146,27 +161,31 @@ class ParameterSet:
                 out.append(self._node.get_parameter(p.name))
         return out
 
+    def _changes(self, params: list[Parameter]) -> dict[str, Any]:
+        return {p.name: _plain(p.value) for p in params if p.name in self._specs}
+
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        """On-set callback: validation only, nothing changes here."""
         for p in params:
             if p.name in self._type_refusals:
                 return SetParametersResult(successful=False, reason=self._type_refusals.pop(p.name))
-        changes: dict[str, Any] = {}
-        for p in params:
-            spec = self._specs.get(p.name)
-            if spec is None:
-                continue
-            value = p.value
-            if hasattr(value, "tolist"):
-                value = value.tolist()
-            elif isinstance(value, tuple):
-                value = list(value)
-            reason = check(spec, value)
+        changes = self._changes(params)
+        for name, value in changes.items():
+            spec = self._specs[name]
+            reason = "" if ranged_by_rclpy(spec) else check(spec, value)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
-            changes[p.name] = value
-        if changes and self._on_change is not None:
-            reason = self._on_change(changes)
+        if changes and self._validate_changes is not None:
+            reason = self._validate_changes(changes)
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
-        self.values.update(changes)
         return SetParametersResult(successful=True)
+
+    def _after_set(self, params: list[Parameter]) -> None:
+        """Post-set callback: rclpy stored the values; keep them and act."""
+        changes = self._changes(params)
+        if not changes:
+            return
+        self.values.update(changes)
+        if self._apply is not None:
+            self._apply(changes)

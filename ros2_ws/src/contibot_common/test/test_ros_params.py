@@ -28,13 +28,16 @@ def node():
     rclpy.init(context=context)
     node = rclpy.create_node("ros_params_test", context=context, start_parameter_services=False,
                              enable_rosout=False)
-    changes = []
+    node.validated, node.applied = [], []
 
-    def on_change(c):
-        changes.append(c)
+    def validate(c):
+        node.validated.append(c)
         return "gain 4.5 is not allowed with kind b" if c.get("gain") == 4.5 else ""
-    node.params = ParameterSet(node, SPECS, on_change)
-    node.changes = changes
+
+    def apply(c):
+        # what the node sees when it acts: rclpy and ParameterSet hold the new values
+        node.applied.append((c, node.get_parameter("gain").value, dict(node.params.values)))
+    node.params = ParameterSet(node, SPECS, validate, apply)
     yield node
     node.destroy_node()
     rclpy.shutdown(context=context)
@@ -67,7 +70,7 @@ def test_every_refusal_names_the_parameter_and_keeps_the_old_value(node):
              ("kind", "c", None, "kind must be one of ['a', 'b'], got 'c'"),
              ("kind", [1.0], None, "kind is a string; got a double array ([1.0])"),
              ("use_sim_time", "yes", None, "use_sim_time is a bool; got a string ('yes')"),
-             ("gain", 4.5, None, "gain 4.5 is not allowed with kind b")]      # on_change
+             ("gain", 4.5, None, "gain 4.5 is not allowed with kind b")]      # validate
     before = {n: node.get_parameter(n).value for n in node.params.values}
     for name, value, kind, words in cases:
         reason = refuse(node, name, value, kind)
@@ -79,10 +82,23 @@ def test_every_refusal_names_the_parameter_and_keeps_the_old_value(node):
     assert [node.describe_parameter(n).type for n in ("gain", "gains", "count", "kind")] == \
         [ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_DOUBLE_ARRAY,
          ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_STRING]
-    # A refused wrong type does not stick to the next, good, set.
+    # Refused: nothing acted; validate saw only what check let through.
+    assert node.applied == []
+    assert node.validated == [{"gain": 4.5}]
+    # A refused wrong type does not stick to the next, good, set, which acts once, after
+    # rclpy stored it.
     assert node.set_parameters([Parameter("gain", value=2.5)])[0].successful
     assert node.params["gain"] == 2.5 and node.get_parameter("gain").value == 2.5
-    assert node.changes[-1] == {"gain": 2.5}
+    assert node.validated[-1] == {"gain": 2.5}
+    assert node.applied == [({"gain": 2.5}, 2.5, {**before, "gain": 2.5})]
+
+
+def test_closed_ranges_are_rclpy_s_and_never_reach_the_callbacks(node):
+    """rclpy refuses a closed range from the descriptor before any on-set callback: the
+    node's validation never sees it (so contibot does not check it again)."""
+    for name, value in (("gain", 6.0), ("gain", math.nan), ("gain", -math.inf), ("count", 10)):
+        assert "out of range" in refuse(node, name, value)
+    assert node.validated == [] and node.applied == []
 
 
 def test_atomic_set_refuses_all_for_one_bad_value(node):
@@ -90,9 +106,14 @@ def test_atomic_set_refuses_all_for_one_bad_value(node):
                                              Parameter("gains", value="abc")])
     assert not result.successful and result.reason.startswith("gains is a double array")
     assert node.params["gain"] == 1.0 and node.get_parameter("gain").value == 1.0
+    result = node.set_parameters_atomically([Parameter("gain", value=4.5), Parameter("kind", value="b")])
+    assert not result.successful and result.reason == "gain 4.5 is not allowed with kind b"
+    assert node.params["kind"] == "a" and node.applied == []
     result = node.set_parameters_atomically([Parameter("gain", value=2.0),
                                              Parameter("gains", value=[4.0, 5.0, 6.0])])
     assert result.successful and node.params["gains"] == [4.0, 5.0, 6.0]
+    # one set, one apply, with both changes
+    assert [c for c, _, _ in node.applied] == [{"gain": 2.0, "gains": [4.0, 5.0, 6.0]}]
 
 
 def test_start_up_values_outside_the_range_are_a_clear_error():

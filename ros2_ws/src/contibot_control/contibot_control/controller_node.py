@@ -46,7 +46,7 @@ class ControllerNode(Node):
     def __init__(self, law_name: str) -> None:
         super().__init__(f"{law_name}_controller")
         self.law_name = law_name
-        self.params = ParameterSet(self, registry.SPECS[law_name], self._on_change)
+        self.params = ParameterSet(self, registry.SPECS[law_name], self._validate, self._apply)
         self.law = registry.build(law_name, self.params.values)
         # stamp key -> (state message, q, q_dot) / (reference message, [q_ref, q_ref_dot, q_ref_ddot])
         self._states: OrderedDict[int, tuple] = OrderedDict()
@@ -84,16 +84,21 @@ class ControllerNode(Node):
         self.active = active
         self.law.adapting = active
 
-    def _on_change(self, changes: dict) -> str:
+    def _validate(self, changes: dict) -> str:
+        """On-set: would these values make a law? (Nothing changes.)"""
         try:
-            new = registry.build(self.law_name, {**self.params.values, **changes})
+            registry.build(self.law_name, {**self.params.values, **changes})
         except ValueError as exc:
             return str(exc)
+        return ""
+
+    def _apply(self, changes: dict) -> None:
+        """Post-set: the law with the new values, keeping what it adapted."""
+        new = registry.build(self.law_name, self.params.values)
         registry.carry_state(self.law, new)
         new.adapting = self.active
         self.law = new
         self._check_layer()
-        return ""
 
     def _check_layer(self) -> None:
         """Warn when a boundary layer is thinner than one control period's switching step

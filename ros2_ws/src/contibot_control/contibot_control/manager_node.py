@@ -36,26 +36,17 @@ from std_msgs.msg import String
 from contibot_common.conversions import forces_from_msg, forces_msg, stamp_key, time_to_msg
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
-from contibot_common.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch
 
 from .blend import Blend
+from .parameters import MANAGER
 from .registry import LAW_NAMES
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 ACTIVE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-SPECS = [
-    Spec("active_controller", "pd", "controller whose forces reach the plant", choices=LAW_NAMES),
-    Spec("fallback_controller", "pd", "taken over when the active one falls silent",
-         choices=LAW_NAMES),
-    Spec("blend_time", 0.05, "bumpless transfer: after a switch the forces move linearly from "
-         "the old controller's output to the new one's over this time (0: hard switch) [s]",
-         0.0, 5.0),
-    Spec("fallback_timeout", 0.25, "silence of the active controller before fallback [s]",
-         0.0, 10.0, open_lo=True),
-]
 
 
 class ControllerManager(Node):
@@ -69,7 +60,7 @@ class ControllerManager(Node):
         self._older_in_a_row = 0                # states older than the newest, in a row
         self._relayed_msg: ActuatorForces | None = None
         self.refused = 0                        # non-finite commands dropped
-        self.params = ParameterSet(self, SPECS, self._on_change)
+        self.params = ParameterSet(self, MANAGER, self._validate, self._apply)
         self.active = self.params["active_controller"]
         self._last_relayed: list[float] | None = None
         self._latest: dict[str, ActuatorForces] = {}
@@ -160,15 +151,19 @@ class ControllerManager(Node):
                 return
         self._watchdog()
 
-    def _on_change(self, changes: dict) -> str:
+    def _validate(self, changes: dict) -> str:
+        """On-set: a switch only to a running controller (nothing changes here)."""
         name = changes.get("active_controller")
-        if name is None or name == self.active:
+        if name is None or name == self.active or self._alive(name):
             return ""
-        if not self._alive(name):
-            return (f"controller {name!r} is not running (no forces from "
-                    f"{name}_controller/actuator_forces); active stays {self.active!r}")
-        self._switch(name, "parameter")
-        return ""
+        return (f"controller {name!r} is not running (no forces from "
+                f"{name}_controller/actuator_forces); active stays {self.active!r}")
+
+    def _apply(self, changes: dict) -> None:
+        """Post-set: switch (a fallback has switched already and then set the parameter)."""
+        name = changes.get("active_controller")
+        if name is not None and name != self.active:
+            self._switch(name, "parameter")
 
     def _switch(self, name: str, reason: str) -> None:
         mid_blend = self._blend is not None
@@ -288,7 +283,7 @@ class ControllerManager(Node):
                                f"falling back to {fallback!r}")
         self._switch(fallback, "fallback")
         # The parameter itself, so that `ros2 param get` (GetParameters) tells the truth;
-        # the on-set callback sees the new value already active and accepts it.
+        # validation and apply see the new value already active: accepted, no second switch.
         result = self.set_parameters([Parameter("active_controller", value=fallback)])[0]
         if not result.successful:
             self.get_logger().error(f"could not set active_controller to {fallback!r}: "

@@ -5,35 +5,22 @@ Publishing the sample for exactly the state's time keeps controllers determinist
 """
 from __future__ import annotations
 
-import math
-
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from contibot_common.conversions import time_from_msg
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
-from contibot_common.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import Reference as ReferenceMsg
-from contibot_sim.dynamics import ContinuumParams, rest_state
 
-from .reference import DEFAULT_AMPLITUDE, DEFAULT_PHASE, Reference
-
-SPECS = [
-    Spec("kind", "sine", "trajectory shape", choices=("sine", "step", "constant")),
-    Spec("amplitude", list(DEFAULT_AMPLITUDE), "amplitude per coordinate [m | rad]", -1.0, 1.0, length=6),
-    Spec("frequency", 0.5, "sine frequency [Hz]", 0.0, 100.0, open_lo=True),
-    Spec("center", rest_state(ContinuumParams()).tolist(), "centre / constant value "
-         "(default: the default robot's rest state)", -2.0, 2.0, length=6),
-    Spec("step_time", 0.0, "time of the step [s]", 0.0, 1e6),
-    Spec("phase", DEFAULT_PHASE, "sine phase at t = 0 [rad] (default pi/2: the reference starts "
-         "at its maximum, a step away from the robot at rest)", -2.0 * math.pi, 2.0 * math.pi),
-]
+from .parameters import REFERENCE
+from .reference import Reference
 
 
 class ReferenceNode(Node):
     def __init__(self) -> None:
         super().__init__("reference")
-        self.params = ParameterSet(self, SPECS, self._on_change)
+        self.params = ParameterSet(self, REFERENCE, self._validate, self._apply)
         self.reference = self._make(self.params.values)
         self.pub = self.create_publisher(ReferenceMsg, "reference", LOOP_WRITE_QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
@@ -43,12 +30,17 @@ class ReferenceNode(Node):
         return Reference(v["kind"], v["amplitude"], v["frequency"], v["center"], v["step_time"],
                          v["phase"])
 
-    def _on_change(self, changes: dict) -> str:
+    def _validate(self, changes: dict) -> str:
+        """On-set: would these values make a reference? (Nothing changes.)"""
         try:
-            self.reference = self._make({**self.params.values, **changes})
+            self._make({**self.params.values, **changes})
         except ValueError as exc:
             return str(exc)
         return ""
+
+    def _apply(self, changes: dict) -> None:
+        """Post-set: the new reference, from the next joint state on."""
+        self.reference = self._make(self.params.values)
 
     def _on_state(self, msg: JointState) -> None:
         sample = self.reference.sample(time_from_msg(msg.header.stamp))

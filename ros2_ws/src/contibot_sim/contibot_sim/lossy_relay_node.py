@@ -37,25 +37,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from contibot_common.node_util import spin
-from contibot_common.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet
 
-SPECS = [
-    Spec("input_topic", "in", "topic to read (relative names follow the node's namespace)",
-         runtime=False),
-    Spec("output_topic", "out", "topic to write", runtime=False),
-    Spec("message_type", "sensor_msgs/msg/JointState", "type of both topics, pkg/msg/Type "
-         "(e.g. sensor_msgs/msg/JointState, contibot_msgs/msg/ActuatorForces)", runtime=False),
-    Spec("drop", 0.0, "fraction of the messages dropped", 0.0, 1.0),
-    Spec("delay_fraction", 0.0, "fraction of the messages not dropped that are held back "
-         "`delay` seconds", 0.0, 1.0),
-    Spec("delay", 0.0, "how long a delayed message is held back [s]", 0.0, 60.0),
-    Spec("reorder", False, "let later messages overtake a delayed one (false: keep the order)",
-         runtime=False),
-    Spec("seed", 1, "seed of the drop and delay draws", 0, 2**31 - 1, runtime=False),
-    Spec("depth", 1000, "queue depth of the reliable subscription and publication", 1, 100000,
-         runtime=False),
-    Spec("status_period", 1.0, "period of ~/status [s]", 0.01, 3600.0, runtime=False),
-]
+from .parameters import LOSSY_RELAY
 
 
 def message_class(type_name: str):
@@ -83,7 +67,7 @@ def combination_reason(values: dict) -> str:
 class LossyRelay(Node):
     def __init__(self) -> None:
         super().__init__("lossy_relay")
-        self.params = ParameterSet(self, SPECS, self._on_change)
+        self.params = ParameterSet(self, LOSSY_RELAY, self._validate)
         v = self.params.values
         reason = combination_reason(v)
         if reason:
@@ -121,7 +105,7 @@ class LossyRelay(Node):
             f"drop {v['drop']}, delay {v['delay_fraction']} of the rest by {v['delay']} s, "
             f"{'reordering' if v['reorder'] else 'in order'}, seed {v['seed']}")
 
-    def _on_change(self, changes: dict) -> str:
+    def _validate(self, changes: dict) -> str:
         return combination_reason({**self.params.values, **changes})
 
     def _publish(self, data: bytes) -> None:

@@ -24,83 +24,22 @@ from std_srvs.srv import Trigger
 from contibot_common.conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
-from contibot_common.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
 from .command_gate import CommandGate
-from .disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE, BandLimitedNoise
+from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
 from .pacing import Lockstep, Realtime
+from .parameters import DISTURBANCE, PLANT, params_from
 from .plant import Plant, PlantFault
-
-DEFAULT = ContinuumParams()
-PHYSICAL = ("mass", "inertia", "k1", "k2", "c1", "c2", "s0", "l", "g")
-DISTURBANCE = ("disturbance_level", "disturbance_sample_time", "disturbance_seed", "disturbance_mode",
-               "disturbance_sigma")
-
-SPECS = [
-    Spec("mode", "realtime", "realtime: paced by the wall clock; lockstep: one period per "
-         "answered state", runtime=False, choices=("realtime", "lockstep")),
-    Spec("publish_rate", 500.0, "joint_states and /clock rate [Hz]", 1.0, 2000.0, runtime=False),
-    Spec("physics_dt", 0.001, "integration step [s]; the publish period is rounded to a whole "
-         "number of steps", 1e-5, 0.01, runtime=False),
-    Spec("integrator", "rk4", "fixed-step integrator", runtime=False,
-         choices=("rk4", "semi_implicit_euler")),
-    Spec("max_force", 200.0, "actuator force limit; larger commands are clamped and flagged [N]",
-         0.0, 1e6, open_lo=True),
-    Spec("command_timeout", 0.1, "no valid command for this long (sim time) zeroes the forces [s]",
-         0.0, 60.0, open_lo=True),
-    Spec("lockstep_timeout", 5.0, "lockstep: wall time to wait for the forces answering a "
-         "state (re-sending it every lockstep_resend) before advancing with the last ones; "
-         "counted in status.lockstep_timeouts. The first state waits for the graph to come "
-         "up and is re-sent until answered [s]", 0.0, 600.0, open_lo=True),
-    Spec("lockstep_resend", 0.05, "lockstep: wall time after which an unanswered state is "
-         "sent again (the same stamp: answering it twice is harmless) [s]", 0.001, 10.0),
-    Spec("end_time", 0.0, "sim time at which the plant stops and the node exits cleanly "
-         "(0: never) [s]", 0.0, 1e9, runtime=False),
-    Spec("realtime_priority", 50, "realtime mode: SCHED_FIFO priority of the loop thread "
-         "(0: normal scheduling); falls back with a warning when not permitted", 0, 99,
-         runtime=False),
-    Spec("publish_clock", True, "publish /clock (off when several plants share a graph)",
-         runtime=False),
-    Spec("start_paused", False, "hold the initial state, publishing nothing, until ~/resume "
-         "(set up the whole graph and its recorder first, then start time)", runtime=False),
-    Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
-    Spec("disturbance_level", 0.0, "band-limited white noise on the forces, relative to the "
-         "input (0.4 = the paper's 40 %)", 0.0, 10.0),
-    Spec("disturbance_mode", "additive", "additive: level x disturbance_sigma, one sequence for "
-         "every controller; multiplicative: level x |force|", choices=("additive", "multiplicative")),
-    Spec("disturbance_sigma", list(DEFAULT_SIGMA), "additive mode: noise standard deviation per "
-         f"actuator at level 1 ({SIGMA_REFERENCE}) [N]", 0.0, 1e6, open_lo=True, length=6),
-    Spec("disturbance_sample_time", 0.01, "noise sample hold time [s]", 0.0, 1.0, open_lo=True),
-    Spec("disturbance_seed", 1, "noise seed", 0, 2**31 - 1),
-    Spec("initial_offset", [0.0] * 6, "initial position relative to the gravity rest state "
-         "[m, m, m, rad, rad, rad]; applies at start and reset", -1.0, 1.0, length=6),
-    Spec("initial_velocity", [0.0] * 6, "initial velocity; applies at start and reset",
-         -10.0, 10.0, length=6),
-    Spec("mass", list(DEFAULT.m), "module masses [kg]", 0.0, 100.0, open_lo=True, length=3),
-    Spec("inertia", list(DEFAULT.I), "rod inertias [kg m^2]", 0.0, 100.0, open_lo=True, length=3),
-    Spec("k1", list(DEFAULT.k1), "actuator 1 springs [N/m]", 0.0, 1e6, length=3),
-    Spec("k2", list(DEFAULT.k2), "actuator 2 springs [N/m]", 0.0, 1e6, length=3),
-    Spec("c1", list(DEFAULT.c1), "actuator 1 dampers [N s/m]", 0.0, 1e5, length=3),
-    Spec("c2", list(DEFAULT.c2), "actuator 2 dampers [N s/m]", 0.0, 1e5, length=3),
-    Spec("s0", list(DEFAULT.s0), "module rest lengths [m]", 0.0, 10.0, open_lo=True, length=3),
-    Spec("l", DEFAULT.l, "actuator spacing [m]", 0.0, 1.0, open_lo=True),
-    Spec("g", DEFAULT.g, "gravity along +n2 [m/s^2]", -100.0, 100.0),
-]
-
-
-def params_from(values: dict) -> ContinuumParams:
-    return ContinuumParams(m=values["mass"], I=values["inertia"], k1=values["k1"], k2=values["k2"],
-                           c1=values["c1"], c2=values["c2"], s0=values["s0"], l=values["l"],
-                           g=values["g"])
 
 
 class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
         self._lock = threading.Lock()
-        self.params = ParameterSet(self, SPECS, self._on_change)
+        self.params = ParameterSet(self, PLANT, self._validate, self._apply)
         v = self.params.values
         dt = v["physics_dt"]
         self.steps_per_period = max(1, round(1.0 / (v["publish_rate"] * dt)))
@@ -156,7 +95,8 @@ class PlantNode(Node):
         return BandLimitedNoise(v["disturbance_level"], v["disturbance_sample_time"],
                                 v["disturbance_seed"], v["disturbance_mode"], v["disturbance_sigma"])
 
-    def _on_change(self, changes: dict) -> str:
+    def _validate(self, changes: dict) -> str:
+        """On-set: the physical parameters and the initial state they make (nothing changes)."""
         merged = {**self.params.values, **changes}
         try:
             physical = params_from(merged)
@@ -165,14 +105,20 @@ class PlantNode(Node):
             return str(exc)
         if min(q0[:3]) <= 0.0:
             return f"initial_offset makes a module length <= 0: {q0[:3]}"
-        with self._lock:
-            self.gate.max_force = merged["max_force"]
-            self.gate.command_timeout = merged["command_timeout"]
-            self.plant.params = physical
-            self.plant.q0, self.plant.q_dot0 = q0, list(merged["initial_velocity"])
-            if any(k in changes for k in DISTURBANCE):
-                self.plant.disturbance = self._disturbance(merged)
         return ""
+
+    def _apply(self, changes: dict) -> None:
+        """Post-set: the accepted values reach the gate and the plant."""
+        v = self.params.values
+        physical = params_from(v)
+        q0 = self._initial_q(physical, v["initial_offset"])
+        with self._lock:
+            self.gate.max_force = v["max_force"]
+            self.gate.command_timeout = v["command_timeout"]
+            self.plant.params = physical
+            self.plant.q0, self.plant.q_dot0 = q0, list(v["initial_velocity"])
+            if any(k in changes for k in DISTURBANCE):
+                self.plant.disturbance = self._disturbance(v)
 
     # -- inputs -----------------------------------------------------------------------
     def _on_forces(self, msg: ActuatorForces) -> None:

@@ -40,42 +40,22 @@ from std_msgs.msg import String
 
 from contibot_common.conversions import joint_state_arrays, stamp_key
 from contibot_common.node_util import spin
-from contibot_common.params import Spec
 from contibot_common.ros_params import ParameterSet
 from contibot_control.registry import LAW_NAMES
 from contibot_msgs.msg import ActuatorForces, ControllerState, ControllerSwitch, PlantStatus, Reference
-from contibot_sim.dynamics import ContinuumParams
 
 from . import msg_json, scene
 from .bridge import Actions, Listener
 from .bridge_protocol import RateGate, check_bind
 from .panel_server import PanelServer
+from .parameters import BRIDGE
 
 try:
     from diagnostic_msgs.msg import DiagnosticArray
 except ImportError:             # diagnostics are optional
     DiagnosticArray = None
 
-SPECS = [
-    Spec("host", "127.0.0.1", "address the WebSocket and the panel listen on (not loopback: "
-         "needs allow_remote)", runtime=False),
-    Spec("port", 8765, "Foxglove WebSocket port (0: any free port, in the log)", 0, 65535,
-         runtime=False),
-    Spec("allow_remote", False, "allow a host other than loopback (no authentication!)",
-         runtime=False),
-    Spec("panel", True, "serve the browser panel over HTTP", runtime=False),
-    Spec("panel_port", 8080, "panel HTTP port (0: any free port, in the log)", 0, 65535,
-         runtime=False),
-    Spec("scene_rate", 30.0, "arm scenes and frame transforms per second [Hz]", 0.0, 500.0,
-         open_lo=True, runtime=False),
-    Spec("topic_rate", 100.0, "most messages per second forwarded per high-rate topic "
-         "(joint states, forces, reference, controller states); 0: every one [Hz]",
-         0.0, 10000.0, runtime=False),
-    Spec("actuator_spacing", ContinuumParams().l, "l of the drawn arm: the plant's l [m]",
-         0.0, 1.0, open_lo=True),
-    Spec("call_timeout", 2.0, "longest wait for the ROS service a client's request calls [s]",
-         0.01, 60.0),
-]
+
 # Best effort never slows the loop's writers; the depth rides out a moment of a busy executor.
 FAST = QoSProfile(depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)
 SLOW = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -114,7 +94,7 @@ def forwards() -> list[Forward]:
 class BridgeNode(Node):
     def __init__(self) -> None:
         super().__init__("foxglove_bridge")
-        self.params = ParameterSet(self, SPECS)
+        self.params = ParameterSet(self, BRIDGE)
         v = self.params.values
         warning = check_bind(v["host"], v["allow_remote"])
         if warning:

@@ -34,21 +34,16 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from contibot_common.conversions import joint_state_arrays
 from contibot_common.node_util import spin
-from contibot_common.ros_params import ParameterSet, Spec
+from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import Reference
-from contibot_sim.dynamics import ContinuumParams
 
 from .geometry import ArmShape, arm_shape
+from .parameters import MARKERS
 
 FRAME = "base"
 VIEWER_READ_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-SPECS = [
-    Spec("publish_rate", 30.0, "largest marker array rate [Hz]", 0.0, 1000.0, open_lo=True),
-    Spec("l", ContinuumParams().l, "actuator spacing drawn [m] (the plant's l)", 0.0, 1.0, open_lo=True),
-]
 
 # (r, g, b) of each part; the ghost draws the same parts at GHOST_ALPHA
 COLORS = {"backbone": (0.15, 0.15, 0.2), "module_ends": (1.0, 0.55, 0.0),
@@ -108,7 +103,7 @@ def shape_markers(shape: ArmShape, header, prefix: str = "", ghost: bool = False
 class ArmMarkersNode(Node):
     def __init__(self) -> None:
         super().__init__("arm_markers")
-        self.params = ParameterSet(self, SPECS, self._on_change)
+        self.params = ParameterSet(self, MARKERS, apply=self._apply)
         self.refused = 0
         self._state: JointState | None = None      # newest accepted joint state
         self._q: list[float] | None = None
@@ -120,11 +115,11 @@ class ArmMarkersNode(Node):
         self._timer = self.create_timer(1.0 / self.params["publish_rate"], self._publish)
         self.get_logger().info(f"arm_markers: up to {self.params['publish_rate']} Hz in frame '{FRAME}'")
 
-    def _on_change(self, changes: dict) -> str:
+    def _apply(self, changes: dict) -> None:
+        """Post-set: a new publish_rate replaces the timer."""
         if "publish_rate" in changes:
             self.destroy_timer(self._timer)
             self._timer = self.create_timer(1.0 / changes["publish_rate"], self._publish)
-        return ""
 
     def _refuse(self, what: str, reason: str) -> None:
         self.refused += 1

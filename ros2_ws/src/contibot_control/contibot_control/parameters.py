@@ -1,0 +1,43 @@
+"""The parameters of contibot_control's nodes, ROS-free: ``reference``,
+``controller_manager`` and one ``<law>_controller`` per law (its specs: ``registry.SPECS``).
+
+The one place they are written: the nodes declare them (``ParameterSet``), and
+``python -m contibot_bringup.params_doc --write`` writes ``config/<node>.yaml`` and the
+README's tables from them. The calibrated gains (scripts/calibrate.sh writes
+config/calibrated.yaml) are the laws' defaults (``pd``, ``smc``, ``pd_fsmc``; a test keeps
+them equal).
+"""
+from __future__ import annotations
+
+import math
+
+from contibot_common.params import Spec
+from contibot_sim.dynamics import ContinuumParams, rest_state
+
+from .reference import DEFAULT_AMPLITUDE, DEFAULT_PHASE
+from .registry import LAW_NAMES
+from .registry import SPECS as LAW_SPECS
+
+REFERENCE = [
+    Spec("kind", "sine", "trajectory shape", choices=("sine", "step", "constant")),
+    Spec("amplitude", list(DEFAULT_AMPLITUDE), "amplitude per coordinate [m | rad]", -1.0, 1.0, length=6),
+    Spec("frequency", 0.5, "sine frequency [Hz]", 0.0, 100.0, open_lo=True),
+    Spec("center", rest_state(ContinuumParams()).tolist(), "centre / constant value "
+         "(default: the default robot's rest state)", -2.0, 2.0, length=6),
+    Spec("step_time", 0.0, "time of the step [s]", 0.0, 1e6),
+    Spec("phase", DEFAULT_PHASE, "sine phase at t = 0 [rad] (default pi/2: the reference starts "
+         "at its maximum, a step away from the robot at rest)", -2.0 * math.pi, 2.0 * math.pi),
+]
+MANAGER = [
+    Spec("active_controller", "pd", "controller whose forces reach the plant", choices=LAW_NAMES),
+    Spec("fallback_controller", "pd", "taken over when the active one falls silent",
+         choices=LAW_NAMES),
+    Spec("blend_time", 0.05, "bumpless transfer: after a switch the forces move linearly from "
+         "the old controller's output to the new one's over this time (0: hard switch) [s]",
+         0.0, 5.0),
+    Spec("fallback_timeout", 0.25, "silence of the active controller before fallback [s]",
+         0.0, 10.0, open_lo=True),
+]
+
+NODES: dict[str, list[Spec]] = {"reference": REFERENCE, "controller_manager": MANAGER,
+                                **{f"{law}_controller": LAW_SPECS[law] for law in LAW_NAMES}}
