@@ -176,26 +176,17 @@ if ! step python -m contibot_common.ros_cli --timeout 30 param-set /controller_m
   failed_run "$switch_log" "the switch (refused or not answered)"
 fi
 wait_launch "$switch_log" "the switch run"
+# What the runs started with, for the report: from the nodes' parameter specs and the
+# parameters file the runs used (contibot_bringup.params_doc.run_parameters), no literals.
 parameters_py="$(cat <<'PY'
 import sys, yaml
-from contibot_sim.disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
-from contibot_sim.dynamics import ContinuumParams
-from contibot_control import registry
-from contibot_control.reference import Reference
-mode = sys.argv[2]
-ref = Reference()
-noise = (f"band-limited white noise added to each force, level x sigma, sigma = {list(DEFAULT_SIGMA)} N "
-         f"({SIGMA_REFERENCE})" if mode == "additive" else "band-limited white noise, level x |u|")
-params = {"plant": ContinuumParams().as_dict(), "mode": "lockstep", "publish_rate_hz": 500,
-          "physics_dt_s": 0.001, "reference": {"kind": "sine", "frequency_hz": ref.frequency,
-          "amplitude": ref.amplitude.tolist(), "phase_rad": ref.phase},
-          "disturbance": {"mode": mode, "what": noise, "held_s": 0.01, "seed": 1},
-          "calibration": "ros2_ws/src/contibot_control/config/calibrated.yaml (scripts/calibrate.sh)",
-          "controllers": {n: registry.defaults(n) for n in ("pd", "smc", "pd_fsmc")}}
-open(sys.argv[1], "w").write(yaml.safe_dump(params, sort_keys=False))
+from contibot_bringup.params_doc import run_parameters
+out, params_file, disturbance_mode, seed = sys.argv[1:]
+params = run_parameters(yaml.safe_load(open(params_file)), disturbance_mode, int(seed), mode="lockstep")
+open(out, "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
 )"
-step python -c "$parameters_py" "$out/parameters.yaml" "$mode"
+step python -c "$parameters_py" "$out/parameters.yaml" "$ros_params" "$mode" "$seed"
 echo "run.sh: waiting for the offline study (seeds, sensitivity, model error, sweep)"
 rc=0
 wait "$study_pid" || rc=$?

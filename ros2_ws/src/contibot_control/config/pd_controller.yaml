@@ -1,0 +1,10 @@
+# Defaults of every parameter of the pd_controller node (contibot_control), with what each means and
+# allows. Written from the parameter specs in contibot_control.parameters by
+# `python -m contibot_bringup.params_doc --write`: do not edit by hand.
+#   ros2 run contibot_control pd_controller --ros-args --params-file pd_controller.yaml
+/**/pd_controller:
+  ros__parameters:
+    # proportional gains [N/m | N m/rad] (6 values; each > 0.0 and <= 1000000000.0; runtime)
+    kp: [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051]
+    # derivative gains [N s/m | N m s/rad] (6 values; each >= 0.0 and <= 1000000000.0; runtime)
+    kv: [46.0873, 6.52239, 3.78409, 1.24954, 0.204101, 0.00386003]

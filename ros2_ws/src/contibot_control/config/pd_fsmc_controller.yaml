@@ -1,0 +1,39 @@
+# Defaults of every parameter of the pd_fsmc_controller node (contibot_control), with what each means and
+# allows. Written from the parameter specs in contibot_control.parameters by
+# `python -m contibot_bringup.params_doc --write`: do not edit by hand.
+#   ros2 run contibot_control pd_fsmc_controller --ros-args --params-file pd_fsmc_controller.yaml
+/**/pd_fsmc_controller:
+  ros__parameters:
+    # PD part: proportional gains (6 values; each > 0.0 and <= 1000000000.0; runtime)
+    kp: [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051]
+    # PD part: derivative gains (6 values; each >= 0.0 and <= 1000000000.0; runtime)
+    kv: [46.0873, 6.52239, 3.78409, 1.24954, 0.204101, 0.00386003]
+    # sliding surface slope [1/s] (6 values; each > 0.0 and <= 1000000000.0; runtime)
+    lambda: [28.28, 28.28, 28.28, 28.28, 28.28, 28.28]
+    # fuzzy adaptation gains (6 values; each >= 0.0 and <= 1000000000.0; runtime)
+    gamma: [90000.0, 90000.0, 90000.0, 900.0, 300.0, 90.0]
+    # fuzzy input universe half-width (in S) (6 values; each > 0.0 and <= 1000000000.0; runtime)
+    span: [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
+    # bound of the fuzzy consequents [N | N m] (6 values; each > 0.0 and <= 1000000000.0;
+    #   runtime)
+    theta_max: [100.0, 100.0, 100.0, 10.0, 5.0, 2.0]
+    # fuzzy rules per coordinate (>= 2 and <= 51; start-up only)
+    n_rules: 5
+    # membership functions (one of ['gaussian', 'triangular']; start-up only)
+    shape: gaussian
+    # sliding gain, acceleration units (6 values; each >= 0.0 and <= 1000000000.0; runtime)
+    k: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]
+    # boundary layer width (6 values; each > 0.0 and <= 1000000000.0; runtime)
+    phi: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
+    # super-twisting k1 (6 values; each >= 0.0 and <= 1000000000.0; runtime)
+    k1: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
+    # super-twisting k2 (6 values; each >= 0.0 and <= 1000000000.0; runtime)
+    k2: [20.0, 20.0, 20.0, 20.0, 20.0, 20.0]
+    # |S| below which super-twisting acts (6 values; each >= 0.0 and <= 1000000000.0; runtime)
+    dead_zone: [0.05, 0.05, 0.05, 0.05, 0.05, 0.05]
+    # nominal model: masses and inertias off by this fraction (>= -0.9 and <= 10.0; runtime)
+    mass_error: 0.0
+    # nominal model: springs off by this fraction (>= -0.9 and <= 10.0; runtime)
+    spring_error: 0.0
+    # nominal model: dampers off by this fraction (>= -0.9 and <= 10.0; runtime)
+    damping_error: 0.0
