@@ -24,7 +24,7 @@ from rclpy.serialization import serialize_message
 from contibot_bag.bag import BagWriter
 from contibot_common.conversions import joint_state_msg
 from contibot_control import registry
-from graph import Probe, Processes, wait_for
+from graph import ROOT, Probe, Processes, ros_value, wait_for
 
 T = ParameterType
 NODES = {   # node name -> (package, executable, start-up parameters)
@@ -137,7 +137,11 @@ def graph(tmp_path_factory):
         for name, (package, exe, params) in NODES.items():
             extra = {"recorder": {"output": str(tmp / "recorded")},
                      "player": {"bag": str(tmp / "bag")}}.get(name, {})
-            starts[name] = procs.start(package, exe, {**params, **extra})
+            # Each node reads its default parameters file (config/<node>.yaml, written from
+            # the specs): every value in it is accepted at start-up; a later -p overrides it.
+            config = ROOT / "ros2_ws" / "src" / package / "config" / f"{name}.yaml"
+            overrides = [a for k, v in {**params, **extra}.items() for a in ("-p", f"{k}:={ros_value(v)}")]
+            starts[name] = procs.start(package, exe, extra=["--params-file", str(config), *overrides])
         clients = {}
         for name in NODES:
             clients[name] = {srv: probe.node.create_client(srv, f"/{name}/{suffix}")
@@ -163,6 +167,8 @@ def ask_all(clients, srv, requests: dict, timeout: float = 30.0) -> dict:
 
 def test_every_parameter_refuses_bad_values_with_its_name(graph):
     procs, probe, clients, starts = graph
+    for n, proc in starts.items():      # started from their config files
+        assert proc.poll() is None, (n, procs.log(proc))
     start = time.monotonic()
     listed = ask_all(clients, ListParameters, {n: ListParameters.Request() for n in NODES})
     names = {n: sorted(listed[n].result.names) for n in NODES}

@@ -8,7 +8,7 @@ import pytest
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import rclpy  # noqa: E402
-from rcl_interfaces.msg import ParameterType  # noqa: E402
+from rcl_interfaces.msg import ParameterType, SetParametersResult  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
 from contibot_common.ros_cli import coerce, format_value  # noqa: E402
@@ -91,6 +91,29 @@ def test_every_refusal_names_the_parameter_and_keeps_the_old_value(node):
     assert node.params["gain"] == 2.5 and node.get_parameter("gain").value == 2.5
     assert node.validated[-1] == {"gain": 2.5}
     assert node.applied == [({"gain": 2.5}, 2.5, {**before, "gain": 2.5})]
+
+
+def test_a_set_refused_after_validation_never_acts():
+    """Another on-set callback refusing the set after ParameterSet validated it (rclpy runs
+    the newest callback first): nothing acted, the side effects wait for the post-set
+    callback, which rclpy runs only for a set it stored."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("ros_params_later", context=context, start_parameter_services=False,
+                             enable_rosout=False)
+    try:
+        def later(params):      # (declaring a parameter runs it too: refuse only 2.5)
+            refused = any(p.name == "gain" and p.value == 2.5 for p in params)
+            return SetParametersResult(successful=not refused, reason="refused by a later callback")
+        node.add_on_set_parameters_callback(later)
+        validated, applied = [], []
+        params = ParameterSet(node, SPECS, lambda c: validated.append(c) or "", applied.append)
+        assert refuse(node, "gain", 2.5) == "refused by a later callback"
+        assert validated == [{"gain": 2.5}] and applied == []
+        assert params["gain"] == 1.0 and node.get_parameter("gain").value == 1.0
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)
 
 
 def test_closed_ranges_are_rclpy_s_and_never_reach_the_callbacks(node):
