@@ -28,6 +28,7 @@ REFERENCE = [
     Spec("phase", DEFAULT_PHASE, "sine phase at t = 0 [rad] (default pi/2: the reference starts "
          "at its maximum, a step away from the robot at rest)", -2.0 * math.pi, 2.0 * math.pi),
 ]
+
 MANAGER = [
     Spec("active_controller", "pd", "controller whose forces reach the plant", choices=LAW_NAMES),
     Spec("fallback_controller", "pd", "taken over when the active one falls silent",
