@@ -24,7 +24,8 @@ from rclpy.serialization import serialize_message
 from contibot_bag.bag import BagWriter
 from contibot_common.conversions import joint_state_msg
 from contibot_control import registry
-from graph import ROOT, Probe, Processes, ros_value, wait_for
+from graph import ROOT, Probe, Processes, wait_for
+from harness import ros_value
 
 T = ParameterType
 NODES = {   # node name -> (package, executable, start-up parameters)

@@ -178,6 +178,12 @@ def run_animate(tokens, tmp, probe):
         assert (tmp / out).stat().st_size > 1000, argv
 
 
+def run_params_doc(tokens, tmp, probe):
+    """--check: the committed config files and README tables are what the specs give."""
+    done = run(tokens, tmp, 120)
+    assert done.returncode == 0 and not done.stdout, (tokens, done.stdout, done.stderr)
+
+
 def run_recover(tokens, tmp, probe):
     bag = joint_state_bag(tmp / "killed", seconds=2.0, chunk_size=4096)
     (bag / "metadata.yaml").unlink()                   # as a SIGKILLed recorder leaves it
@@ -230,6 +236,7 @@ STANDALONE = {
     ("./scripts/launch.sh", "--help"): run_help,
     ("./scripts/animate.sh",): run_animate,
     ("python", "-m", "contibot_bag.bag_cli", "recover"): run_recover,
+    ("python", "-m", "contibot_bringup.params_doc", "--check"): run_params_doc,
     ("ros2_ws/install/contibot_bag/lib/contibot_bag/player",): run_player,
 }
 
