@@ -13,8 +13,10 @@ every process started here is stopped by its pid when the test ends, pass or fai
 from __future__ import annotations
 
 import os
+import queue
 import signal
 import subprocess
+import threading
 import time
 from typing import Any, Callable
 
@@ -61,12 +63,53 @@ def run_marked(argv: list[str], timeout: float, stop_wait: float = 30.0) -> tupl
     stdout = ""
     try:
         stdout, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pass                          # it hung: stopped below
     finally:
-        if proc.poll() is None:       # it hung: stop it (it stops its nodes)
-            os.killpg(proc.pid, signal.SIGTERM)
-            stdout += proc.communicate(timeout=stop_wait)[0] or ""
-        stray = kill_marked(marker)   # every process it started, or theirs
+        try:
+            if proc.poll() is None:   # it hung: stop it (it stops its nodes)
+                os.killpg(proc.pid, signal.SIGTERM)
+                stdout += _communicate_or_kill(proc, stop_wait)
+        finally:
+            stray = kill_marked(marker)   # every process it started, or theirs
     return proc.returncode, stdout, stray
+
+
+def _communicate_or_kill(proc: subprocess.Popen, timeout: float) -> str:
+    """The rest of its output within ``timeout`` s; after that SIGKILL to its group."""
+    try:
+        return proc.communicate(timeout=timeout)[0] or ""
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        return proc.communicate(timeout=10)[0] or ""
+
+
+class _Lines:
+    """The tool's output lines, read by a thread of their own, so that waiting for the
+    next one has a bound (a tool that hangs without printing must not hang the test)."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        self._queue: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._read, args=(proc.stdout,), daemon=True).start()
+
+    def _read(self, stream) -> None:
+        for line in stream:
+            self._queue.put(line)
+        self._queue.put("")              # end of output
+
+    def next(self, deadline: float) -> str | None:
+        """The next line; '' at the end of the output; None when none came by ``deadline``."""
+        try:
+            return self._queue.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            return None
+
+    def rest(self, timeout: float) -> str:
+        """What else comes within ``timeout`` s, up to the end of the output."""
+        deadline, out = time.monotonic() + timeout, []
+        while (line := self.next(deadline)):
+            out.append(line)
+        return "".join(out)
 
 
 def sigterm_when(argv: list[str], ready: str, within: float, then: float,
@@ -80,10 +123,11 @@ def sigterm_when(argv: list[str], ready: str, within: float, then: float,
                             start_new_session=True, env=marked_env(marker))
     lines: list[str] = []
     rest = ""
+    reader = _Lines(proc)
     try:
         deadline = time.monotonic() + within
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
+        while True:
+            line = reader.next(deadline)
             if not line:
                 break
             lines.append(line)
@@ -92,10 +136,17 @@ def sigterm_when(argv: list[str], ready: str, within: float, then: float,
         assert any(ready in x for x in lines), "".join(lines)
         check("".join(lines))
         proc.send_signal(signal.SIGTERM)
-        rest, _ = proc.communicate(timeout=then)
-    finally:
+        rest = reader.rest(then)
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(10)
-        stray = kill_marked(marker)
+            try:
+                proc.wait(max(0.1, then / 10))
+            except subprocess.TimeoutExpired:
+                pass                      # SIGKILLed below
+    finally:
+        try:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(10)
+        finally:
+            stray = kill_marked(marker)
     return proc.returncode, "".join(lines), rest, stray

@@ -24,6 +24,7 @@ command must be put in one.
 from __future__ import annotations
 
 import ast
+import os
 import re
 import shlex
 import signal
@@ -128,9 +129,21 @@ AS_A_USER = 'source scripts/env.sh >/dev/null && exec "$@"'
 
 
 def run(tokens: list[str], tmp: Path, timeout: float) -> subprocess.CompletedProcess:
-    """A README command as a user runs it: from the root, after ``source scripts/env.sh``."""
-    return subprocess.run(["bash", "-c", AS_A_USER, "bash", *tokens], cwd=ROOT, capture_output=True, text=True,
-                          timeout=timeout)
+    """A README command as a user runs it: from the root, after ``source scripts/env.sh``.
+    In a session of its own and marked: whatever it started (animate.sh's python, ...) is
+    gone when this returns, also when it timed out."""
+    marker = new_marker()
+    proc = subprocess.Popen(["bash", "-c", AS_A_USER, "bash", *tokens], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=marked_env(marker))
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate(timeout=10)
+        raise
+    finally:
+        kill_marked(marker)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 def substitute(tokens: list[str], values: dict[str, str]) -> list[str]:

@@ -309,7 +309,10 @@ class Processes:
                           f"{timeout} s: SIGKILL")
                 proc.escalated = True
                 proc.kill()
-                proc.wait(5.0)
+                try:
+                    proc.wait(5.0)
+                except subprocess.TimeoutExpired:
+                    raise WaitTimeout(f"{proc.label} (pid {proc.pid}) still there 5 s after SIGKILL") from None
         return proc.returncode
 
     def close(self, timeout: float = 5.0) -> list[Left]:

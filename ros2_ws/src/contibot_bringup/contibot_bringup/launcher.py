@@ -30,8 +30,8 @@ from pathlib import Path
 import yaml
 
 from contibot_common.stamps import seconds as stamp_seconds
+from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy before the spawns
 
-LAWS = ("pd", "smc", "pd_fsmc", "ctc")
 PACKAGES = ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup", "contibot_viz")
 ROBOT_NODES = ("plant", "reference", *(f"{law}_controller" for law in LAWS), "controller_manager")
 GRACE = 5.0              # seconds between SIGINT and SIGKILL at stop

@@ -16,8 +16,6 @@ from contibot_control.reference_node import ReferenceNode
 from contibot_control.registry import LAW_NAMES
 from contibot_sim.plant_node import PlantNode
 
-NODE_NAMES = ("plant", "reference", *(f"{law}_controller" for law in LAW_NAMES), "controller_manager")
-
 
 def parts() -> list[Part]:
     """The robot's nodes in start order: the plant first, the manager last."""

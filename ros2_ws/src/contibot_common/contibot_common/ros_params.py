@@ -10,7 +10,9 @@ Who refuses what (rclpy checks the descriptor before any on-set callback runs):
 - read-only (``runtime=False``): rclpy, "Trying to set a read-only parameter: NAME.";
 - a scalar outside a closed range (``lo``..``hi``, NaN and Inf included): rclpy, from
   the descriptor's range, "Parameter NAME out of range ..." (such a spec is not checked
-  again here: rclpy refused everything ``check`` would find before any callback runs);
+  again here: rclpy refused everything ``check`` would find before any callback runs;
+  rclpy's range test accepts a double within a relative 1e-6 of a bound, e.g. 5.000004
+  for ``hi`` 5.0, which is the ROS 2 range semantics and is kept);
 - the wrong type: rclpy would say "Wrong parameter type, expected 'Type.DOUBLE' got
   'Type.STRING'" without naming the parameter, so a pre-set callback catches it first
   (for every declared parameter of the node, rclpy's own ``use_sim_time`` included) and

@@ -136,7 +136,7 @@ class BridgeNode(Node):
                 server_listener=Listener(self.actions, self._on_subscribed), supported_encodings=["json"],
                 services=self.actions.services())
         except RuntimeError as exc:
-            self._stop.set()
+            self._stop_worker()
             raise ValueError(f"cannot listen on {v['host']}:{v['port']}: {exc}") from None
         self.actions.server = self.server
         self.panel = None
@@ -146,9 +146,7 @@ class BridgeNode(Node):
             except ValueError:
                 # The WebSocket server already runs a thread of its own: stopped before the
                 # process exits, or the interpreter's teardown races it (a crash, not code 2).
-                self._stop.set()
-                self._wake.set()
-                self._worker.join(timeout=2.0)
+                self._stop_worker()
                 self.server.stop()
                 raise
             self.panel.start()
@@ -264,10 +262,13 @@ class BridgeNode(Node):
             self.panel_channel.log(msg_json.dumps(data), log_time=key)
         self.server.broadcast_time(key)
 
-    def stop(self) -> None:
+    def _stop_worker(self) -> None:
         self._stop.set()
         self._wake.set()
         self._worker.join(timeout=2.0)
+
+    def stop(self) -> None:
+        self._stop_worker()
         if self.panel is not None:
             self.panel.stop()
         self.server.stop()
