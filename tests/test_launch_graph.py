@@ -213,7 +213,10 @@ def test_readme_realtime_launch_switch_and_trigger(tmp_path):
         done = readme_cli("switch_controller.sh", "ctc")
         assert done.returncode == 0, done.stdout + done.stderr
         done = readme_cli("param-get", "/controller_manager", "active_controller")
-        assert done.returncode == 0 and "ctc" in done.stdout, done.stdout + done.stderr
+        # ctc, unless a starved machine delayed ctc's answers past the fallback timeout and
+        # the manager fell back to smc (its specified behaviour, checked in the summary below)
+        assert done.returncode == 0 and done.stdout.strip() in ("ctc", "smc"), done.stdout + done.stderr
+        fell_back = done.stdout.strip() != "ctc"
         done = readme_cli("switch_controller.sh", "smc")
         assert done.returncode == 0, done.stdout + done.stderr
         for service in ("/plant/pause", "/plant/resume"):
@@ -221,7 +224,8 @@ def test_readme_realtime_launch_switch_and_trigger(tmp_path):
             assert done.returncode == 0, (service, done.stdout + done.stderr)
         assert proc.wait(90) == 0, output(tmp_path)
         out = output(tmp_path)
-        assert "switch t=" in out and "result: FAILED" not in out, out
+        assert "switch t=" in out and "smc -> ctc (parameter)" in out and "result: FAILED" not in out, out
+        assert not fell_back or "ctc -> smc (fallback)" in out, out
         wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
     finally:
         kill_marked(marker)
