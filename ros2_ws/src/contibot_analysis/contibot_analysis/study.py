@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from contibot_common.params import file_values
 from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
@@ -57,7 +58,7 @@ LEVEL_FACTORS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 
 def gains(params: dict, law: str) -> dict:
     """The law's values: its defaults overridden by the parameters file."""
-    return {**registry.defaults(law), **params.get(f"/**/{law}_controller", {}).get("ros__parameters", {})}
+    return {**registry.defaults(law), **file_values(params, f"{law}_controller")}
 
 
 def _summary(trace, nominal_q=None) -> dict:

@@ -30,7 +30,7 @@ from typing import Any
 import yaml
 
 from contibot_bag import parameters as bag_parameters
-from contibot_common.params import Spec, constraints, defaults
+from contibot_common.params import Spec, constraints, defaults, file_values
 from contibot_control import parameters as control_parameters
 from contibot_control.registry import SPECS as LAW_SPECS
 from contibot_sim import parameters as sim_parameters
@@ -119,11 +119,9 @@ def stale(root: Path) -> list[Path]:
 
 
 def node_values(params: dict, node: str, specs: list[Spec]) -> dict[str, Any]:
-    """What ``node`` starts with: its defaults, overridden by a ROS parameters file's
-    ``/**/<node>`` entry."""
-    values = defaults(specs)
-    values.update((params.get(f"/**/{node}") or {}).get("ros__parameters") or {})
-    return values
+    """What ``node`` starts with: its defaults, overridden by its entries in a ROS
+    parameters file (``contibot_common.params.file_values``)."""
+    return {**defaults(specs), **file_values(params, node)}
 
 
 def run_parameters(params: dict, disturbance_mode: str, seed: int, mode: str = "lockstep") -> dict[str, Any]:

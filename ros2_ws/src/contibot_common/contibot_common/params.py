@@ -87,3 +87,13 @@ def check(spec: Spec, value: Any) -> str:
         if spec.hi is not None and x > spec.hi:
             return f"{spec.name} must be <= {spec.hi}, got {x}"
     return ""
+
+
+def file_values(params: dict, node: str) -> dict[str, Any]:
+    """A node's values in a ROS parameters file (its YAML as a dict): the ``/**``,
+    ``/**/<node>`` and ``/<node>`` entries' ``ros__parameters``, merged from the general
+    to the specific (the specific wins)."""
+    values: dict[str, Any] = {}
+    for key in ("/**", f"/**/{node}", f"/{node}"):
+        values.update((params.get(key) or {}).get("ros__parameters") or {})
+    return values
