@@ -241,9 +241,7 @@ def test_realtime_loop_latency_and_bumpless_switch(procs, probe):
     # 1 kHz.)
     start_graph(procs, probe, active="pd", laws=("pd", "smc"), blend_time=0.1,
                 plant={"mode": "realtime", "publish_rate": 200.0, "status_rate": 1.0})
-    # Switched after 0.5 s: PD in realtime with a busy machine's delay can leave the range
-    # within seconds (the README's delay note), and its fault would stop the switch's blend.
-    wait_for(lambda: any(m.steps > 100 for _, m in status), 60, "0.5 s of realtime")
+    wait_for(lambda: any(m.steps > 400 for _, m in status), 60, "2 s of realtime")
     assert set_parameters(probe, "controller_manager", active_controller="smc")[0].successful
     wait_for(lambda: any(m.active == "smc" for _, m in switches), 10, "the switch")
     n = len(status)
