@@ -42,7 +42,7 @@ fi
 # so that a signal to this script is handled at once: the step's group gets SIGTERM (a
 # launch then stops its nodes) before run.sh exits. --exit-with-parent makes a launch
 # stop even if this script is killed outright.
-child="" launch_pid="" study_pid=""
+child="" launch_pid="" study_pid="" anim1="" anim2=""
 stop_group() {  # stop_group PID: SIGTERM to its group, SIGKILL after 15 s
   local pid="$1"
   [ -n "$pid" ] || return 0
@@ -53,6 +53,7 @@ stop_group() {  # stop_group PID: SIGTERM to its group, SIGKILL after 15 s
 }
 stop_all() {
   stop_group "$child"; child=""; stop_group "$launch_pid"; launch_pid=""; stop_group "$study_pid"; study_pid=""
+  stop_group "$anim1"; anim1=""; stop_group "$anim2"; anim2=""
 }
 on_signal() { echo "run.sh: $1: stopping" >&2; stop_all; exit "$2"; }
 trap 'on_signal SIGINT 130' INT
@@ -136,46 +137,74 @@ setsid nice -n 10 python -m contibot_analysis.study --params "$ros_params" --out
 study_pid=$!
 seed=1
 runs=()
+started=$SECONDS
+progress() {  # progress N: run N of 7 is done; the time so far and an estimate of what is left
+  local spent=$(( SECONDS - started ))
+  echo "run.sh: [$1/7] done, ${spent} s so far; about $(( spent * (7 - $1) / $1 )) s of runs left, then the report"
+}
+start_run() {  # start_run N LAW DIST: launch run N in the background
+  local n="$1" law="$2" dist="$3" bag="$out/bags/${2}_dist${3}"
+  echo "run.sh: [$n/7] $law, disturbance $dist ($mode, seed $seed), $sim s of robot time (lockstep)"
+  # Each run's robot is one process (--composed) with only its controller (--controllers):
+  # the same bag as the full graph of separate processes (tested), in a fraction of the
+  # time. The bag explains itself: what the run was started with goes into its metadata.yaml.
+  # (One run at a time: two side by side were no faster on two cores, and a recorder
+  # starved of its core falls behind a lockstep robot.)
+  launch "$out/logs-${n}.txt" --mode lockstep --composed --controllers "$law" --controller "$law" \
+    --disturbance "$dist" --seed "$seed" \
+    --params-file "$ros_params" --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}" \
+    --custom-data "controller=$law" --custom-data "disturbance_level=$dist" \
+    --custom-data "disturbance_mode=$mode" --custom-data "seed=$seed" --custom-data "mode=lockstep" \
+    --custom-data "sim_duration=$sim" --custom-data "parameters_hash=$params_hash"
+}
+finish_run() {  # finish_run N LAW DIST: wait for it, write its run.yaml
+  local n="$1" law="$2" dist="$3" bag="$out/bags/${2}_dist${3}"
+  wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
+  printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\nparameters_hash: %s\n' \
+    "$law" "$dist" "$mode" "$seed" "$sim" "$params_hash" > "$bag/run.yaml"
+  runs+=("$bag")
+  progress "$n"
+}
 n=0
 for dist in 0.0 0.4; do
   for law in pd smc pd_fsmc; do
     n=$((n + 1))
-    bag="$out/bags/${law}_dist${dist}"
-    echo "run.sh: [$n/6] $law, disturbance $dist ($mode, seed $seed), $sim s of robot time (lockstep)"
-    # The bag explains itself: what the run was started with goes into its metadata.yaml.
-    launch "$out/logs-${n}.txt" --mode lockstep --controller "$law" --disturbance "$dist" --seed "$seed" \
-      --params-file "$ros_params" --sim-duration "$sim" --record "$bag" --logs "$out/logs/${law}_dist${dist}" \
-      --custom-data "controller=$law" --custom-data "disturbance_level=$dist" \
-      --custom-data "disturbance_mode=$mode" --custom-data "seed=$seed" --custom-data "mode=lockstep" \
-      --custom-data "sim_duration=$sim" --custom-data "parameters_hash=$params_hash"
-    wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
-    printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\nparameters_hash: %s\n' \
-      "$law" "$dist" "$mode" "$seed" "$sim" "$params_hash" > "$bag/run.yaml"
-    runs+=("$bag")
+    start_run "$n" "$law" "$dist"
+    finish_run "$n" "$law" "$dist"
   done
 done
-# Runtime switching while the arm moves: PD, switched to PD+FSMC 3 s (wall time) after
-# the graph is ready, through the standard SetParameters service, recorded. Lockstep like
-# the runs above: in realtime on two cores the state-to-force delay reaches 2-3 periods
-# at p99, and PD+FSMC with these gains does not tolerate 3 (see the README).
-echo "run.sh: [switch] lockstep, pd, switched to pd_fsmc 3 s after start (runtime switch), $sim s"
+# Runtime switching while the arm moves: PD, switched to PD+FSMC through the standard
+# SetParameters service when the robot's clock reaches half the run, recorded. Lockstep like
+# the runs above: in realtime on two cores the state-to-force delay reaches 2-3 periods at
+# p99, and PD+FSMC with these gains does not tolerate 3 (see the README).
+at="$(awk -v s="$sim" 'BEGIN { printf "%g", s / 2 }')"
+echo "run.sh: [7/7] switch run: lockstep, pd, switched to pd_fsmc at robot time $at s, $sim s"
 demo="$out/bags/switch_demo"
 switch_log="$out/logs-switch.txt"
-launch "$switch_log" --mode lockstep --controller pd --params-file "$ros_params" --sim-duration "$sim" --record "$demo" \
-  --logs "$out/logs/switch_demo"
-ready=false
-for _ in $(seq 1200); do   # the launch itself gives up after its --ready-timeout (60 s)
-  if grep -q "^launch.sh: ready" "$switch_log" 2>/dev/null; then ready=true; break; fi
-  kill -0 "$launch_pid" 2>/dev/null || break
-  sleep 0.1
-done
-[ "$ready" = true ] || { wait_launch "$switch_log" "the switch run"; failed_run "$switch_log" "the switch run (never ready)"; }
-step sleep 3
-if ! step python -m contibot_common.ros_cli --timeout 30 param-set /controller_manager active_controller pd_fsmc >> "$switch_log" 2>&1; then
+launch "$switch_log" --mode lockstep --composed --controllers pd,pd_fsmc --controller pd --params-file "$ros_params" \
+  --sim-duration "$sim" --record "$demo" --logs "$out/logs/switch_demo"
+# The client waits for /clock from before the graph is up (at most as long as the launch may
+# take to be ready, plus the run).
+setsid python -m contibot_common.ros_cli --timeout 240 --at-sim-time "$at" \
+  param-set /controller_manager active_controller pd_fsmc >> "$switch_log.switch" 2>&1 &
+child=$!
+while kill -0 "$child" 2>/dev/null && kill -0 "$launch_pid" 2>/dev/null; do sleep 0.1; done
+rc=0
+if kill -0 "$child" 2>/dev/null; then   # the run ended first: its failure is the one to report
+  stop_group "$child"; child=""
+  cat "$switch_log.switch" >> "$switch_log"; rm -f "$switch_log.switch"
+  wait_launch "$switch_log" "the switch run"
+  failed_run "$switch_log" "the switch run (it ended before robot time $at s)"
+fi
+wait "$child" || rc=$?
+child=""
+cat "$switch_log.switch" >> "$switch_log"; rm -f "$switch_log.switch"
+if [ "$rc" != 0 ]; then
   stop_all
   failed_run "$switch_log" "the switch (refused or not answered)"
 fi
 wait_launch "$switch_log" "the switch run"
+progress 7
 # What the runs started with, for the report: from the nodes' parameter specs and the
 # parameters file the runs used (contibot_bringup.params_doc.run_parameters), no literals.
 parameters_py="$(cat <<'PY'
@@ -196,14 +225,23 @@ if [ "$rc" != 0 ]; then
   tail -n 5 "$out/logs-study.txt" >&2
   exit 1
 fi
+# The comparison and the two animations read the bags independently: run side by side.
+echo "run.sh: comparison and animations"
+setsid "$root/scripts/animate.sh" "$out/bags/pd_dist0.4" "$out/bags/smc_dist0.4" "$out/bags/pd_fsmc_dist0.4" \
+  --out "$out/animation_disturbance.gif" --fps 10 --stats > "$out/logs-animate-1.txt" 2>&1 &
+anim1=$!
+setsid "$root/scripts/animate.sh" "$demo" --out "$out/animation_switch_demo.gif" --fps 10 --stats \
+  > "$out/logs-animate-2.txt" 2>&1 &
+anim2=$!
 step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" \
   --calibration "${calibrated%/*}/calibration.yaml" --offline "$out/study.json" "${runs[@]}"
-# The arm's motion: the three controllers under the disturbance side by side, and the
-# switch run (GIFs, so that the report shows them wherever it is read).
-echo "run.sh: animations"
-step "$root/scripts/animate.sh" "$out/bags/pd_dist0.4" "$out/bags/smc_dist0.4" "$out/bags/pd_fsmc_dist0.4" \
-  --out "$out/animation_disturbance.gif" --fps 10 --stats
-step "$root/scripts/animate.sh" "$demo" --out "$out/animation_switch_demo.gif" --fps 10 --stats
+for k in 1 2; do
+  pid=$anim1; [ "$k" = 2 ] && pid=$anim2
+  rc=0; wait "$pid" || rc=$?
+  if [ "$k" = 1 ]; then anim1=""; else anim2=""; fi
+  cat "$out/logs-animate-$k.txt"
+  [ "$rc" = 0 ] || { echo "run.sh: the animation failed (exit $rc); see $out/logs-animate-$k.txt" >&2; exit 1; }
+done
 cat >> "$out/report.md" <<'MD'
 
 ## Animations

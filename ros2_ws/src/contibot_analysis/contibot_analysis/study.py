@@ -44,7 +44,7 @@ from .batch_loop import simulate_batch
 from .evaluation import evaluate
 from .metrics import reference_fit
 from .study_report import write_report
-from .sweep import chunk_metrics, draw_params
+from .sweep import chunk_metrics, draw_params, one_compiled_thread
 
 LAWS = ("pd", "smc", "pd_fsmc")
 MODEL_CASES = [(f"{name} {sign}20 %", {f"{name}_error": s * 0.2})
@@ -157,7 +157,9 @@ def run_study(params: dict, level: float, seeds: list[int], duration: float, wor
     jobs.append((lambda_job, (values["pd_fsmc"], level, seeds[:3], mode, sigma, MODEL_DURATION), {}))
     jobs += [(sweep_job, (law, values[law], sweep_plants, lv, mode, MODEL_DURATION), {})
              for law in LAWS for lv in (0.0, level) if sweep_plants > 0]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # One compiled thread per worker: the workers share the cores (numba's parallel
+    # kernels with a thread per core in each worker oversubscribe them several times).
+    with ProcessPoolExecutor(max_workers=workers, initializer=one_compiled_thread) as pool:
         futures = [pool.submit(fn, *args, **kw) for fn, args, kw in jobs]
         results = [(fn.__name__, f.result()) for (fn, _, _), f in zip(jobs, futures)]
     study = {"level": level, "mode": mode, "sigma": sigma, "seeds": seeds, "duration": duration,

@@ -94,10 +94,10 @@ def make_executor(dask: str | None, workers: int) -> Executor:
         except ImportError:
             raise SystemExit("sweep: --dask needs dask.distributed (pip install 'dask[distributed]')")
         return Client(dask).get_executor()
-    return ProcessPoolExecutor(max_workers=workers, initializer=_one_thread)
+    return ProcessPoolExecutor(max_workers=workers, initializer=one_compiled_thread)
 
 
-def _one_thread() -> None:
+def one_compiled_thread() -> None:
     """Pool workers share the cores: one compiled thread each."""
     if compiled.enabled():
         import numba

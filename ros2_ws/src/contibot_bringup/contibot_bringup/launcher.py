@@ -33,7 +33,9 @@ from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy before the spawns
 
 PACKAGES = ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup", "contibot_viz")
-ROBOT_NODES = ("plant", "reference", *(f"{law}_controller" for law in LAWS), "controller_manager")
+def robot_nodes(laws=LAWS) -> tuple[str, ...]:
+    """One robot's nodes, in start order."""
+    return ("plant", "reference", *(f"{law}_controller" for law in laws), "controller_manager")
 GRACE = 5.0              # seconds between SIGINT and SIGKILL at stop
 PR_SET_PDEATHSIG = 1
 
@@ -103,6 +105,15 @@ def _custom_item(text: str) -> tuple[str, str]:
     return key, value
 
 
+def _laws(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(","))
+    unknown = [n for n in names if n not in LAWS]
+    if unknown or not names or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(
+            f"must name each of {', '.join(LAWS)} at most once, comma-separated, got {text!r}")
+    return tuple(n for n in LAWS if n in names)     # the registry's order
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):   # one line, exit 2
         self.exit(2, f"launch.sh: {message} (see --help)\n")
@@ -112,6 +123,9 @@ def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="launch.sh", description="Start the whole contibot graph: plant, reference, "
                 "the four controllers, controller_manager [, recorder], supervise it, stop it.")
     p.add_argument("--controller", choices=LAWS, default="pd", help="initial controller (default pd)")
+    p.add_argument("--controllers", type=_laws, default=LAWS, metavar="LIST",
+                   help=f"the controllers to start, comma-separated (default all: {','.join(LAWS)}); "
+                   "only these can be switched to, as ros2_control switches only loaded controllers")
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime",
                    help="plant mode (default realtime)")
     p.add_argument("--duration", type=_number(float, 0, 1e7, "a number of seconds > 0", True),
@@ -163,6 +177,8 @@ def check_args(args: argparse.Namespace) -> None:
         p.error(f"--params-file {str(args.params_file)!r} is not a readable file")
     if args.record is not None and args.record.exists() and (not args.record.is_dir() or any(args.record.iterdir())):
         p.error(f"--record {str(args.record)!r} exists and is not an empty folder")
+    if args.controller not in args.controllers:
+        p.error(f"--controller {args.controller} is not among --controllers {','.join(args.controllers)}")
     if args.custom_data and args.record is None:
         p.error("--custom-data needs --record (it goes into the bag's metadata.yaml)")
     if args.record_time is not None and args.record is None:
@@ -216,8 +232,9 @@ class Graph:
         self.children: list[Child] = []
 
     def start(self, pkg: str, exe: str, ns: str, kind: str, params: dict[str, str],
-              params_file: Path | None = None, nodes: tuple[str, ...] = ()) -> Child:
-        cmd = [str(self.prefixes[pkg] / "lib" / pkg / exe), "--ros-args"]
+              params_file: Path | None = None, nodes: tuple[str, ...] = (),
+              argv: list[str] = ()) -> Child:
+        cmd = [str(self.prefixes[pkg] / "lib" / pkg / exe), *argv, "--ros-args"]
         if ns:
             cmd += ["-r", f"__ns:=/{ns}"]
         if self.args.params_file is not None:
@@ -528,7 +545,7 @@ class Launch:
                 continue
             self.graph.start("contibot_sim", "plant", ns, "plant", params["plant"])
             self.graph.start("contibot_control", "reference", ns, "node", {})
-            for law in LAWS:
+            for law in a.controllers:
                 self.graph.start("contibot_control", f"{law}_controller", ns, "node", {})
             self.graph.start("contibot_control", "controller_manager", ns, "node", params["controller_manager"])
         if a.foxglove:
@@ -551,8 +568,10 @@ class Launch:
                for node, values in params.items()}
         path = self.logs / f"{ns.replace('/', '-') + '-' if ns else ''}robot-params.yaml"
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
-        nodes = tuple(f"{ns}/{n}" if ns else n for n in ROBOT_NODES)
-        self.graph.start("contibot_bringup", "robot", ns, "plant", {}, params_file=path, nodes=nodes)
+        names = robot_nodes(self.args.controllers)
+        nodes = tuple(f"{ns}/{n}" if ns else n for n in names)
+        self.graph.start("contibot_bringup", "robot", ns, "plant", {}, params_file=path, nodes=nodes,
+                         argv=["--controllers", ",".join(self.args.controllers)])
 
     def _start(self) -> None:
         a = self.args
@@ -577,7 +596,8 @@ class Launch:
                 p = f"/{ns}" if ns else ""
                 topics += [f"{p}/{t}" for t in ("joint_states", "reference", "actuator_forces",
                                                    "status", "controller_switch", "active_controller")]
-                topics += [f"{p}/{law}_controller/{t}" for law in LAWS for t in ("actuator_forces", "state")]
+                topics += [f"{p}/{law}_controller/{t}" for law in a.controllers
+                           for t in ("actuator_forces", "state")]
             while True:
                 if self._stopping():
                     return
@@ -597,7 +617,7 @@ class Launch:
         from contibot_msgs.msg import ControllerState
         for ns in self.namespaces:
             p = f"/{ns}" if ns else ""
-            topics = {f"{p}/{law}_controller/state": ControllerState for law in LAWS}
+            topics = {f"{p}/{law}_controller/state": ControllerState for law in a.controllers}
             seen = self.sup.first_messages(
                 topics, max(0.0, deadline - time.monotonic()),
                 until=lambda: self._stopping() or self._plants_done())
@@ -728,12 +748,13 @@ class Launch:
         p = f"/{ns}" if ns else ""
         topics = {f"{p}/joint_states": JointState, f"{p}/reference": Reference,
                   f"{p}/actuator_forces": ActuatorForces}
-        topics.update({f"{p}/{law}_controller/actuator_forces": ActuatorForces for law in LAWS})
+        laws = self.args.controllers
+        topics.update({f"{p}/{law}_controller/actuator_forces": ActuatorForces for law in laws})
         seen = self.sup.first_messages(topics, 1.5)
         def said(topic: str) -> str:
             t = seen[topic]
             return "none" if t is None else f"t={t:.3f} s"
-        answering = ", ".join(f"{law} {said(f'{p}/{law}_controller/actuator_forces')}" for law in LAWS)
+        answering = ", ".join(f"{law} {said(f'{p}/{law}_controller/actuator_forces')}" for law in laws)
         name = f"{ns}/plant" if ns else "plant"
         what = ("forces answering its state" if s.mode == "lockstep" else "its loop to advance")
         return (f"stalled: {name} at t={s.sim_time:.3f} s has waited {waited:.0f} s for {what} "
@@ -741,6 +762,24 @@ class Launch:
                 f"{said(f'{p}/joint_states')}, reference {said(f'{p}/reference')}, controllers "
                 f"{answering}; controller_manager relayed {said(f'{p}/actuator_forces')}. "
                 f"Logs in {self.logs}")
+
+    def _check_bag_complete(self, closed: str, plants: dict) -> None:
+        """Every state a plant published is in the bag (the plant's own count, +1 for its
+        t = 0 state): a recorder that fell behind and lost the end shows no sequence gap."""
+        import ast
+        try:
+            counts = ast.literal_eval(closed.split("per topic ", 1)[1].split("; lost", 1)[0])
+        except (IndexError, ValueError, SyntaxError):
+            return
+        for ns, w in plants.items():
+            topic = f"/{ns}/joint_states" if ns else "/joint_states"
+            if w.status is None or topic not in counts:
+                continue
+            want = w.status.steps + 1
+            if counts[topic] < want:
+                self.failures.append(f"the bag has {counts[topic]} of the {want} states "
+                                     f"{ns + '/' if ns else ''}plant published on {topic}: the recorder "
+                                     "fell behind and the run ended before it caught up")
 
     # -- summary ----------------------------------------------------------------------
     def _summary(self) -> None:
@@ -772,6 +811,8 @@ class Launch:
                     self.failures.append("recorder did not close its bag")
                 elif "lost none" not in closed[-1]:
                     self.failures.append("the recorder lost messages")
+                else:
+                    self._check_bag_complete(closed[-1], plants)
         lines.append(f"  logs: {self.logs}")
         failed = "; ".join(f.splitlines()[0] for f in self.failures)
         lines.append(f"  result: {'FAILED: ' + failed if self.failures else 'ok'}")

@@ -6,8 +6,12 @@ plant's loop keeps its own thread. Node names, topics, services and parameters a
 of the separate processes (``--ros-args -r __ns:=/robot1 --params-file F`` with node-keyed
 parameters), so every script and test works either way. Ends when the plant reaches its
 ``end_time``; exits 1 when the plant's loop failed, 2 for an invalid parameter.
+``robot --controllers pd,smc --ros-args ...`` hosts only those controllers (launch.sh
+``--controllers``); the default is every controller of the registry.
 """
 from __future__ import annotations
+
+import sys
 
 from contibot_common.node_util import Part, spin_nodes
 from contibot_control.controller_node import ControllerNode
@@ -17,15 +21,29 @@ from contibot_control.registry import LAW_NAMES
 from contibot_sim.plant_node import PlantNode
 
 
-def parts() -> list[Part]:
+def parts(laws=LAW_NAMES) -> list[Part]:
     """The robot's nodes in start order: the plant first, the manager last."""
     return ([Part(PlantNode, PlantNode.start, PlantNode.stop), Part(ReferenceNode)]
-            + [Part(lambda law=law: ControllerNode(law)) for law in LAW_NAMES]
+            + [Part(lambda law=law: ControllerNode(law)) for law in laws]
             + [Part(ControllerManager)])
 
 
+def controllers(argv: list[str]) -> tuple[str, ...]:
+    """``--controllers a,b`` before ``--ros-args``; every controller when absent."""
+    own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    if not own:
+        return LAW_NAMES
+    names = own[1].split(",") if len(own) == 2 and own[0] == "--controllers" else []
+    if not names or any(n not in LAW_NAMES for n in names) or len(set(names)) != len(names):
+        print(f"robot: expected '--controllers NAMES' (each of {', '.join(LAW_NAMES)} at most once, "
+              f"comma-separated) before --ros-args, got {' '.join(own)!r}", file=sys.stderr)
+        raise SystemExit(2)
+    return tuple(names)
+
+
 def main(args=None) -> None:
-    spin_nodes(parts(), "robot", args,
+    laws = controllers(sys.argv if args is None else args)
+    spin_nodes(parts(laws), "robot", args,
                finished=lambda nodes: nodes[0].finished.is_set(),
                failure=lambda nodes: nodes[0].loop_failure or None)
 

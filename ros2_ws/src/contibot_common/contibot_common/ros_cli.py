@@ -6,6 +6,11 @@
     python -m contibot_common.ros_cli param-get /controller_manager active_controller
     python -m contibot_common.ros_cli trigger /plant/resume
     python -m contibot_common.ros_cli --timeout 30 wait-subscribed /joint_states=6 /reference=5
+    python -m contibot_common.ros_cli --at-sim-time 3 param-set /controller_manager active_controller pd_fsmc
+
+``--at-sim-time T`` waits until the graph's ``/clock`` reaches T seconds (at most
+``--timeout`` for the clock to get there), then runs the command: a switch at a given
+robot time, whatever the speed of the run (lockstep runs as fast as the machine allows).
 
 param-set asks the node for the parameter's declared type (DescribeParameters) and reads
 the text as that type, as a user types it: ``50`` for a double is 50.0, ``[1, 2]`` is a
@@ -93,15 +98,23 @@ def format_value(value) -> str:
     return one(v)
 
 
-def _call(node, srv_type, name: str, request, timeout: float):
+def _client(node, srv_type, name: str, timeout: float):
     client = node.create_client(srv_type, name)
     if not client.wait_for_service(timeout_sec=timeout):
         raise RuntimeError(f"service {name} is not available (is the node running?)")
+    return client
+
+
+def _send(node, client, request, timeout: float):
     future = client.call_async(request)
     rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
     if not future.done():
-        raise RuntimeError(f"{name} did not answer within {timeout} s")
+        raise RuntimeError(f"{client.srv_name} did not answer within {timeout} s")
     return future.result()
+
+
+def _call(node, srv_type, name: str, request, timeout: float):
+    return _send(node, _client(node, srv_type, name, timeout), request, timeout)
 
 
 def _describe(node, args):
@@ -114,17 +127,23 @@ def _describe(node, args):
     return found[0]
 
 
-def param_set(node, args) -> str:
+def param_set(node, args):
+    """Resolves the parameter's type and the service first; returns the call itself (so that
+    ``--at-sim-time`` sends it at once when the time comes)."""
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
     descriptor = _describe(node, args)
     value = coerce(args.name, descriptor.type, args.value)
     msg = Parameter(args.name, Parameter.Type(descriptor.type), value).to_parameter_msg()
     request = SetParameters.Request(parameters=[msg])
-    result = _call(node, SetParameters, f"{args.node}/set_parameters", request, args.timeout).results[0]
-    if not result.successful:
-        raise RuntimeError(f"refused: {result.reason}")
-    return f"Set parameter successful: {args.node} {args.name} = {format_value(msg.value)}"
+    client = _client(node, SetParameters, f"{args.node}/set_parameters", args.timeout)
+
+    def send() -> str:
+        result = _send(node, client, request, args.timeout).results[0]
+        if not result.successful:
+            raise RuntimeError(f"refused: {result.reason}")
+        return f"Set parameter successful: {args.node} {args.name} = {format_value(msg.value)}"
+    return send
 
 
 def param_get(node, args) -> str:
@@ -136,12 +155,16 @@ def param_get(node, args) -> str:
     return format_value(values[0])
 
 
-def trigger(node, args) -> str:
+def trigger(node, args):
     from std_srvs.srv import Trigger
-    response = _call(node, Trigger, args.service, Trigger.Request(), args.timeout)
-    if not response.success:
-        raise RuntimeError(f"{args.service}: {response.message}")
-    return f"{args.service}: {response.message}"
+    client = _client(node, Trigger, args.service, args.timeout)
+
+    def send() -> str:
+        response = _send(node, client, Trigger.Request(), args.timeout)
+        if not response.success:
+            raise RuntimeError(f"{args.service}: {response.message}")
+        return f"{args.service}: {response.message}"
+    return send
 
 
 def wait_subscribed(node, args) -> str:
@@ -162,9 +185,32 @@ def wait_subscribed(node, args) -> str:
         time.sleep(0.05)
 
 
+def wait_sim_time(node, target: float, timeout: float) -> None:
+    """Spin until /clock reaches ``target`` seconds; RuntimeError after ``timeout``."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    now = [None]
+    def on_clock(msg) -> None:
+        now[0] = msg.clock.sec + msg.clock.nanosec * 1e-9
+    # best effort: compatible with a reliable or a best-effort /clock publisher
+    sub = node.create_subscription(Clock, "/clock", on_clock,
+                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    deadline = time.monotonic() + timeout
+    try:
+        while now[0] is None or now[0] < target:
+            if time.monotonic() > deadline:
+                seen = "no /clock message" if now[0] is None else f"/clock at {now[0]:.3f} s"
+                raise RuntimeError(f"waited {timeout} s for /clock to reach {target} s: {seen}")
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        node.destroy_subscription(sub)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="ros_cli", description=__doc__.splitlines()[0])
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds to wait (default 10)")
+    parser.add_argument("--at-sim-time", type=float, metavar="T",
+                        help="first wait until /clock reaches T seconds (at most --timeout)")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("param-set", help="set one parameter through SetParameters")
     p.add_argument("node")
@@ -184,10 +230,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.timeout <= 0:
         parser.error("--timeout must be > 0")
+    if args.at_sim_time is not None and not (0 <= args.at_sim_time < 1e7):
+        parser.error(f"--at-sim-time must be a number of seconds from 0, got {args.at_sim_time}")
     rclpy.init()
     node = rclpy.create_node("contibot_ros_cli")
     try:
-        print(args.run(node, args))
+        prepared = args.run in (param_set, trigger)     # these return the call still to send
+        if args.at_sim_time is not None and not prepared:
+            wait_sim_time(node, args.at_sim_time, args.timeout)
+        done = args.run(node, args)
+        if args.at_sim_time is not None and prepared:
+            wait_sim_time(node, args.at_sim_time, args.timeout)
+        print(done() if prepared else done)
         return 0
     except RuntimeError as exc:
         print(f"ros_cli: {exc}", file=sys.stderr)

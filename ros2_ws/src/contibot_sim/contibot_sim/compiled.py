@@ -375,6 +375,11 @@ def _build() -> Kernels | None:
     with _lock:
         if _tried:
             return _active
+        # The parallel kernels' OpenMP threads sleep when their work is done instead of
+        # spinning for it: beside other busy processes (the study's pool workers, a ROS
+        # graph) spinning threads took the cores from them (a study 5x slower on two cores).
+        # Set before numba starts its thread pool; an explicit setting is kept.
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         try:
             import numba
             from numba.extending import overload, register_jitable
