@@ -132,7 +132,7 @@ PY
 # The offline study (seeds 1..5 per disturbed case, sensitivity, model error, sweep) runs
 # beside the graph runs, at low priority: it needs no bags, and lockstep runs are exact
 # whatever the load.
-setsid nice -n 10 python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 2 \
+setsid nice -n 10 python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 1 \
   > "$out/logs-study.txt" 2>&1 &
 study_pid=$!
 seed=1

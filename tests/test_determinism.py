@@ -44,3 +44,24 @@ def test_composed_robot_gives_the_same_run_as_separate_processes(tmp_path):
     assert not (tmp_path / "logs-composed" / "plant.log").exists()     # no separate plant process
     assert len(separate) == len(composed) == 501
     assert separate == composed
+
+
+def test_composed_robot_with_only_its_controller_gives_the_same_run(tmp_path):
+    """launch.sh --composed --controllers pd_fsmc (how run.sh runs the paper's cases): the
+    standby controllers do not change the active one's run, byte for byte; the bag has only
+    the started controller's topics."""
+    full = run(tmp_path / "full", tmp_path / "logs-full")
+    alone = run(tmp_path / "alone", tmp_path / "logs-alone", "--composed", "--controllers", "pd_fsmc")
+    assert len(full) == len(alone) == 501
+    assert full == alone
+    topics = {c.topic for _, c, _ in iter_records(tmp_path / "alone")}
+    assert "/pd_fsmc_controller/actuator_forces" in topics
+    assert not any(t.startswith(("/pd_controller", "/smc_controller", "/ctc_controller")) for t in topics), topics
+
+
+def test_robot_executable_checks_its_controllers_argument():
+    exe = ROOT / "ros2_ws" / "install" / "contibot_bringup" / "lib" / "contibot_bringup" / "robot"
+    for bad in (["--controllers", "pd,nope"], ["--controllers"], ["--other", "pd"]):
+        done = subprocess.run([str(exe), *bad, "--ros-args"], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2, (bad, done.stdout, done.stderr)
+        assert "expected '--controllers NAMES'" in done.stderr and done.stderr.count("\n") == 1, done.stderr

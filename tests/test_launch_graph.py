@@ -177,6 +177,9 @@ def test_launch_sh_and_run_sh_check_their_arguments_first(tmp_path):
     cases = [(["launch.sh", "--rate", "0"], "--rate"), (["launch.sh", "--record"], "--record"),
              (["launch.sh", "--robots", "0"], "--robots"), (["launch.sh", "--mode", "fast"], "--mode"),
              (["launch.sh", "--duration", "abc"], "--duration"), (["launch.sh", "--bogus"], "--bogus"),
+             (["launch.sh", "--controllers", "pd,lqr"], "--controllers"),
+             (["launch.sh", "--controllers", "pd,pd"], "--controllers"),
+             (["launch.sh", "--controllers", "pd", "--controller", "smc"], "--controllers"),
              (["run.sh", "--sim-duration", "abc"], "--sim-duration"), (["run.sh", "--help2"], "--help2")]
     results = ROOT / "results"
     before = set(results.iterdir()) if results.exists() else set()
@@ -247,3 +250,37 @@ def test_launch_sh_robots_records_every_robot(tmp_path):
         wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
     finally:
         kill_marked(marker)
+
+
+def test_switch_at_a_robot_time_in_a_fast_lockstep_run(tmp_path):
+    """ros_cli --at-sim-time T param-set ... (how run.sh switches): started before the graph
+    is up, it switches when the robot's clock reaches T, however fast lockstep runs."""
+    marker = new_marker()
+    proc = launch(tmp_path, marker, "--mode", "lockstep", "--composed", "--controllers", "pd,smc",
+                  "--controller", "pd", "--sim-duration", "4")
+    try:
+        done = subprocess.run([sys.executable, "-m", "contibot_common.ros_cli", "--timeout", "120",
+                               "--at-sim-time", "2", "param-set", "/controller_manager",
+                               "active_controller", "smc"], capture_output=True, text=True, timeout=150)
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert proc.wait(120) == 0, output(tmp_path)
+        out = output(tmp_path)
+        switch = [line for line in out.splitlines() if "switch t=" in line]
+        assert len(switch) == 1 and "pd -> smc (parameter)" in switch[0], out
+        t = float(switch[0].split("switch t=")[1].split(" s")[0])
+        assert 2.0 <= t < 3.0, switch      # at T, plus the service round trip in robot time
+        wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
+    finally:
+        kill_marked(marker)
+
+
+def test_at_sim_time_checks_its_value_and_bounds_its_wait():
+    cli = [sys.executable, "-m", "contibot_common.ros_cli"]
+    done = subprocess.run([*cli, "--at-sim-time", "nan", "trigger", "/plant/pause"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "--at-sim-time must be" in done.stderr, done.stderr
+    # No graph on this domain: param-get waits for the clock first, then says what it waited for.
+    done = subprocess.run([*cli, "--timeout", "1", "--at-sim-time", "1", "param-get", "/nobody", "x"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1 and "waited 1.0 s for /clock to reach 1.0 s: no /clock message" in done.stderr, \
+        done.stderr

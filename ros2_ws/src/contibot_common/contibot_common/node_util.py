@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
@@ -24,24 +23,6 @@ LOOP_READ_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
 LOOP_WRITE_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 
 EXECUTORS = ("events", "single")
-# How long a process that ends may wait for the recorder to acknowledge what its loop
-# publishers sent (a recorder that fell behind a lockstep robot catches up meanwhile).
-DRAIN_SECONDS = 10.0
-
-
-def drain(publishers, deadline: float) -> bool:
-    """Wait until every reliable reader has acknowledged what ``publishers`` sent, until
-    ``deadline`` (monotonic) at most, as ``ros2 bag play --wait-for-all-acked`` does. True
-    when all did."""
-    from rclpy.duration import Duration
-    for pub in publishers:
-        left = deadline - time.monotonic()
-        try:
-            if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
-                return False
-        except Exception:   # noqa: BLE001 - the context may be gone already (SIGINT)
-            return False
-    return True
 
 
 def make_executor(default: str = "events"):
@@ -123,13 +104,9 @@ def spin_nodes(parts: Sequence[Part], label: str, args=None,
         print(f"{label}: {exc}", file=sys.stderr, flush=True)
         raise SystemExit(2)
     finally:
-        # Nodes that publish in the loop name those publishers (``loop_publishers``); what
-        # they sent reaches the recorder before they go (bounded, shared by the process).
-        deadline = time.monotonic() + DRAIN_SECONDS
         for part, node in reversed(list(zip(parts, nodes))):
             if part.stop is not None:
                 part.stop(node)
-            drain(getattr(node, "loop_publishers", ()), deadline)
             node.destroy_node()
         rclpy.try_shutdown()
     if failed:

@@ -60,7 +60,6 @@ class ControllerNode(Node):
         self._last_answer: tuple[int, ActuatorForces, ControllerState] | None = None
         self.pub_forces = self.create_publisher(ActuatorForces, "~/actuator_forces", LOOP_WRITE_QOS)
         self.pub_state = self.create_publisher(ControllerState, "~/state", LOOP_WRITE_QOS)
-        self.loop_publishers = (self.pub_forces, self.pub_state)     # drained at exit (node_util)
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
         self.create_subscription(Reference, "reference", self._on_reference, LOOP_READ_QOS)
         # Which controller the manager relays (latched). A standby law keeps computing

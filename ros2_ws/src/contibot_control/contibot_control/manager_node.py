@@ -67,7 +67,6 @@ class ControllerManager(Node):
         self._relayed_key = -1
         self._blend: Blend | None = None
         self.pub = self.create_publisher(ActuatorForces, "actuator_forces", LOOP_WRITE_QOS)
-        self.loop_publishers = (self.pub,)      # drained at exit (node_util)
         self.pub_switch = self.create_publisher(ControllerSwitch, "controller_switch", LATCHED)
         self.pub_active = self.create_publisher(String, "active_controller", ACTIVE_QOS)
         self.pub_active.publish(String(data=self.active))

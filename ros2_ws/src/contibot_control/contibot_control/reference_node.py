@@ -23,7 +23,6 @@ class ReferenceNode(Node):
         self.params = ParameterSet(self, REFERENCE, self._validate, self._apply)
         self.reference = self._make(self.params.values)
         self.pub = self.create_publisher(ReferenceMsg, "reference", LOOP_WRITE_QOS)
-        self.loop_publishers = (self.pub,)      # drained at exit (node_util)
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
 
     @staticmethod

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -22,7 +23,7 @@ from std_srvs.srv import Trigger
 
 from contibot_common.conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
-from contibot_common.node_util import DRAIN_SECONDS, LOOP_READ_QOS, LOOP_WRITE_QOS, drain, spin
+from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
@@ -302,13 +303,13 @@ class PlantNode(Node):
             self._thread.join(timeout=2.0)
         try:
             self._publish_status()      # the final figures, for the launcher's summary
-            # What was published reaches every reliable reader (the recorder, which may
-            # have fallen behind a lockstep run) before the process goes: node_util's
-            # drain, bounded. The 5 Hz status's last sample is acknowledged only at the
-            # writer's next heartbeat (it has been delivered already): 0.2 s for it.
-            drain([p for p in (self.pub_state, self.pub_clock) if p is not None],
-                  time.monotonic() + DRAIN_SECONDS)
-            drain([self.pub_status], time.monotonic() + 0.2)
+            # What was published reaches every reliable reader (the recorder) before the
+            # process goes: at most 1 s per publisher, as ros2 bag play --wait-for-all-acked.
+            # The 5 Hz status's last sample is acknowledged only at the writer's next
+            # heartbeat (it has been delivered already): 0.2 s for it, not a second per run.
+            for pub, bound in ((self.pub_state, 1.0), (self.pub_clock, 1.0), (self.pub_status, 0.2)):
+                if pub is not None:
+                    pub.wait_for_all_acked(Duration(seconds=bound))
         except Exception:  # noqa: BLE001 - the context may already be gone at SIGINT
             pass
 
