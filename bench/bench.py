@@ -1,6 +1,7 @@
 """contibot benchmark suite: prints a table and writes JSON.
 
-Sections (``--only a,b``): dynamics, offline, batched, sweep, realtime, lockstep, recorder, player, robots.
+Sections (``--only a,b``): dynamics, offline, batched, sweep, realtime, lockstep, startup, graph,
+recorder, player, robots, runsh.
 The DDS sections start real node processes (the built workspace) on this run's
 ROS_DOMAIN_ID, bounded in time, and stop every process they started.
 Run through ``scripts/bench.sh``, which sets up, builds and sets the environment.
@@ -20,12 +21,16 @@ from pathlib import Path
 import numpy as np
 
 from contibot_common.stamps import seconds as stamp_seconds
+from contibot_control.registry import LAW_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "tools"))   # the process supervisor (harness) the graph helpers use
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # graph helpers shared with the graph tests
 
-SECTIONS = ("dynamics", "offline", "batched", "sweep", "realtime", "lockstep", "recorder", "player", "robots")
+SECTIONS = ("dynamics", "offline", "batched", "sweep", "realtime", "lockstep", "startup", "graph", "recorder",
+            "player", "robots", "runsh")
+GRAPH_SECONDS = 60.0
 ROBOT_COUNTS = (1, 2, 4, 8)
 RECORDER_SECONDS = 60.0
 TARGETS = {
@@ -37,6 +42,9 @@ TARGETS = {
     "sweep_10000x3x6s_wall_s": ("<=", 60.0),
     "realtime_1000Hz_late_pct": ("<", 1.0),
     "lockstep_steps_per_s": (">=", 1000.0),
+    "lockstep_with_manager_steps_per_s": (">=", 2000.0),
+    "lockstep_launch_one_controller_composed_steps_per_s": (">=", 2000.0),
+    "runsh_wall_s": ("<=", 60.0),
     "recorder_max_lossless_rate": (">=", 20000.0),
     "recorder_20k_60s_lost": ("<=", 0.0),
     "robots_200Hz_largest_K_ok_composed": (">=", 8.0),
@@ -134,6 +142,126 @@ def bench_lockstep(out: dict) -> None:
             out[key.replace("steps_per_s", "latency_p50_ms")] = last.latency_p50 * 1e3
         finally:
             graph.close()
+
+
+def _launch(args: list[str], env: dict | None = None):
+    import subprocess
+    log = Path(tempfile.mkdtemp(prefix="contibot-bench-launch-"))
+    proc = subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--logs", str(log / "logs"), *args],
+                            stdout=open(log / "out.txt", "w"), stderr=subprocess.STDOUT,
+                            start_new_session=True, env={**os.environ, **(env or {})})
+    return proc, log / "out.txt"
+
+
+def _stop_launch(proc) -> None:
+    import signal
+    import subprocess
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+
+
+def _launch_status(args: list[str], warmup: float, window: float, env: dict | None = None):
+    """launch.sh with ``args``: (first, last PlantStatus of a window, wall seconds, cpu cores)."""
+    from contibot_msgs.msg import PlantStatus
+    from graph import Probe, wait_for
+    probe = Probe("bench_launch")
+    status = probe.collect(PlantStatus, "status")
+    proc, log = _launch(args, env)
+    try:
+        wait_for(lambda: any(m.steps > 0 for _, m in status) or proc.poll() is not None, 180,
+                 "the launched plant to run")
+        if proc.poll() is not None:
+            raise AssertionError(f"launch.sh ended: {log.read_text()[-800:]}")
+        time.sleep(warmup)
+        first = status[-1][1]
+        pids = _descendants(proc.pid)
+        c0, t0 = _cpu_ticks(pids), time.monotonic()
+        time.sleep(window)
+        n = len(status)
+        wait_for(lambda: len(status) > n, 5, "a fresh status")
+        wall = time.monotonic() - t0
+        cores = (_cpu_ticks(pids) - c0) / os.sysconf("SC_CLK_TCK") / wall
+        return first, status[-1][1], wall, cores
+    finally:
+        _stop_launch(proc)
+        probe.close()
+
+
+def bench_graph(out: dict) -> None:
+    """The graphs launch.sh starts, as users start them: lockstep steps per second of the
+    full graph (four controllers) as separate processes and composed, and of one controller
+    composed (how run.sh runs); realtime at 200 and 500 Hz with the recorder, each
+    controller, ``--graph-seconds`` each: late cycles, state-to-force latency, faults."""
+    for key, extra in (("full_processes", []), ("full_composed", ["--composed"]),
+                       ("one_controller_composed", ["--composed", "--controllers", "pd"]),
+                       ("one_controller_composed_recorded", ["--composed", "--controllers", "pd", "--record",
+                                                             tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"])):
+        first, last, wall, cores = _launch_status(["--mode", "lockstep", "--sim-duration", "100000", *extra], 2.0, 10.0)
+        out[f"lockstep_launch_{key}_steps_per_s"] = (last.steps - first.steps) / wall
+        out[f"lockstep_launch_{key}_cpu_cores"] = cores
+        print(f"bench: lockstep {key}: {out[f'lockstep_launch_{key}_steps_per_s']:.0f} steps/s", flush=True)
+    rows = {}
+    for rate in (200, 500):
+        for law in LAW_NAMES:
+            bag = tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"
+            try:
+                first, last, wall, cores = _launch_status(
+                    ["--mode", "realtime", "--rate", str(rate), "--controller", law, "--record", bag], 3.0,
+                    GRAPH_SECONDS)
+            except AssertionError as exc:
+                rows[f"{rate}Hz_{law}"] = {"error": str(exc)[:300]}
+                continue
+            cycles = max(1, last.steps - first.steps)
+            row = {"late_pct": 100.0 * (last.late_cycles - first.late_cycles) / cycles,
+                   "latency_p99_ms": last.latency_p99 * 1e3, "period_ms": 1e3 / rate,
+                   "clamped": last.clamped_commands - first.clamped_commands,
+                   "faulted": bool(last.fault), "cpu_cores": cores, "seconds": wall}
+            row["holds"] = row["late_pct"] < 1.0 and row["latency_p99_ms"] <= row["period_ms"] and not row["faulted"]
+            rows[f"{rate}Hz_{law}"] = row
+            print(f"bench: realtime full graph + recorder {rate} Hz {law}: {row}", flush=True)
+    out["realtime_full_graph_recorded"] = rows
+    out["realtime_full_graph_recorded_holding"] = float(sum(1 for r in rows.values() if r.get("holds")))
+
+
+def bench_startup(out: dict) -> None:
+    """Seconds from launch.sh's start to its ``ready`` (every node answers, time runs) for
+    run.sh's graph (lockstep, recorder): full graph as processes, composed, one controller
+    composed; and the composed graph on the numpy path (no compiled kernels to load)."""
+    for key, extra, env in (("full_processes", [], None), ("full_composed", ["--composed"], None),
+                            ("one_controller_composed", ["--composed", "--controllers", "pd"], None),
+                            ("one_controller_composed_numpy", ["--composed", "--controllers", "pd"],
+                             {"CONTIBOT_NO_NUMBA": "1"})):
+        bag = tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"
+        t0 = time.monotonic()
+        proc, log = _launch(["--mode", "lockstep", "--sim-duration", "1", "--record", bag, *extra], env)
+        try:
+            from graph import wait_for
+            wait_for(lambda: "launch.sh: ready" in log.read_text() or proc.poll() is not None, 180,
+                     "launch.sh: ready")
+            out[f"startup_ready_s_{key}"] = time.monotonic() - t0
+            proc.wait(120)
+            out[f"startup_whole_run_1s_s_{key}"] = time.monotonic() - t0
+        finally:
+            _stop_launch(proc)
+
+
+def bench_runsh(out: dict) -> None:
+    """./scripts/run.sh (set-up and build done), its wall time and where it went."""
+    import re
+    import subprocess
+    t0 = time.monotonic()
+    done = subprocess.run([str(ROOT / "scripts" / "run.sh")], capture_output=True, text=True, timeout=1800)
+    out["runsh_wall_s"] = time.monotonic() - t0
+    out["runsh_exit_code"] = float(done.returncode)
+    marks = [int(m) for m in re.findall(r"\[7/7\] done, (\d+) s so far", done.stdout)]
+    if marks:
+        out["runsh_runs_s"] = float(marks[-1])
+        out["runsh_report_s"] = out["runsh_wall_s"] - marks[-1]
 
 
 def bench_recorder(out: dict) -> None:
@@ -310,6 +438,8 @@ def main(argv=None) -> int:
     ap.add_argument("--robots", default="1,2,4,8", help="robot counts for the robots section (default 1,2,4,8)")
     ap.add_argument("--recorder-seconds", type=float, default=60.0,
                     help="length of the recorder's 20000 msg/s run (default 60)")
+    ap.add_argument("--graph-seconds", type=float, default=60.0,
+                    help="length of each realtime full-graph window of the graph section (default 60)")
     ap.add_argument("--json", type=Path, help="where to write the JSON (default results/bench-<time>.json)")
     args = ap.parse_args(argv)
     chosen = [s.strip() for s in args.only.split(",") if s.strip()]
@@ -317,8 +447,12 @@ def main(argv=None) -> int:
     if unknown:
         print(f"bench: unknown section(s) {unknown}; choose from {', '.join(SECTIONS)}", file=sys.stderr)
         return 2
-    global ROBOT_COUNTS, RECORDER_SECONDS
+    global ROBOT_COUNTS, RECORDER_SECONDS, GRAPH_SECONDS
     RECORDER_SECONDS = args.recorder_seconds
+    GRAPH_SECONDS = args.graph_seconds
+    if not 1.0 <= GRAPH_SECONDS <= 3600.0:
+        print(f"bench: --graph-seconds must be from 1 to 3600, got {GRAPH_SECONDS}", file=sys.stderr)
+        return 2
     try:
         ROBOT_COUNTS = tuple(int(x) for x in args.robots.split(","))
         if not all(1 <= k <= 32 for k in ROBOT_COUNTS):
@@ -328,7 +462,8 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     out: dict = {}
-    needs_ros = any(s in chosen for s in ("realtime", "lockstep", "recorder", "player", "robots"))
+    needs_ros = any(s in chosen for s in ("realtime", "lockstep", "startup", "graph", "recorder", "player",
+                                          "robots"))
     if needs_ros:
         import rclpy
         rclpy.init()

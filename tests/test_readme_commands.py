@@ -270,6 +270,9 @@ COVERED = {
     (LAUNCH, "--robots"): "tests/test_launch_graph.py::test_launch_sh_robots_records_every_robot",
     (LAUNCH, "--composed"):
         "tests/test_determinism.py::test_composed_robot_gives_the_same_run_as_separate_processes",
+    (LAUNCH, "--composed", "--controllers"):
+        "tests/test_determinism.py::test_composed_robot_with_only_its_controller_gives_the_same_run",
+    (*ROS_CLI, "--at-sim-time"): "tests/test_launch_graph.py::test_switch_at_a_robot_time_in_a_fast_lockstep_run",
     (LAUNCH, "--foxglove"): "tests/test_bridge_graph.py::test_launch_sh_foxglove_serves_the_graph_and_the_panel",
     ("./scripts/switch_controller.sh",):
         "tests/test_launch_graph.py::test_readme_realtime_launch_switch_and_trigger",
@@ -296,7 +299,9 @@ MAIN_JOBS = {
         "committed file (what --check does)",
         ["ros2_ws/src/contibot_analysis/test/test_calibrate.py::test_calibration_reproduces_the_committed_file"]),
     ("./scripts/bench.sh",): ("speed figures are measured by the bench, by hand, not by timed tests; "
-                              "the bench's own code is bench/bench.py", ["bench/bench.py"]),
+                              "a quick section of it runs in the suite",
+                              ["bench/bench.py",
+                               "tests/test_bench_runs.py::test_a_quick_section_writes_its_figures_targets_and_machine"]),
     ("./scripts/sweep.sh",): (
         "200 plants x 3 controllers: the sweep's chunks are tested against single runs, and run.sh's "
         "study runs a sweep",
