@@ -111,11 +111,12 @@ def test_sigterm_to_run_sh_leaves_no_process(tmp_path):
                             stdout=open(tmp_path / "run.out", "w"), stderr=subprocess.STDOUT,
                             env=marked_env(marker), start_new_session=True)
     try:
-        # Mid-run: the first launch's plant is up.
+        # Mid-run: the first launch's plant is up (run.sh composes each run's robot: the
+        # plant runs in the robot process).
         def plant_up():
             for pid in marked(marker):
                 try:
-                    if b"/plant" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                    if re.search(rb"/(plant|robot)\x00", Path(f"/proc/{pid}/cmdline").read_bytes()):
                         return True
                 except OSError:
                     pass
