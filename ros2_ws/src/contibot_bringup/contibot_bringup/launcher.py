@@ -352,6 +352,7 @@ class Supervisor:
         self._clients: dict = {}
         self._futures: dict = {}
         self.switches: list[str] = []
+        self.received = 0
         latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         for ns in namespaces:
@@ -362,6 +363,7 @@ class Supervisor:
                                           lambda m, n=ns: self._on_switch(n, m), latched)
 
     def _on_status(self, ns: str, msg) -> None:
+        self.received += 1
         w = self.plants[ns]
         now = time.monotonic()
         w.status, w.last_status_wall = msg, now
@@ -371,11 +373,21 @@ class Supervisor:
         w.progress_sim, w.progress_timeouts = msg.sim_time, timeouts
 
     def _on_switch(self, ns: str, msg) -> None:
+        self.received += 1
         if msg.previous:
             t = stamp_seconds(msg.header.stamp)
             where = f"{ns}: " if ns else ""
             self.switches.append(f"{where}t={t:.3f} s {msg.previous} -> {msg.active} ({msg.reason}), "
                                  f"outputs {msg.force_gap:.3f} N apart, largest step {msg.force_jump:.3f} N")
+
+    def settle(self, seconds: float, quiet: float = 0.1) -> None:
+        """Take what has arrived: spin until nothing came for ``quiet`` s, ``seconds`` at most."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            before = self.received
+            self.spin(min(quiet, max(0.0, end - time.monotonic())))
+            if self.received == before:
+                return
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -509,7 +521,7 @@ class Launch:
             # its work was done, and nothing of it is left.
             self.killed = self.graph.stop()
             if self.sup is not None:
-                self.sup.spin(0.5)      # the plants' final status, late switch messages
+                self.sup.settle(0.5)    # the plants' final status, late switch messages
             self._check_lockstep()
             self._summary()
             if self.sup is not None:

@@ -165,8 +165,8 @@ class ControllerNode(Node):
             self._compute((msg, q, q_dot), ref)
 
     def _on_reference(self, msg: Reference) -> None:
-        r = [np.array(x) for x in reference_arrays(msg)]   # float64[6]: the type fixes lengths
-        if not all(np.all(np.isfinite(x)) for x in r):
+        r = list(np.array(reference_arrays(msg)))   # float64[6] each: the type fixes lengths
+        if not np.isfinite(r).all():
             self._refuse("reference", "a position, velocity or acceleration is not finite")
             return
         key = stamp_key(msg.header.stamp)
@@ -197,7 +197,7 @@ class ControllerNode(Node):
                 out = self.law.update(t, dt, np.array(q), np.array(q_dot), ReferenceSample(*r))
             parts = (out.u, out.error, out.error_rate, out.surface, out.tau, out.tau_pd,
                      out.tau_model, out.tau_fuzzy, out.tau_sliding)
-            failure = "" if all(np.all(np.isfinite(x)) for x in parts) else "is not finite"
+            failure = "" if np.isfinite(parts).all() else "is not finite"     # nine (6,) arrays
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:   # math.sin(inf)
             failure = f"failed ({exc})"
         elapsed = time.perf_counter() - start
