@@ -291,7 +291,7 @@ def bench_player(out: dict) -> None:
         from std_srvs.srv import Trigger
 
         from graph import call
-        graph.procs.start("contibot_bag", "player", {"bag": str(bag), "start_paused": True})
+        player = graph.procs.start("contibot_bag", "player", {"bag": str(bag), "start_paused": True})
         wait_for(lambda: graph.probe.node.count_publishers("joint_states") > 0, 30, "the player")
         time.sleep(1.0)
         call(graph.probe, Trigger, "player/resume", Trigger.Request())
@@ -305,7 +305,6 @@ def bench_player(out: dict) -> None:
         out["player_timing_error_p50_ms"] = float(np.percentile(err, 50))
         out["player_timing_error_p99_ms"] = float(np.percentile(err, 99))
         out["player_messages"] = len(got)
-        player = graph.procs.procs[-1][1]
         wait_for(lambda: player.poll() is not None, 15, "the player to finish")
         import re
         found = re.search(r"p50 ([0-9.]+) ms, p99 ([0-9.]+) ms", graph.procs.log(player))
@@ -316,8 +315,8 @@ def bench_player(out: dict) -> None:
         # machine, not asserted in the graph tests)
         fast = graph.probe.collect(JointState, "/bench_rate4", qos=1000)
         player = graph.procs.start("contibot_bag", "player", {
-            "bag": str(bag), "rate": 4.0, "start_paused": True, "wait_for_subscribers": 1,
-            "remap": "/joint_states:=/bench_rate4"})
+            "bag": str(bag), "rate": 4.0, "start_paused": True, "wait_for_subscribers": 1},
+            remaps={"/joint_states": "/bench_rate4"})
         wait_for(lambda: graph.probe.node.count_publishers("/bench_rate4") > 0, 30, "the rate-4 player")
         call(graph.probe, Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: player.poll() is not None, 30, "the rate-4 player to finish")
@@ -462,6 +461,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     out: dict = {}
+    errors: dict = {}
     needs_ros = any(s in chosen for s in ("realtime", "lockstep", "startup", "graph", "recorder", "player",
                                           "robots"))
     if needs_ros:
@@ -472,7 +472,14 @@ def main(argv=None) -> int:
             if section in chosen:
                 print(f"bench: {section} ...", flush=True)
                 t0 = time.perf_counter()
-                globals()[f"bench_{section}"](out)
+                try:
+                    globals()[f"bench_{section}"](out)
+                except Exception as exc:   # noqa: BLE001 - the other sections' figures are kept
+                    import traceback
+                    traceback.print_exc()
+                    errors[section] = f"{type(exc).__name__}: {exc}"
+                    print(f"bench: {section} FAILED: {errors[section]}", flush=True)
+                    continue
                 print(f"bench: {section} done in {time.perf_counter() - t0:.1f} s", flush=True)
     finally:
         if needs_ros:
@@ -483,7 +490,7 @@ def main(argv=None) -> int:
                "processor": platform.processor() or platform.machine(),
                "ros_domain_id": os.environ.get("ROS_DOMAIN_ID")}
     report = {"machine": machine, "time": time.strftime("%Y-%m-%dT%H:%M:%S"), "figures": out,
-              "targets": verdicts}
+              "targets": verdicts, "errors": errors}
     print(f"\n{'figure':48s} {'value':>14s}  target")
     for key, value in out.items():
         if isinstance(value, dict):
@@ -497,6 +504,9 @@ def main(argv=None) -> int:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report, indent=2))
     print(f"\nbench: wrote {path}")
+    if errors:
+        print(f"bench: {len(errors)} section(s) failed: {', '.join(errors)}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -5,4 +5,5 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$root/scripts/env.sh"
-exec python -m contibot_analysis.compare "$@"
+# (python -c: so that the usage names this script, not the module's file)
+exec python -c 'import sys; from contibot_analysis.compare import main; sys.exit(main(prog="compare.sh"))' "$@"

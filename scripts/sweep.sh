@@ -10,4 +10,5 @@ case " $* " in
   *) . "$root/scripts/prepare.sh";;
 esac
 cd "$root"
-exec python -m contibot_analysis.sweep "$@"
+# (python -c: so that the usage names this script, not the module's file)
+exec python -c 'import sys; from contibot_analysis.sweep import main; sys.exit(main(prog="sweep.sh"))' "$@"

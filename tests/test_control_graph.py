@@ -239,19 +239,25 @@ def test_realtime_loop_latency_and_bumpless_switch(procs, probe):
     # two-core machine the state-to-force delay reaches two or three periods, which SMC
     # holds and PD+FSMC with these gains does not; scripts/bench.sh measures 500 Hz and
     # 1 kHz.)
-    start_graph(procs, probe, active="pd", laws=("pd", "smc"), blend_time=0.1,
+    # SMC first, which holds realtime's delay here; PD, which may not (its arm can leave the
+    # range within seconds on a busy machine, and a faulted plant sends no more states for
+    # the blend to end on), is active only for the switch there and straight back.
+    start_graph(procs, probe, active="smc", laws=("pd", "smc"), blend_time=0.1,
                 plant={"mode": "realtime", "publish_rate": 200.0, "status_rate": 1.0})
     wait_for(lambda: any(m.steps > 400 for _, m in status), 60, "2 s of realtime")
+    assert set_parameters(probe, "controller_manager", active_controller="pd")[0].successful
+    wait_for(lambda: any(m.active == "pd" and m.previous == "smc" for _, m in switches), 10, "the switch to pd")
     assert set_parameters(probe, "controller_manager", active_controller="smc")[0].successful
-    wait_for(lambda: any(m.active == "smc" for _, m in switches), 10, "the switch")
+    wait_for(lambda: any(m.active == "smc" and m.previous == "pd" for _, m in switches), 10,
+             "the switch back to smc")
     n = len(status)
     wait_for(lambda: len(status) > n + 2, 10, "fresh status")
     last = status[-1][1]
-    switch = next(m for _, m in switches if m.active == "smc")
+    switch = next(m for _, m in switches if m.active == "pd" and m.previous == "smc")
     print(f"realtime 200 Hz: state-to-force latency p50 {last.latency_p50 * 1e3:.2f} ms, "
           f"p99 {last.latency_p99 * 1e3:.2f} ms; late cycles {last.late_cycles}/{last.steps}; "
           f"command timeouts {last.command_timeouts}; "
-          f"switch pd -> smc: outputs {switch.force_gap:.3f} N apart, largest step of the "
+          f"switch smc -> pd: outputs {switch.force_gap:.3f} N apart, largest step of the "
           f"relayed forces {switch.force_jump:.3f} N over {switch.blend_time} s")
     # (command_timeouts is not asserted: a busy machine may stall a controller 0.1 s.)
     assert last.running

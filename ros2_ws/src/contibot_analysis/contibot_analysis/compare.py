@@ -115,8 +115,8 @@ def plot_runs(cases: list[dict], runs: list[Run], out: Path) -> list[str]:
     return made
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Compare controllers from recorded bags.")
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    parser = argparse.ArgumentParser(prog=prog, description="Compare controllers from recorded bags.")
     parser.add_argument("bags", nargs="+", help="bag folders or .mcap files")
     parser.add_argument("--out", default="results", help="output folder (default results/)")
     parser.add_argument("--period", type=float, help="reference period [s] (default: from the "

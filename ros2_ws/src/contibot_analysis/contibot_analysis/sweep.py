@@ -156,8 +156,8 @@ def plot(rows: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="Monte Carlo robustness sweep of PD, SMC and PD+FSMC.")
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    ap = argparse.ArgumentParser(prog=prog, description="Monte Carlo robustness sweep of PD, SMC and PD+FSMC.")
     ap.add_argument("--plants", type=int, default=120, help="number of plants (default 120)")
     ap.add_argument("--spread", type=float, default=0.2, help="relative spread of masses and springs (default 0.2)")
     ap.add_argument("--seed", type=int, default=1)

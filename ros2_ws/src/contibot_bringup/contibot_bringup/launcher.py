@@ -533,8 +533,10 @@ class Launch:
     # -- start ------------------------------------------------------------------------
     def _spawn(self) -> None:
         a = self.args
-        paused = a.record is not None
-        if paused:
+        # Every plant starts paused and time starts when the whole graph is up (below), so
+        # that no arm runs while the nodes that control it are still starting (in realtime,
+        # a robot started first ran with the delays of the others' start-up and diverged).
+        if a.record is not None:
             rec_params = {"output": str(a.record)}
             if a.namespace:
                 rec_params["namespace"] = f"/{a.namespace}"
@@ -548,7 +550,7 @@ class Launch:
         end = f"{a.sim_duration:.6f}" if a.sim_duration else "0.0"
         for ns in self.namespaces:
             params = {
-                "plant": {"start_paused": "true" if paused else "false", "publish_clock": clock,
+                "plant": {"start_paused": "true", "publish_clock": clock,
                           "mode": a.mode, "publish_rate": f"{a.rate:.6f}", "end_time": end,
                           "disturbance_level": f"{a.disturbance:.6f}", "disturbance_seed": str(a.seed)},
                 "controller_manager": {"active_controller": a.controller, "fallback_controller": a.controller}}
@@ -587,7 +589,7 @@ class Launch:
 
     def _start(self) -> None:
         a = self.args
-        paused = a.record is not None
+        recording = a.record is not None
         clock = "false" if len(self.namespaces) > 1 else "true"
         deadline = time.monotonic() + a.ready_timeout
         # 1. every node answers its parameter service
@@ -601,8 +603,8 @@ class Launch:
             if waiting and time.monotonic() > deadline:
                 return self.fail(f"not ready after {a.ready_timeout:.0f} s: "
                                  f"{', '.join(sorted(waiting))} did not answer its parameter service")
-        # 2. the recorder listens to every topic of the graph, then time starts
-        if paused:
+        # 2. the recorder (if any) listens to every topic of the graph, then time starts
+        if recording:
             topics = ["/clock"] if clock == "true" else []
             for ns in self.namespaces:
                 p = f"/{ns}" if ns else ""
@@ -621,10 +623,10 @@ class Launch:
                                      f"subscribed to {', '.join(missing[:6])}"
                                      + (" ..." if len(missing) > 6 else ""))
                 self.sup.spin(0.1)
-            for ns in self.namespaces:
-                reason = self.sup.trigger(f"/{ns}/plant/resume" if ns else "/plant/resume", 10.0)
-                if reason:
-                    return self.fail(f"could not start time: {reason}")
+        for ns in self.namespaces:
+            reason = self.sup.trigger(f"/{ns}/plant/resume" if ns else "/plant/resume", 10.0)
+            if reason:
+                return self.fail(f"could not start time: {reason}")
         # 3. every controller has answered a state (a switch is accepted from here on)
         from contibot_msgs.msg import ControllerState
         for ns in self.namespaces:

@@ -43,10 +43,6 @@ def controllers(argv: list[str]) -> tuple[str, ...]:
 
 def main(args=None) -> None:
     laws = controllers(sys.argv if args is None else args)
-    # The plant's loop thread and the executor share one interpreter: a thread that waits
-    # for the GIL gets it after the switch interval (5 ms by default, a whole 200 Hz
-    # period); 0.2 ms keeps the loop's hand-over within a fraction of a period.
-    sys.setswitchinterval(2e-4)
     spin_nodes(parts(laws), "robot", args,
                finished=lambda nodes: nodes[0].finished.is_set(),
                failure=lambda nodes: nodes[0].loop_failure or None)

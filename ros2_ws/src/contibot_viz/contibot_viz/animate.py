@@ -343,8 +343,8 @@ def _time(text: str) -> float:
     return value
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="animate", description="Animate the arm from recorded bags, side by side.")
+def main(argv: list[str] | None = None, prog: str = "animate") -> int:
+    parser = argparse.ArgumentParser(prog=prog, description="Animate the arm from recorded bags, side by side.")
     parser.add_argument("bags", nargs="+", help="bag folders or .mcap files (one panel each)")
     parser.add_argument("--out", required=True, help="output file: .gif or .mp4")
     parser.add_argument("--rate", type=_positive, default=1.0, help="sim seconds per video second (default 1)")
