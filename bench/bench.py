@@ -243,8 +243,11 @@ def bench_startup(out: dict) -> None:
             from graph import wait_for
             wait_for(lambda: "launch.sh: ready" in log.read_text() or proc.poll() is not None, 180,
                      "launch.sh: ready")
+            if "launch.sh: ready" not in log.read_text():
+                raise AssertionError(f"launch.sh ({key}) ended before ready: {log.read_text()[-600:]}")
             out[f"startup_ready_s_{key}"] = time.monotonic() - t0
-            proc.wait(120)
+            if proc.wait(120) != 0:
+                raise AssertionError(f"launch.sh ({key}) failed: {log.read_text()[-600:]}")
             out[f"startup_whole_run_1s_s_{key}"] = time.monotonic() - t0
         finally:
             _stop_launch(proc)
@@ -253,12 +256,22 @@ def bench_startup(out: dict) -> None:
 def bench_runsh(out: dict) -> None:
     """./scripts/run.sh (set-up and build done), its wall time and where it went."""
     import re
+    import signal
     import subprocess
     t0 = time.monotonic()
-    done = subprocess.run([str(ROOT / "scripts" / "run.sh")], capture_output=True, text=True, timeout=1800)
-    out["runsh_wall_s"] = time.monotonic() - t0
-    out["runsh_exit_code"] = float(done.returncode)
-    marks = [int(m) for m in re.findall(r"\[7/7\] done, (\d+) s so far", done.stdout)]
+    proc = subprocess.Popen([str(ROOT / "scripts" / "run.sh")], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    try:
+        stdout, _ = proc.communicate(timeout=1800)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGTERM)     # run.sh stops what it started
+        stdout, _ = proc.communicate(timeout=60)
+        raise AssertionError("run.sh did not finish within 1800 s") from None
+    wall = time.monotonic() - t0
+    if proc.returncode != 0:
+        raise AssertionError(f"run.sh failed (exit {proc.returncode}): {stdout[-800:]}")
+    out["runsh_wall_s"] = wall
+    marks = [int(m) for m in re.findall(r"\[7/7\] done, (\d+) s so far", stdout)]
     if marks:
         out["runsh_runs_s"] = float(marks[-1])
         out["runsh_report_s"] = out["runsh_wall_s"] - marks[-1]

@@ -183,24 +183,25 @@ demo="$out/bags/switch_demo"
 switch_log="$out/logs-switch.txt"
 launch "$switch_log" --mode lockstep --composed --controllers pd,pd_fsmc --controller pd --params-file "$ros_params" \
   --sim-duration "$sim" --record "$demo" --logs "$out/logs/switch_demo"
-# The client waits for /clock from before the graph is up (at most as long as the launch may
-# take to be ready, plus the run).
-setsid python -m contibot_common.ros_cli --timeout 240 --at-sim-time "$at" \
-  param-set /controller_manager active_controller pd_fsmc >> "$switch_log.switch" 2>&1 &
+# The client listens to /clock from before the graph is up; each of its waits (the
+# manager's services, the clock) is bounded by --timeout. It is stopped if the run ends
+# first. Its output goes to a log of its own (the launch writes the run's log).
+client_log="$out/logs-switch-client.txt"
+setsid python -m contibot_common.ros_cli --timeout 180 --at-sim-time "$at" \
+  param-set /controller_manager active_controller pd_fsmc > "$client_log" 2>&1 &
 child=$!
 while kill -0 "$child" 2>/dev/null && kill -0 "$launch_pid" 2>/dev/null; do sleep 0.1; done
 rc=0
 if kill -0 "$child" 2>/dev/null; then   # the run ended first: its failure is the one to report
   stop_group "$child"; child=""
-  cat "$switch_log.switch" >> "$switch_log"; rm -f "$switch_log.switch"
   wait_launch "$switch_log" "the switch run"
-  failed_run "$switch_log" "the switch run (it ended before robot time $at s)"
+  failed_run "$switch_log" "the switch run (it ended before robot time $at s; the switch client: $client_log)"
 fi
 wait "$child" || rc=$?
 child=""
-cat "$switch_log.switch" >> "$switch_log"; rm -f "$switch_log.switch"
 if [ "$rc" != 0 ]; then
   stop_all
+  echo "run.sh: the switch client said:" >&2; cat "$client_log" >&2
   failed_run "$switch_log" "the switch (refused or not answered)"
 fi
 wait_launch "$switch_log" "the switch run"

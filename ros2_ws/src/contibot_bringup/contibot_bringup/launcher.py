@@ -121,7 +121,8 @@ class _Parser(argparse.ArgumentParser):
 
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="launch.sh", description="Start the whole contibot graph: plant, reference, "
-                "the four controllers, controller_manager [, recorder], supervise it, stop it.")
+                "the controllers (all four unless --controllers), controller_manager [, recorder], "
+                "supervise it, stop it.")
     p.add_argument("--controller", choices=LAWS, default="pd", help="initial controller (default pd)")
     p.add_argument("--controllers", type=_laws, default=LAWS, metavar="LIST",
                    help=f"the controllers to start, comma-separated (default all: {','.join(LAWS)}); "
@@ -781,9 +782,12 @@ class Launch:
         """Every state a plant published is in the bag (the plant's own count, +1 for its
         t = 0 state): a recorder that fell behind and lost the end shows no sequence gap."""
         import ast
+        if self.args.mode != "lockstep" or not self._plants_done():
+            return      # only a plant that ended by itself sends its final count (stop())
         try:
             counts = ast.literal_eval(closed.split("per topic ", 1)[1].split("; lost", 1)[0])
         except (IndexError, ValueError, SyntaxError):
+            self.failures.append(f"cannot read the recorder's counts from its log: {closed[:200]!r}")
             return
         for ns, w in plants.items():
             topic = f"/{ns}/joint_states" if ns else "/joint_states"

@@ -185,25 +185,29 @@ def wait_subscribed(node, args) -> str:
         time.sleep(0.05)
 
 
-def wait_sim_time(node, target: float, timeout: float) -> None:
-    """Spin until /clock reaches ``target`` seconds; RuntimeError after ``timeout``."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
-    now = [None]
-    def on_clock(msg) -> None:
-        now[0] = msg.clock.sec + msg.clock.nanosec * 1e-9
-    # best effort: compatible with a reliable or a best-effort /clock publisher
-    sub = node.create_subscription(Clock, "/clock", on_clock,
-                                   QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-    deadline = time.monotonic() + timeout
-    try:
-        while now[0] is None or now[0] < target:
+class SimClock:
+    """The graph's /clock as this node last heard it. Subscribed at once, before anything
+    else, so that a run that starts while the command is still being prepared is heard."""
+
+    def __init__(self, node) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        self.node, self.now = node, None
+        # best effort: compatible with a reliable or a best-effort /clock publisher
+        self.sub = node.create_subscription(Clock, "/clock", self._on_clock,
+                                            QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def _on_clock(self, msg) -> None:
+        self.now = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+    def wait(self, target: float, timeout: float) -> None:
+        """Spin until /clock reaches ``target`` seconds; RuntimeError after ``timeout``."""
+        deadline = time.monotonic() + timeout
+        while self.now is None or self.now < target:
             if time.monotonic() > deadline:
-                seen = "no /clock message" if now[0] is None else f"/clock at {now[0]:.3f} s"
+                seen = "no /clock message" if self.now is None else f"/clock at {self.now:.3f} s"
                 raise RuntimeError(f"waited {timeout} s for /clock to reach {target} s: {seen}")
-            rclpy.spin_once(node, timeout_sec=0.05)
-    finally:
-        node.destroy_subscription(sub)
+            rclpy.spin_once(self.node, timeout_sec=0.05)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -236,11 +240,12 @@ def main(argv: list[str] | None = None) -> int:
     node = rclpy.create_node("contibot_ros_cli")
     try:
         prepared = args.run in (param_set, trigger)     # these return the call still to send
-        if args.at_sim_time is not None and not prepared:
-            wait_sim_time(node, args.at_sim_time, args.timeout)
+        clock = SimClock(node) if args.at_sim_time is not None else None
+        if clock is not None and not prepared:
+            clock.wait(args.at_sim_time, args.timeout)
         done = args.run(node, args)
-        if args.at_sim_time is not None and prepared:
-            wait_sim_time(node, args.at_sim_time, args.timeout)
+        if clock is not None and prepared:
+            clock.wait(args.at_sim_time, args.timeout)
         print(done() if prepared else done)
         return 0
     except RuntimeError as exc:
