@@ -624,6 +624,11 @@ class Launch:
                                      f"subscribed to {', '.join(missing[:6])}"
                                      + (" ..." if len(missing) > 6 else ""))
                 self.sup.spin(0.1)
+            # The recorder's subscriptions are in the graph; each node's writers still have to
+            # match them, which this process cannot see (a fast lockstep robot's first 0.4 s of
+            # /actuator_forces were lost once). A bounded grace; the bag check below finds
+            # what would still slip through.
+            self.sup.spin(0.5)
         for ns in self.namespaces:
             reason = self.sup.trigger(f"/{ns}/plant/resume" if ns else "/plant/resume", 10.0)
             if reason:
@@ -790,14 +795,17 @@ class Launch:
             self.failures.append(f"cannot read the recorder's counts from its log: {closed[:200]!r}")
             return
         for ns, w in plants.items():
-            topic = f"/{ns}/joint_states" if ns else "/joint_states"
-            if w.status is None or topic not in counts:
+            if w.status is None:
                 continue
+            p = f"/{ns}" if ns else ""
+            # one message per period on each loop topic (+1: the t = 0 state and its answers)
+            loop = [f"{p}/{t}" for t in ("joint_states", "reference", "actuator_forces")]
+            loop += [f"{p}/{law}_controller/{t}" for law in self.args.controllers for t in ("actuator_forces", "state")]
             want = w.status.steps + 1
-            if counts[topic] < want:
-                self.failures.append(f"the bag has {counts[topic]} of the {want} states "
-                                     f"{ns + '/' if ns else ''}plant published on {topic}: the recorder "
-                                     "fell behind and the run ended before it caught up")
+            short = [f"{t} {counts[t]}" for t in loop if t in counts and counts[t] < want]
+            if short:
+                self.failures.append(f"the bag misses messages of {p or '/'}'s loop ({want} periods, "
+                                     f"but {', '.join(short)}): the recorder did not get them all")
 
     # -- summary ----------------------------------------------------------------------
     def _summary(self) -> None:
