@@ -798,14 +798,14 @@ class Launch:
             if w.status is None:
                 continue
             p = f"/{ns}" if ns else ""
-            # one message per period on each loop topic (+1: the t = 0 state and its answers)
-            loop = [f"{p}/{t}" for t in ("joint_states", "reference", "actuator_forces")]
-            loop += [f"{p}/{law}_controller/{t}" for law in self.args.controllers for t in ("actuator_forces", "state")]
-            want = w.status.steps + 1
-            short = [f"{t} {counts[t]}" for t in loop if t in counts and counts[t] < want]
+            # Every state the plant published (its periods + the t = 0 state) and a relayed
+            # command for each period. (Standby controllers skip states when they are slow:
+            # their readers keep the newest only; they are not counted.)
+            want = {f"{p}/joint_states": w.status.steps + 1, f"{p}/actuator_forces": w.status.steps}
+            short = [f"{t} {counts[t]} of {n}" for t, n in want.items() if t in counts and counts[t] < n]
             if short:
-                self.failures.append(f"the bag misses messages of {p or '/'}'s loop ({want} periods, "
-                                     f"but {', '.join(short)}): the recorder did not get them all")
+                self.failures.append(f"the bag misses messages of the loop of {p or '/'} ({', '.join(short)}): "
+                                     "the recorder did not get them all")
 
     # -- summary ----------------------------------------------------------------------
     def _summary(self) -> None:
