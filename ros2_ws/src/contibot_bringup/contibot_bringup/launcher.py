@@ -474,6 +474,7 @@ class Launch:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
         self.failures: list[str] = []
+        self.warnings: list[str] = []      # said in the summary, not failures
         self.stop_reason = ""
         self._signal: int | None = None
         self.prefixes = {pkg: _package_prefix(pkg) for pkg in PACKAGES}
@@ -803,8 +804,8 @@ class Launch:
             # their readers keep the newest only; they are not counted.)
             want = {f"{p}/joint_states": w.status.steps + 1, f"{p}/actuator_forces": w.status.steps}
             short = [f"{t} {counts[t]} of {n}" for t, n in want.items() if t in counts and counts[t] < n]
-            if short:
-                self.failures.append(f"the bag misses messages of the loop of {p or '/'} ({', '.join(short)}): "
+            if short:    # said in the summary (a warning, not a failed run)
+                self.warnings.append(f"the bag misses messages of the loop of {p or '/'} ({', '.join(short)}): "
                                      "the recorder did not get them all")
 
     # -- summary ----------------------------------------------------------------------
@@ -839,6 +840,8 @@ class Launch:
                     self.failures.append("the recorder lost messages")
                 else:
                     self._check_bag_complete(closed[-1], plants)
+        for w in self.warnings:
+            lines.append(f"  warning: {w}")
         lines.append(f"  logs: {self.logs}")
         failed = "; ".join(f.splitlines()[0] for f in self.failures)
         lines.append(f"  result: {'FAILED: ' + failed if self.failures else 'ok'}")

@@ -304,16 +304,12 @@ class PlantNode(Node):
         try:
             self._publish_status()      # the final figures, for the launcher's summary
             # What was published reaches every reliable reader (the recorder) before the
-            # process goes, as ros2 bag play --wait-for-all-acked, bounded: Fast DDS
-            # acknowledges a writer's last samples only at its next heartbeat, long after
-            # a reader that keeps up has them (a full second per publisher at every end of
-            # a run, measured). A short bound, and launch.sh checks that the bag has every
-            # state the plant published (it fails the run otherwise).
-            deadline = time.monotonic() + 0.25
-            for pub in (self.pub_state, self.pub_clock, self.pub_status):
-                left = deadline - time.monotonic()
-                if pub is not None and left > 0:
-                    pub.wait_for_all_acked(Duration(seconds=left))
+            # process goes: at most 1 s per publisher, as ros2 bag play --wait-for-all-acked.
+            # The 5 Hz status's last sample is acknowledged only at the writer's next
+            # heartbeat (it has been delivered already): 0.2 s for it.
+            for pub, bound in ((self.pub_state, 1.0), (self.pub_clock, 1.0), (self.pub_status, 0.2)):
+                if pub is not None:
+                    pub.wait_for_all_acked(Duration(seconds=bound))
         except Exception:  # noqa: BLE001 - the context may already be gone at SIGINT
             pass
 
