@@ -304,10 +304,13 @@ class PlantNode(Node):
         try:
             self._publish_status()      # the final figures, for the launcher's summary
             # What was published reaches every reliable reader (the recorder) before the
-            # process goes: at most 1 s per publisher, as ros2 bag play --wait-for-all-acked.
-            # The 5 Hz status's last sample is acknowledged only at the writer's next
-            # heartbeat (it has been delivered already): 0.2 s for it.
-            for pub, bound in ((self.pub_state, 1.0), (self.pub_clock, 1.0), (self.pub_status, 0.2)):
+            # process goes, as ros2 bag play --wait-for-all-acked: a recorder that fell behind
+            # a fast lockstep run on a busy machine catches up meanwhile (with 1 s, busy runs
+            # lost up to half of a bag's end). Bounded at 10 s; Fast DDS acknowledges the last
+            # samples at the writer's next heartbeat, so an idle run waits a second or two.
+            # The other nodes of a composed robot are destroyed before the plant, their
+            # writers' data repaired meanwhile too. The 5 Hz status: 0.2 s.
+            for pub, bound in ((self.pub_state, 10.0), (self.pub_clock, 10.0), (self.pub_status, 0.2)):
                 if pub is not None:
                     pub.wait_for_all_acked(Duration(seconds=bound))
         except Exception:  # noqa: BLE001 - the context may already be gone at SIGINT
