@@ -31,6 +31,7 @@ import yaml
 
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy before the spawns
+from contibot_control.registry import law_list
 
 PACKAGES = ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup", "contibot_viz")
 def robot_nodes(laws=LAWS) -> tuple[str, ...]:
@@ -106,12 +107,10 @@ def _custom_item(text: str) -> tuple[str, str]:
 
 
 def _laws(text: str) -> tuple[str, ...]:
-    names = tuple(n.strip() for n in text.split(","))
-    unknown = [n for n in names if n not in LAWS]
-    if unknown or not names or len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(
-            f"must name each of {', '.join(LAWS)} at most once, comma-separated, got {text!r}")
-    return tuple(n for n in LAWS if n in names)     # the registry's order
+    try:
+        return law_list(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 class _Parser(argparse.ArgumentParser):

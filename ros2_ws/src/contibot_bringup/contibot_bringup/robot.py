@@ -17,7 +17,7 @@ from contibot_common.node_util import Part, spin_nodes
 from contibot_control.controller_node import ControllerNode
 from contibot_control.manager_node import ControllerManager
 from contibot_control.reference_node import ReferenceNode
-from contibot_control.registry import LAW_NAMES
+from contibot_control.registry import LAW_NAMES, law_list
 from contibot_sim.plant_node import PlantNode
 
 
@@ -33,12 +33,13 @@ def controllers(argv: list[str]) -> tuple[str, ...]:
     own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if not own:
         return LAW_NAMES
-    names = own[1].split(",") if len(own) == 2 and own[0] == "--controllers" else []
-    if not names or any(n not in LAW_NAMES for n in names) or len(set(names)) != len(names):
-        print(f"robot: expected '--controllers NAMES' (each of {', '.join(LAW_NAMES)} at most once, "
-              f"comma-separated) before --ros-args, got {' '.join(own)!r}", file=sys.stderr)
-        raise SystemExit(2)
-    return tuple(names)
+    try:
+        if len(own) != 2 or own[0] != "--controllers":
+            raise ValueError(f"must be one list, got {' '.join(own)!r}")
+        return law_list(own[1])
+    except ValueError as exc:
+        print(f"robot: expected '--controllers NAMES' before --ros-args: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 def main(args=None) -> None:

@@ -17,6 +17,16 @@ from .smc import DEFAULT_LAMBDA as SMC_LAMBDA
 LAW_NAMES = ("pd", "smc", "pd_fsmc", "ctc")
 
 
+def law_list(text: str) -> tuple[str, ...]:
+    """``"pd,smc"`` -> the named laws in the registry's order; ValueError (what is allowed)
+    for an unknown name, a repeat or an empty list."""
+    names = [n.strip() for n in text.split(",")]
+    if any(n not in LAW_NAMES for n in names) or len(set(names)) != len(names):
+        raise ValueError(f"must name each of {', '.join(LAW_NAMES)} at most once, comma-separated, "
+                         f"got {text!r}")
+    return tuple(n for n in LAW_NAMES if n in names)
+
+
 def _gain(name: str, default, text: str) -> Spec:
     """Six gains in (0, 1e9]."""
     return Spec(name, [float(x) for x in default], text, 0.0, 1e9, open_lo=True, length=6)
