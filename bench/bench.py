@@ -382,9 +382,6 @@ def bench_robots(out: dict) -> None:
 
 
 def _robots(composed: bool) -> dict:
-    import signal
-    import subprocess
-
     from contibot_msgs.msg import PlantStatus
     from graph import Probe, wait_for
     rate = 200
@@ -392,10 +389,8 @@ def _robots(composed: bool) -> dict:
     for k in ROBOT_COUNTS:
         probe = Probe(f"bench_robots{k}")
         boxes = {r: probe.collect(PlantStatus, f"/robot{r}/status") for r in range(1, k + 1)}
-        logs = Path(tempfile.mkdtemp(prefix=f"contibot-bench-robots{k}-"))
-        launch = subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--robots", str(k), "--rate", str(rate),
-                                   "--logs", str(logs)] + (["--composed"] if composed else []),
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
+        launch, out_txt = _launch(["--robots", str(k), "--rate", str(rate)] + (["--composed"] if composed else []))
+        logs = out_txt.parent / "logs"
         try:
             try:
                 wait_for(lambda: all(any(m.steps > rate for _, m in b) for b in boxes.values()), 120,
@@ -424,11 +419,7 @@ def _robots(composed: bool) -> dict:
                        "latency_p99_ms_max": max(last[r].latency_p99 for r in boxes) * 1e3}
             print(f"bench: {k} robot(s){' composed' if composed else ''}: {rows[k]}", flush=True)
         finally:
-            launch.send_signal(signal.SIGINT)
-            try:
-                launch.wait(60)
-            except subprocess.TimeoutExpired:
-                launch.kill()
+            _stop_launch(launch)
             probe.close()
     return rows
 
