@@ -236,13 +236,14 @@ def test_readme_realtime_launch_switch_and_trigger(tmp_path):
 
 
 def test_launch_sh_robots_records_every_robot(tmp_path):
-    """launch.sh --robots K --rate R --duration D --record BAG (the README's fleet, with
-    two robots for a few seconds): each robot's topics under /robotk in one bag; exit 0."""
+    """launch.sh --robots K --composed --rate R --duration D --record BAG (the README's fleet,
+    with two robots for a few seconds): each robot's topics under /robotk in one bag; exit 0.
+    As 15 processes, realtime SMC at 200 Hz can leave the range on two cores (p99 86 ms)."""
     from contibot_bag.bag import iter_records
     marker = new_marker()
     bag = tmp_path / "fleet"
-    proc = launch(tmp_path, marker, "--robots", "2", "--controller", "smc", "--rate", "200", "--duration", "8",
-                  "--record", str(bag))
+    proc = launch(tmp_path, marker, "--robots", "2", "--composed", "--controller", "smc", "--rate", "200",
+                  "--duration", "8", "--record", str(bag))
     try:
         assert proc.wait(150) == 0, output(tmp_path)
         topics = {channel.topic for _, channel, _ in iter_records(bag)}

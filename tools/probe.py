@@ -122,12 +122,10 @@ class Probe:
                 if not client.wait_for_service(timeout_sec=timeout):
                     last = f"service {name} not available within {timeout} s"
                     continue
-                future = client.call_async(request)
-                deadline = time.monotonic() + timeout
-                while not future.done() and time.monotonic() < deadline:
-                    time.sleep(0.01)
-                if future.done():
-                    return future.result()
+                from contibot_common import service_call
+                answer = service_call.call(client, request, timeout, time.sleep)
+                if answer is not None:
+                    return answer
                 last = f"no answer from {name} within {timeout} s"
             finally:
                 self.node.destroy_client(client)

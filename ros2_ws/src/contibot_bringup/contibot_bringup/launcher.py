@@ -29,6 +29,7 @@ from pathlib import Path
 
 import yaml
 
+from contibot_common.service_call import PendingCall, call
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy before the spawns
 from contibot_control.registry import law_list
@@ -349,8 +350,6 @@ class Supervisor:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.plants = {ns: PlantWatch(ns) for ns in namespaces}
-        self._clients: dict = {}
-        self._futures: dict = {}
         self.switches: list[str] = []
         self.received = 0
         latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -397,46 +396,27 @@ class Supervisor:
                 return
             self.executor.spin_once(timeout_sec=min(left, 0.05))
 
-    def answers(self, node_path: str, timeout: float) -> bool:
-        """Whether the node's parameter service answers (the node is up and spinning).
-        The client and its request stay between calls: matching on a busy machine may take
-        longer than one call waits, and a new client would start it over."""
+    def parameter_services(self, node_paths: list[str]) -> dict[str, PendingCall]:
+        """A ListParameters request to each node's parameter service (it answers once the
+        node is up and spinning), sent again until answered; poll each with ``poll()``."""
         from rcl_interfaces.srv import ListParameters
-        client = self._clients.get(node_path)
-        if client is None:
-            client = self._clients[node_path] = self.node.create_client(
-                ListParameters, f"{node_path}/list_parameters")
-        end = time.monotonic() + timeout
-        while not client.service_is_ready():
-            if time.monotonic() > end:
-                return False
-            self.spin(0.05)
-        future = self._futures.get(node_path)
-        if future is None:
-            future = self._futures[node_path] = client.call_async(ListParameters.Request(depth=1))
-        while not future.done():
-            if time.monotonic() > end:
-                return False
-            self.spin(0.05)
-        self.node.destroy_client(self._clients.pop(node_path))
-        self._futures.pop(node_path)
-        return True
+        return {path: PendingCall(self.node.create_client(ListParameters, f"{path}/list_parameters"),
+                                  ListParameters.Request(depth=1))
+                for path in node_paths}
+
+    def forget(self, pending: PendingCall) -> None:
+        pending.cancel()
+        self.node.destroy_client(pending.client)
 
     def trigger(self, service: str, timeout: float) -> str:
         from std_srvs.srv import Trigger
         client = self.node.create_client(Trigger, service)
         try:
-            end = time.monotonic() + timeout
-            while not client.service_is_ready():
-                if time.monotonic() > end:
-                    return f"service {service} did not appear within {timeout:.0f} s"
-                self.spin(0.05)
-            future = client.call_async(Trigger.Request())
-            while not future.done():
-                if time.monotonic() > end:
-                    return f"service {service} did not answer within {timeout:.0f} s"
-                self.spin(0.05)
-            return "" if future.result().success else f"{service}: {future.result().message}"
+            answer = call(client, Trigger.Request(), timeout, self.spin)
+            if answer is None:
+                seen = "did not answer" if client.service_is_ready() else "did not appear"
+                return f"service {service} {seen} within {timeout:.0f} s"
+            return "" if answer.success else f"{service}: {answer.message}"
         finally:
             self.node.destroy_client(client)
 
@@ -594,16 +574,22 @@ class Launch:
         clock = "false" if len(self.namespaces) > 1 else "true"
         deadline = time.monotonic() + a.ready_timeout
         # 1. every node answers its parameter service
-        waiting = {name: c for c in self.graph.children for name in c.node_names}
-        while waiting:
-            if self._stopping():
-                return
-            for name in list(waiting):
-                if self.sup.answers("/" + name, 0.3):
-                    del waiting[name]
-            if waiting and time.monotonic() > deadline:
-                return self.fail(f"not ready after {a.ready_timeout:.0f} s: "
-                                 f"{', '.join(sorted(waiting))} did not answer its parameter service")
+        waiting = self.sup.parameter_services(["/" + name for c in self.graph.children for name in c.node_names])
+        try:
+            while waiting:
+                if self._stopping():
+                    return
+                for path, pending in list(waiting.items()):
+                    if pending.poll():
+                        self.sup.forget(waiting.pop(path))
+                if waiting and time.monotonic() > deadline:
+                    return self.fail(f"not ready after {a.ready_timeout:.0f} s: "
+                                     f"{', '.join(sorted(p[1:] for p in waiting))} did not answer its "
+                                     "parameter service")
+                self.sup.spin(0.05)
+        finally:
+            for pending in waiting.values():
+                self.sup.forget(pending)
         # 2. the recorder (if any) listens to every topic of the graph, then time starts
         if recording:
             topics = ["/clock"] if clock == "true" else []

@@ -28,6 +28,8 @@ import time
 
 import rclpy
 
+from .service_call import call
+
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
               6: "a bool array", 7: "an integer array", 8: "a double array", 9: "a string array"}
 _BOOLS = {"true": True, "false": False}
@@ -106,11 +108,10 @@ def _client(node, srv_type, name: str, timeout: float):
 
 
 def _send(node, client, request, timeout: float):
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
+    answer = call(client, request, timeout, lambda s: rclpy.spin_once(node, timeout_sec=s))
+    if answer is None:
         raise RuntimeError(f"{client.srv_name} did not answer within {timeout} s")
-    return future.result()
+    return answer
 
 
 def _call(node, srv_type, name: str, request, timeout: float):

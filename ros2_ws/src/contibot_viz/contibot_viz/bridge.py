@@ -13,7 +13,6 @@ line to the clients and a warning in the log; the server goes on serving.
 """
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 
@@ -24,6 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 from std_srvs.srv import Trigger
 
+from contibot_common import service_call
 from contibot_control.registry import LAW_NAMES
 
 from . import msg_json
@@ -51,23 +51,15 @@ class Actions:
             **{k: node.create_client(Trigger, name) for k, name in TRIGGERS.items()}}
 
     def call(self, which: str, request, what: str):
-        """A ROS service call, bounded by the timeout; the request is sent again every
-        0.5 s (a request just after discovery can be lost)."""
+        """A ROS service call, bounded by the timeout, the request sent again until answered
+        (contibot_common.service_call: an answer just after discovery can be lost)."""
         client = self._clients[which]
         timeout = self.timeout()
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if not client.service_is_ready():
-                time.sleep(0.05)
-                continue
-            future = client.call_async(request)
-            done = threading.Event()
-            future.add_done_callback(lambda _, done=done: done.set())
-            if done.wait(min(0.5, max(0.0, deadline - time.monotonic()))):
-                return future.result()
-            client.remove_pending_request(future)
-        raise CallError(f"{what}: {client.srv_name} did not answer within {timeout} s "
-                        "(is the node running?)")
+        answer = service_call.call(client, request, timeout, time.sleep)
+        if answer is None:
+            raise CallError(f"{what}: {client.srv_name} did not answer within {timeout} s "
+                            "(is the node running?)")
+        return answer
 
     def active_controller(self) -> str:
         """The manager's parameter, asked over ROS (the latched topic's if it does not answer)."""

@@ -1,0 +1,66 @@
+"""A ROS service request that is sent again until it is answered.
+
+A Fast DDS service server answers only a client whose reply reader its reply writer has
+matched; it waits 100 ms for that match and then drops the answer ("failed to send
+response (timeout): client will not receive response"). On a busy machine discovery
+takes longer than that, so one request sent as soon as ``service_is_ready()`` can go
+unanswered for ever (a CI run waited 60 s for one node's parameter service that way).
+So a request is sent again every ``resend`` seconds until one of its copies is answered;
+an answer to an earlier copy counts as well. Use it for requests that may be served
+twice: reads, setting a value, start or stop.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+RESEND_S = 0.5
+
+
+class PendingCall:
+    """One request on one client, polled: ``poll()`` sends (and re-sends) it when due and
+    says whether it has been answered. ``cancel()`` forgets the copies still pending."""
+
+    def __init__(self, client, request, resend: float = RESEND_S) -> None:
+        self.client = client
+        self.request = request
+        self.resend = resend
+        self.futures: list = []
+        self.sent = -float("inf")
+        self.answer: Any = None
+
+    def poll(self) -> bool:
+        if self.answer is not None:
+            return True
+        for future in self.futures:
+            if future.done():
+                self.answer = future.result()
+                self.cancel()
+                return True
+        now = time.monotonic()
+        if now - self.sent >= self.resend and self.client.service_is_ready():
+            self.futures.append(self.client.call_async(self.request))
+            self.sent = now
+        return False
+
+    def cancel(self) -> None:
+        for future in self.futures:
+            if not future.done():
+                self.client.remove_pending_request(future)
+        self.futures = []
+
+
+def call(client, request, timeout: float, wait: Callable[[float], None],
+         resend: float = RESEND_S):
+    """The answer to request, or None if none came within timeout [s]. ``wait(seconds)``
+    lets the caller's node take messages meanwhile (spin it, or sleep where another
+    thread spins it)."""
+    pending = PendingCall(client, request, resend)
+    deadline = time.monotonic() + timeout
+    while not pending.poll():
+        left = deadline - time.monotonic()
+        if left <= 0:
+            pending.cancel()
+            return None
+        wait(min(0.02, left))
+    return pending.answer
