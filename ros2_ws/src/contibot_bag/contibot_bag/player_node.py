@@ -16,8 +16,8 @@ like ``ros2 bag play --wait-for-all-acked``) waits after each publish until ever
 reliable subscriber has acknowledged the message, at most T: on expiry a warning names
 the topic and playback goes on (a subscriber that died must not stop a replay). Fast DDS
 readers acknowledge on the writer's heartbeat (every 3 s by default), so on Fast DDS the
-player gives its writers a 5 ms heartbeat (FAST_ACKS_PROFILE; a profiles file of your own
-in FASTRTPS_DEFAULT_PROFILES_FILE takes its place): acks then come within milliseconds. Acked
+player gives its writers a 5 ms heartbeat (contibot_common.dds.fast_acks; a profiles file of
+your own in FASTRTPS_DEFAULT_PROFILES_FILE takes its place): acks then come within milliseconds. Acked
 means in the subscriber's history, not yet taken: a depth-1 reader can still be
 overwritten by the next message, so a replay into such a node steps with ``~/play_next``
 and waits for the node's answer (tests/test_bags_graph.py does).
@@ -34,8 +34,6 @@ messages are read as a stream (memory stays flat for long bags), split files in 
 from __future__ import annotations
 
 import importlib
-import os
-import tempfile
 import threading
 import time
 from typing import Iterator
@@ -50,6 +48,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from contibot_common.conversions import time_to_msg
+from contibot_common.dds import fast_acks
 from contibot_common.node_util import spin
 from contibot_common.ros_params import ParameterSet
 
@@ -366,38 +365,8 @@ class Player(Node):
             self._thread.join(timeout=3.0)       # every wait of the thread watches _stop
 
 
-# Writers that send a heartbeat every 5 ms while a sample is unacknowledged (Fast DDS's
-# default is 3 s, and readers acknowledge only on a heartbeat).
-FAST_ACKS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <data_writer profile_name="contibot_player_writer" is_default_profile="true">
-    <times><heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod></times>
-  </data_writer>
-</profiles>
-"""
-_PROFILE_VARS = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-
-
-def _fast_acks_profile() -> str | None:
-    """Point Fast DDS at FAST_ACKS_PROFILE for this process; the file's path (None: not
-    Fast DDS, or the user has a profiles file)."""
-    if any(var in os.environ for var in _PROFILE_VARS) or \
-            not os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp").startswith("rmw_fastrtps"):
-        return None
-    fd, path = tempfile.mkstemp(prefix="contibot-player-", suffix=".xml")
-    with os.fdopen(fd, "w") as f:
-        f.write(FAST_ACKS_PROFILE)
-    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = path
-    return path
-
-
 def main(args=None) -> None:
-    profile = _fast_acks_profile()
-    try:
+    with fast_acks("player", heartbeat=0.005):
         spin(Player, "player", args, start=Player.start, stop=Player.stop,
              errors=(ValueError, BagError, OSError),
              finished=lambda node: node.outcome is not None, failure=lambda node: node.outcome)
-    finally:
-        if profile is not None:
-            os.environ.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
-            os.unlink(profile)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 
+from contibot_common.dds import fast_acks
 from contibot_common.node_util import Part, spin_nodes
 from contibot_control.controller_node import ControllerNode
 from contibot_control.manager_node import ControllerManager
@@ -44,9 +45,10 @@ def controllers(argv: list[str]) -> tuple[str, ...]:
 
 def main(args=None) -> None:
     laws = controllers(sys.argv if args is None else args)
-    spin_nodes(parts(laws), "robot", args,
-               finished=lambda nodes: nodes[0].finished.is_set(),
-               failure=lambda nodes: nodes[0].loop_failure or None)
+    with fast_acks("robot", heartbeat=0.05):    # the plant's end-of-run wait for acknowledgements
+        spin_nodes(parts(laws), "robot", args,
+                   finished=lambda nodes: nodes[0].finished.is_set(),
+                   failure=lambda nodes: nodes[0].loop_failure or None)
 
 
 if __name__ == "__main__":

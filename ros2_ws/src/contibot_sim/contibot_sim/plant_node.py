@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from contibot_common.conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
+from contibot_common.dds import fast_acks
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
@@ -306,11 +307,12 @@ class PlantNode(Node):
             # What was published reaches every reliable reader (the recorder) before the
             # process goes, as ros2 bag play --wait-for-all-acked: a recorder that fell behind
             # a fast lockstep run on a busy machine catches up meanwhile (with 1 s, busy runs
-            # lost up to half of a bag's end). Bounded at 10 s; Fast DDS acknowledges the last
-            # samples at the writer's next heartbeat, so an idle run waits a second or two.
+            # lost up to half of a bag's end). Bounded at 10 s. Fast DDS acknowledges the last
+            # samples at the writer's next heartbeat: 5 ms in the plant's process (main(),
+            # contibot_common.dds), so an idle run waits milliseconds, not the default 3 s.
             # The other nodes of a composed robot are destroyed before the plant, their
-            # writers' data repaired meanwhile too. The 5 Hz status: 0.2 s.
-            for pub, bound in ((self.pub_state, 10.0), (self.pub_clock, 10.0), (self.pub_status, 0.2)):
+            # writers' data repaired meanwhile too. The status: 1 s.
+            for pub, bound in ((self.pub_state, 10.0), (self.pub_clock, 10.0), (self.pub_status, 1.0)):
                 if pub is not None:
                     pub.wait_for_all_acked(Duration(seconds=bound))
         except Exception:  # noqa: BLE001 - the context may already be gone at SIGINT
@@ -318,9 +320,10 @@ class PlantNode(Node):
 
 
 def main(args=None) -> None:
-    spin(PlantNode, "plant", args, start=PlantNode.start, stop=PlantNode.stop,
-         finished=lambda node: node.finished.is_set(),
-         failure=lambda node: node.loop_failure or None)
+    with fast_acks("plant", heartbeat=0.05):    # the end-of-run wait for acknowledgements
+        spin(PlantNode, "plant", args, start=PlantNode.start, stop=PlantNode.stop,
+             finished=lambda node: node.finished.is_set(),
+             failure=lambda node: node.loop_failure or None)
 
 
 if __name__ == "__main__":
