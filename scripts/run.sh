@@ -130,9 +130,10 @@ open(sys.argv[2], "w").write(yaml.safe_dump(params, sort_keys=False, default_flo
 PY
 )"
 # The offline study (seeds 1..5 per disturbed case, sensitivity, model error, sweep) runs
-# beside the graph runs, at low priority: it needs no bags, and lockstep runs are exact
-# whatever the load.
-setsid nice -n 10 python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 1 \
+# beside the graph runs, at low priority (--background: its session's scheduling group at
+# nice 10, as sessions are scheduled apart and a plain nice does not reach across them): it
+# needs no bags, and lockstep runs are exact whatever the load.
+setsid python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 1 --background \
   > "$out/logs-study.txt" 2>&1 &
 study_pid=$!
 seed=1
@@ -142,7 +143,7 @@ progress() {  # progress N: run N of 7 is done; the time so far and an estimate 
   local spent=$(( SECONDS - started ))
   echo "run.sh: [$1/7] done, ${spent} s so far; about $(( spent * (7 - $1) / $1 )) s of runs left, then the report"
 }
-start_run() {  # start_run N LAW DIST: launch run N in the background
+paper_run() {  # paper_run N LAW DIST: run N, recorded, and its run.yaml
   local n="$1" law="$2" dist="$3" bag="$out/bags/${2}_dist${3}"
   echo "run.sh: [$n/7] $law, disturbance $dist ($mode, seed $seed), $sim s of robot time (lockstep)"
   # Each run's robot is one process (--composed) with only its controller (--controllers):
@@ -156,9 +157,6 @@ start_run() {  # start_run N LAW DIST: launch run N in the background
     --custom-data "controller=$law" --custom-data "disturbance_level=$dist" \
     --custom-data "disturbance_mode=$mode" --custom-data "seed=$seed" --custom-data "mode=lockstep" \
     --custom-data "sim_duration=$sim" --custom-data "parameters_hash=$params_hash"
-}
-finish_run() {  # finish_run N LAW DIST: wait for it, write its run.yaml
-  local n="$1" law="$2" dist="$3" bag="$out/bags/${2}_dist${3}"
   wait_launch "$out/logs-${n}.txt" "run $law/$dist" faults-ok
   printf 'controller: %s\ndisturbance: %s\ndisturbance_mode: %s\nseed: %s\nmode: lockstep\nsim_duration: %s\nparameters_hash: %s\n' \
     "$law" "$dist" "$mode" "$seed" "$sim" "$params_hash" > "$bag/run.yaml"
@@ -169,8 +167,7 @@ n=0
 for dist in 0.0 0.4; do
   for law in pd smc pd_fsmc; do
     n=$((n + 1))
-    start_run "$n" "$law" "$dist"
-    finish_run "$n" "$law" "$dist"
+    paper_run "$n" "$law" "$dist"
   done
 done
 # Runtime switching while the arm moves: PD, switched to PD+FSMC through the standard
@@ -206,6 +203,8 @@ if [ "$rc" != 0 ]; then
 fi
 wait_launch "$switch_log" "the switch run"
 progress 7
+# The runs are over: the study's session back to the normal priority (see --background).
+if [ -w "/proc/$study_pid/autogroup" ]; then echo 0 > "/proc/$study_pid/autogroup" 2>/dev/null || true; fi
 # What the runs started with, for the report: from the nodes' parameter specs and the
 # parameters file the runs used (contibot_bringup.params_doc.run_parameters), no literals.
 parameters_py="$(cat <<'PY'

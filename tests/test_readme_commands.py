@@ -313,14 +313,20 @@ MAIN_JOBS = {
 
 
 def source_of(ref: str) -> str:
-    """The source of a ``file::test`` reference (or of a file); fails when either is missing."""
+    """The source of a ``file::test`` reference: the test and the module's code that is not
+    another test (its helpers and constants); of a whole file without ``::test``. Fails
+    when either is missing."""
     path, _, name = ref.partition("::")
     assert (ROOT / path).is_file(), f"{ref}: no such file"
     source = (ROOT / path).read_text()
-    if name:
-        defined = {n.name for n in ast.walk(ast.parse(source)) if isinstance(n, ast.FunctionDef)}
-        assert name in defined, f"{ref}: no such test in {path}"
-    return source
+    if not name:
+        return source
+    tree = ast.parse(source)
+    defined = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+    assert name in defined, f"{ref}: no such test in {path}"
+    return "\n".join(ast.get_source_segment(source, node) or "" for node in tree.body
+                     if not (isinstance(node, ast.FunctionDef) and node.name.startswith("test_")
+                             and node.name != name))
 
 
 def required_words(tokens: list[str]) -> list[str]:

@@ -13,8 +13,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import os
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -77,8 +81,9 @@ def lockstep_check(cases: list[dict], runs: list[Run], traces_file: Path) -> Non
             case["offline_samples"] = n
 
 
-def plot_runs(cases: list[dict], runs: list[Run], out: Path) -> list[str]:
-    """Figures of the recorded runs (paper style), per disturbance level."""
+def figure_jobs(cases: list[dict], runs: list[Run], out: Path) -> list[tuple[str, Callable, tuple, dict]]:
+    """The figures of the recorded runs (paper style), per disturbance level, still to draw:
+    (file name, function, args, kwargs)."""
     made = []
     by_label = {r.label: r for r in runs}
     for disturbed in (False, True):
@@ -95,24 +100,38 @@ def plot_runs(cases: list[dict], runs: list[Run], out: Path) -> list[str]:
         what = (f"with disturbance {chosen[0]['disturbance']:g} ({chosen[0]['mode']})" if disturbed
                 else "without disturbance")
         name = f"fig{7 if disturbed else 6}_{tag}.png"
-        figures.trajectories(series, out / name, f"Trajectories {what}")
-        made.append(name)
+        made.append((name, figures.trajectories, (series, out / name, f"Trajectories {what}"), {}))
         zoom = f"fig{7 if disturbed else 6}_{tag}_zoom.png"
-        figures.trajectories(series, out / zoom, f"Start-up, {what} (zoom: first 1 s)", zoom=(0.0, 1.0))
-        made.append(zoom)
+        made.append((zoom, figures.trajectories, (series, out / zoom, f"Start-up, {what} (zoom: first 1 s)"),
+                     {"zoom": (0.0, 1.0)}))
         for kind in ("errors", "forces"):
             name = f"{kind}_{tag}.png"
-            figures.signals(series, out / name, f"{kind.capitalize()} {what}", kind)
-            made.append(name)
+            made.append((name, figures.signals, (series, out / name, f"{kind.capitalize()} {what}", kind), {}))
         pair = [s for s in series if s["label"] in ("smc", "pd_fsmc")]
         if len(pair) == 2:
             name = f"chattering_{tag}.png"
             w0 = pair[0]["window"][0]
             from .metrics import CHATTER_CUTOFF_HZ
-            figures.chattering(pair, out / name, f"SMC vs PD+FSMC forces {what}", (w0, w0 + 0.2),
-                               CHATTER_CUTOFF_HZ)
-            made.append(name)
+            made.append((name, figures.chattering, (pair, out / name, f"SMC vs PD+FSMC forces {what}",
+                                                    (w0, w0 + 0.2), CHATTER_CUTOFF_HZ), {}))
     return made
+
+
+def draw(jobs: list[tuple[str, Callable, tuple, dict]], workers: int,
+         beside: Callable[[], object] | None = None):
+    """Draw the figures, ``workers`` processes at a time (forked: each has its own
+    matplotlib state; the figures are the same either way), and run ``beside`` here
+    meanwhile; its result. A figure that fails raises here, as drawn in this process."""
+    if workers <= 1:
+        for _, function, args, kwargs in jobs:
+            function(*args, **kwargs)
+        return beside() if beside is not None else None
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        futures = [pool.submit(function, *args, **kwargs) for _, function, args, kwargs in jobs]
+        result = beside() if beside is not None else None
+        for future in futures:
+            future.result()
+    return result
 
 
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
@@ -125,7 +144,11 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     parser.add_argument("--offline", help="offline study (study.json) to add to the report")
     parser.add_argument("--calibration", help="calibration record (YAML) to show in the report")
     parser.add_argument("--switch-demo", help="bag of a run with runtime controller switches, plotted apart")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                        help="figures drawn side by side, in processes (default: 2, or 1 on one core)")
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be at least 1, got {args.jobs}")
     try:
         if args.period is not None and not (np.isfinite(args.period) and args.period > 0):
             raise BagError(f"--period must be > 0, got {args.period}")
@@ -138,10 +161,13 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
         if args.offline:
             lockstep_check(cases, runs, Path(args.offline).with_name("study_traces.npz"))
         calibration = read_yaml(Path(args.calibration), "--calibration") if args.calibration else None
-        figs = plot_runs(cases, runs, out)
+        jobs = figure_jobs(cases, runs, out)
+        switch = draw(jobs, args.jobs, (lambda: switch_figure(Path(args.switch_demo), out))
+                      if args.switch_demo else None)
+        figs = [name for name, *_ in jobs]
         switch_notes: list[str] = []
-        if args.switch_demo:
-            fig, switch_notes = switch_figure(Path(args.switch_demo), out)
+        if switch is not None:
+            fig, switch_notes = switch
             figs.append(fig)
         (out / "metrics.json").write_text(json.dumps(cases, indent=1, default=float))
         (out / "report.md").write_text(report(cases, figs, params, offline, calibration, switch_notes))

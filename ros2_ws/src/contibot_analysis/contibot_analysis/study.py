@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -200,6 +201,24 @@ def chattering_figure(study: dict, traces: dict, out: Path) -> None:
     study["figures"].append("chattering_offline.png")
 
 
+def background() -> None:
+    """Lower this study's priority. Where the kernel schedules by session (autogroup), nice
+    acts only within a session and each session gets an equal share, so a study started with
+    setsid would take half the machine from the runs beside it whatever its nice: then its
+    session's group gets nice 10 (only when this process leads its session, so that a user's
+    terminal is never lowered), which whoever started it can set back to 0 by writing to
+    /proc/PID/autogroup (run.sh does, after its runs). Else the process gets nice 10."""
+    group = Path("/proc/self/autogroup")
+    if os.getsid(0) == os.getpid() and group.exists():
+        try:
+            group.write_text("10")
+            return
+        except OSError as exc:
+            print(f"study: --background: cannot lower the session's group ({exc}); nice 10",
+                  file=sys.stderr)
+    os.nice(max(0, 10 - os.nice(0)))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Offline study: seeds, sensitivity, model error, sweep.")
     ap.add_argument("--params", type=Path, required=True, help="ROS parameters file (calibrated.yaml)")
@@ -209,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=6.0, help="robot time per run [s] (default 6, >= 3)")
     ap.add_argument("--sweep-plants", type=int, default=24, help="plants of the robustness sweep (0: none)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    ap.add_argument("--background", action="store_true",
+                    help="low priority, beside runs that must not be slowed: its session's "
+                         "scheduling group at nice 10 when it leads its session (setsid), else nice 10")
     args = ap.parse_args(argv)
     problems = [msg for bad, msg in (
         (not 0 < args.level <= 5, "--level must be in (0, 5]"), (args.seeds < 1, "--seeds must be >= 1"),
@@ -226,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, yaml.YAMLError, ValueError, AttributeError) as exc:
         print(f"study: {args.params}: {exc}", file=sys.stderr)
         return 1
+    if args.background:
+        background()
     t0 = time.monotonic()
     study, traces = run_study(params, args.level, list(range(1, args.seeds + 1)), args.duration,
                               args.workers, args.sweep_plants)

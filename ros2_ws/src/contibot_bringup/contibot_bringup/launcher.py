@@ -29,7 +29,7 @@ from pathlib import Path
 
 import yaml
 
-from contibot_common.service_call import PendingCall, call
+from contibot_common.service_call import PendingCall
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy before the spawns
 from contibot_control.registry import law_list
@@ -408,39 +408,62 @@ class Supervisor:
         pending.cancel()
         self.node.destroy_client(pending.client)
 
-    def trigger(self, service: str, timeout: float) -> str:
+    def trigger(self, services: list[str], timeout: float) -> str:
+        """Call std_srvs/Trigger services, all at once once every one is discovered (the
+        clients are made first: their discovery costs the graph's processes CPU, which a
+        realtime arm already running would feel); the first failure, or ""."""
         from std_srvs.srv import Trigger
-        client = self.node.create_client(Trigger, service)
+        clients = {name: self.node.create_client(Trigger, name) for name in services}
+        pending: dict[str, PendingCall] = {}
         try:
-            answer = call(client, Trigger.Request(), timeout, self.spin)
-            if answer is None:
-                seen = "did not answer" if client.service_is_ready() else "did not appear"
-                return f"service {service} {seen} within {timeout:.0f} s"
-            return "" if answer.success else f"{service}: {answer.message}"
+            end = time.monotonic() + timeout
+            while not all(c.service_is_ready() for c in clients.values()):
+                if time.monotonic() > end:
+                    missing = [n for n, c in clients.items() if not c.service_is_ready()]
+                    return f"service {', '.join(missing)} did not appear within {timeout:.0f} s"
+                self.spin(0.05)
+            pending = {name: PendingCall(c, Trigger.Request()) for name, c in clients.items()}
+            while True:
+                answered = {name: p.answer for name, p in pending.items() if p.poll()}
+                if len(answered) == len(pending):
+                    break
+                if time.monotonic() > end:
+                    late = [n for n in pending if n not in answered]
+                    return f"service {', '.join(late)} did not answer within {timeout:.0f} s"
+                self.spin(0.02)
+            refused = [f"{name}: {a.message}" for name, a in answered.items() if not a.success]
+            return refused[0] if refused else ""
         finally:
-            self.node.destroy_client(client)
+            for p in pending.values():
+                p.cancel()
+            for c in clients.values():
+                self.node.destroy_client(c)
 
     def subscribed_by(self, topic: str, node_name: str) -> bool:
         return any(i.node_name == node_name for i in self.node.get_subscriptions_info_by_topic(topic))
 
-    def first_messages(self, topics: dict[str, type], seconds: float,
-                       until=None) -> dict[str, float | None]:
-        """Subscribe for ``seconds`` (or until ``until()`` or every topic has spoken) and
-        report the newest stamp [s] seen on each topic."""
+    def watch(self, topics: dict[str, type]) -> tuple[dict[str, float | None], list]:
+        """Subscribe now: (the newest stamp [s] seen on each topic, None until one comes;
+        the subscriptions, for ``unwatch``)."""
         seen: dict[str, float | None] = {t: None for t in topics}
         subs = []
         for topic, kind in topics.items():
             def on(msg, t=topic):
                 seen[t] = stamp_seconds(msg.header.stamp)
             subs.append(self.node.create_subscription(kind, topic, on, 10))
+        return seen, subs
+
+    def unwatch(self, subs: list) -> None:
+        for s in subs:
+            self.node.destroy_subscription(s)
+
+    def wait_seen(self, seen: dict[str, float | None], seconds: float, until=None) -> None:
+        """Spin for ``seconds``, or until ``until()`` or every topic of ``seen`` has spoken."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.spin(0.1)
             if until is not None and (until() or all(v is not None for v in seen.values())):
-                break
-        for s in subs:
-            self.node.destroy_subscription(s)
-        return seen
+                return
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -615,24 +638,29 @@ class Launch:
             # /actuator_forces were lost once). A bounded grace; the bag check below finds
             # what would still slip through.
             self.sup.spin(0.5)
-        for ns in self.namespaces:
-            reason = self.sup.trigger(f"/{ns}/plant/resume" if ns else "/plant/resume", 10.0)
+        # 3. time starts; every controller answers a state (a switch is accepted from then
+        # on). What this process subscribes to for that is subscribed before time starts:
+        # discovery costs every process of the graph some CPU, and in realtime that delay
+        # at the start was enough for arms to leave the range.
+        from contibot_msgs.msg import ControllerState
+        topics = {f"/{ns}/{law}_controller/state" if ns else f"/{law}_controller/state": ControllerState
+                  for ns in self.namespaces for law in a.controllers}
+        seen, subs = self.sup.watch(topics)
+        try:
+            reason = self.sup.trigger([f"/{ns}/plant/resume" if ns else "/plant/resume"
+                                       for ns in self.namespaces], 10.0)
             if reason:
                 return self.fail(f"could not start time: {reason}")
-        # 3. every controller has answered a state (a switch is accepted from here on)
-        from contibot_msgs.msg import ControllerState
-        for ns in self.namespaces:
-            p = f"/{ns}" if ns else ""
-            topics = {f"{p}/{law}_controller/state": ControllerState for law in a.controllers}
-            seen = self.sup.first_messages(
-                topics, max(0.0, deadline - time.monotonic()),
-                until=lambda: self._stopping() or self._plants_done())
-            if self._signal is not None or self.failures or self._plants_done():
-                return
-            pending = sorted(t for t, v in seen.items() if v is None)
-            if pending:
-                return self.fail(f"not ready after {a.ready_timeout:.0f} s: no answer to the "
-                                 f"plant's states from {', '.join(pending)}")
+            self.sup.wait_seen(seen, max(0.0, deadline - time.monotonic()),
+                               until=lambda: self._stopping() or self._plants_done())
+        finally:
+            self.sup.unwatch(subs)
+        if self._signal is not None or self.failures or self._plants_done():
+            return
+        pending = sorted(t for t, v in seen.items() if v is None)
+        if pending:
+            return self.fail(f"not ready after {a.ready_timeout:.0f} s: no answer to the "
+                             f"plant's states from {', '.join(pending)}")
         print(f"launch.sh: ready: {sum(len(c.node_names) for c in self.graph.children)} nodes answer, time runs "
               f"(mode {a.mode}, {a.rate:g} Hz, controller {a.controller})", flush=True)
         if a.foxglove:
@@ -756,7 +784,12 @@ class Launch:
                   f"{p}/actuator_forces": ActuatorForces}
         laws = self.args.controllers
         topics.update({f"{p}/{law}_controller/actuator_forces": ActuatorForces for law in laws})
-        seen = self.sup.first_messages(topics, 1.5)
+        seen, subs = self.sup.watch(topics)
+        try:
+            self.sup.wait_seen(seen, 1.5)
+        finally:
+            self.sup.unwatch(subs)
+
         def said(topic: str) -> str:
             t = seen[topic]
             return "none" if t is None else f"t={t:.3f} s"

@@ -129,8 +129,7 @@ def _describe(node, args):
 
 
 def param_set(node, args):
-    """Resolves the parameter's type and the service first; returns the call itself (so that
-    ``--at-sim-time`` sends it at once when the time comes)."""
+    """Resolves the parameter's type and the service first; returns the call itself."""
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
     descriptor = _describe(node, args)
@@ -147,13 +146,17 @@ def param_set(node, args):
     return send
 
 
-def param_get(node, args) -> str:
+def param_get(node, args):
     from rcl_interfaces.srv import GetParameters
     request = GetParameters.Request(names=[args.name])
-    values = _call(node, GetParameters, f"{args.node}/get_parameters", request, args.timeout).values
-    if not values or values[0].type == 0:
-        raise RuntimeError(f"{args.node} has no parameter {args.name}")
-    return format_value(values[0])
+    client = _client(node, GetParameters, f"{args.node}/get_parameters", args.timeout)
+
+    def send() -> str:
+        values = _send(node, client, request, args.timeout).values
+        if not values or values[0].type == 0:
+            raise RuntimeError(f"{args.node} has no parameter {args.name}")
+        return format_value(values[0])
+    return send
 
 
 def trigger(node, args):
@@ -168,22 +171,25 @@ def trigger(node, args):
     return send
 
 
-def wait_subscribed(node, args) -> str:
+def wait_subscribed(node, args):
     wanted = {}
     for item in args.topics:
         topic, sep, count = item.rpartition("=")
         if not sep or not topic or not count.isdigit():
             raise ValueError(f"expected TOPIC=COUNT, got {item!r}")
         wanted[topic] = int(count)
-    deadline = time.monotonic() + args.timeout
-    while True:
-        short = {t: node.count_subscribers(t) for t, n in wanted.items() if node.count_subscribers(t) < n}
-        if not short:
-            return "subscribed: " + ", ".join(f"{t} ({n})" for t, n in wanted.items())
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"after {args.timeout} s still too few subscribers: "
-                               + ", ".join(f"{t} has {have} of {wanted[t]}" for t, have in short.items()))
-        time.sleep(0.05)
+
+    def send() -> str:
+        deadline = time.monotonic() + args.timeout
+        while True:
+            short = {t: node.count_subscribers(t) for t, n in wanted.items() if node.count_subscribers(t) < n}
+            if not short:
+                return "subscribed: " + ", ".join(f"{t} ({n})" for t, n in wanted.items())
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"after {args.timeout} s still too few subscribers: "
+                                   + ", ".join(f"{t} has {have} of {wanted[t]}" for t, have in short.items()))
+            time.sleep(0.05)
+    return send
 
 
 class SimClock:
@@ -240,14 +246,14 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init()
     node = rclpy.create_node("contibot_ros_cli")
     try:
-        prepared = args.run in (param_set, trigger)     # these return the call still to send
         clock = SimClock(node) if args.at_sim_time is not None else None
-        if clock is not None and not prepared:
+        # Each command checks its arguments and finds its service first, and returns what
+        # is left to do, so that --at-sim-time sends it at once when the time comes.
+        send = args.run(node, args)
+        if clock is not None:
             clock.wait(args.at_sim_time, args.timeout)
-        done = args.run(node, args)
-        if clock is not None and prepared:
-            clock.wait(args.at_sim_time, args.timeout)
-        print(done() if prepared else done)
+            node.destroy_subscription(clock.sub)     # a lockstep /clock floods the answer's wait
+        print(send())
         return 0
     except RuntimeError as exc:
         print(f"ros_cli: {exc}", file=sys.stderr)

@@ -3,8 +3,8 @@
 # header.stamp is the stamp of the joint state the output answers.
 std_msgs/Header header
 string controller                  # law name: pd, smc, pd_fsmc or ctc
-float64[6] error                   # e = q_d - q [m, m, m, rad, rad, rad]
-float64[6] error_rate              # e' = q_d' - q' [m/s, ..., rad/s]
+float64[6] error                   # e = q_ref - q [m, m, m, rad, rad, rad] (docs/model.md)
+float64[6] error_rate              # e' = q_ref' - q' [m/s, ..., rad/s]
 float64[6] sliding_surface         # S = e' + lambda e (zero for laws without one)
 float64[6] tau                     # total generalized force
 float64[6] tau_pd                  # PD part

@@ -49,6 +49,11 @@ class PlantNode(Node):
         self.plant = Plant(physical, self._initial_q(physical, v["initial_offset"]),
                            v["initial_velocity"], dt=dt, integrator=v["integrator"],
                            disturbance=self._disturbance(v))
+        # The first step loads the compiled kernels (about 0.4 s): taken here, on a copy,
+        # before the node answers, so that a realtime arm's first period is not late by that
+        # much (4 composed robots started together all left the range in their first 0.6 s).
+        Plant(physical, self.plant.q, self.plant.q_dot, dt=dt, integrator=v["integrator"]).advance(
+            [0.0] * 6, dt)
         self.mode = v["mode"]
         # Lockstep: one command per state, the first answer wins (answers to a re-sent
         # state repeat it); realtime: the newest command wins.
