@@ -283,8 +283,12 @@ def test_at_sim_time_checks_its_value_and_bounds_its_wait():
     done = subprocess.run([*cli, "--at-sim-time", "nan", "trigger", "/plant/pause"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "--at-sim-time must be" in done.stderr, done.stderr
-    # No graph on this domain: param-get waits for the clock first, then says what it waited for.
+    # No graph on this domain: a command finds its service first and says when there is none;
+    # one that needs no service waits for the clock, then says what it waited for.
     done = subprocess.run([*cli, "--timeout", "1", "--at-sim-time", "1", "param-get", "/nobody", "x"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1 and "service /nobody/get_parameters is not available" in done.stderr, done.stderr
+    done = subprocess.run([*cli, "--timeout", "1", "--at-sim-time", "1", "wait-subscribed", "/nobody=0"],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 1 and "waited 1.0 s for /clock to reach 1.0 s: no /clock message" in done.stderr, \
         done.stderr

@@ -26,6 +26,7 @@ class PendingCall:
         self.request = request
         self.resend = resend
         self.futures: list = []
+        self.copies = 0                     # requests sent so far
         self.sent = -float("inf")
         self.answer: Any = None
 
@@ -40,6 +41,7 @@ class PendingCall:
         now = time.monotonic()
         if now - self.sent >= self.resend and self.client.service_is_ready():
             self.futures.append(self.client.call_async(self.request))
+            self.copies += 1
             self.sent = now
         return False
 
