@@ -233,7 +233,7 @@ anim1=$!
 setsid "$root/scripts/animate.sh" "$demo" --out "$out/animation_switch_demo.gif" --fps 10 --stats \
   > "$out/logs-animate-2.txt" 2>&1 &
 anim2=$!
-step "$root/scripts/compare.sh" --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" \
+step "$root/scripts/compare.sh" --jobs 2 --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" \
   --calibration "${calibrated%/*}/calibration.yaml" --offline "$out/study.json" "${runs[@]}"
 for k in 1 2; do
   pid=$anim1; [ "$k" = 2 ] && pid=$anim2

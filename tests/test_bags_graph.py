@@ -21,6 +21,7 @@ from std_srvs.srv import Trigger
 from contibot_bag.bag import BagWriter, bag_files, iter_records
 from contibot_bag.player_node import message_class
 from contibot_common.conversions import joint_state_msg, stamp_key
+from contibot_common.service_call import call
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_msgs.msg import ActuatorForces, Reference
 from graph import wait_for
@@ -196,22 +197,19 @@ def collect_matched(probe, msg_type, topic: str, qos: int = 1000):
 
 
 class Service:
-    """A service client of the probe whose calls are repeated until answered: the first
-    answer of a service just discovered can be lost (wait_for_service sees the request
-    side only). For idempotent calls, or calls whose answer says what was done."""
+    """A service client of the probe whose calls are repeated until answered
+    (contibot_common.service_call): the first answer of a service just discovered can be
+    lost. A copy every ``timeout`` s: for idempotent calls, or calls whose answer says what
+    was done."""
 
     def __init__(self, probe, srv_type, name: str) -> None:
         self.client, self.name = probe.node.create_client(srv_type, name), name
         assert self.client.wait_for_service(timeout_sec=30), f"service {name} not available"
 
     def __call__(self, request, attempts: int = 3, timeout: float = 10.0):
-        for _ in range(attempts):
-            done = threading.Event()
-            future = self.client.call_async(request)
-            future.add_done_callback(lambda _: done.set())
-            if done.wait(timeout):
-                return future.result()
-        raise AssertionError(f"no answer of {self.name} in {attempts} calls of {timeout} s")
+        answer = call(self.client, request, attempts * timeout, time.sleep, resend=timeout)
+        assert answer is not None, f"no answer of {self.name} in {attempts} calls of {timeout} s"
+        return answer
 
 
 def answered(probe, srv_type, name: str, request):

@@ -324,7 +324,12 @@ def source_of(ref: str) -> str:
     tree = ast.parse(source)
     defined = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
     assert name in defined, f"{ref}: no such test in {path}"
-    return "\n".join(ast.get_source_segment(source, node) or "" for node in tree.body
+    lines = source.splitlines()
+
+    def text(node) -> str:      # with its decorators (a parametrize list names words too)
+        first = min([node.lineno] + [d.lineno for d in getattr(node, "decorator_list", [])])
+        return "\n".join(lines[first - 1:node.end_lineno])
+    return "\n".join(text(node) for node in tree.body
                      if not (isinstance(node, ast.FunctionDef) and node.name.startswith("test_")
                              and node.name != name))
 

@@ -123,7 +123,8 @@ class Probe:
                     last = f"service {name} not available within {timeout} s"
                     continue
                 from contibot_common import service_call
-                answer = service_call.call(client, request, timeout, time.sleep)
+                # once per attempt: a test's reset or play_next must not be served twice
+                answer = service_call.call(client, request, timeout, time.sleep, resend=None)
                 if answer is not None:
                     return answer
                 last = f"no answer from {name} within {timeout} s"

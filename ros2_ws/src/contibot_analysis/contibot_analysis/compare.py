@@ -14,9 +14,9 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Callable
 
@@ -144,8 +144,8 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     parser.add_argument("--offline", help="offline study (study.json) to add to the report")
     parser.add_argument("--calibration", help="calibration record (YAML) to show in the report")
     parser.add_argument("--switch-demo", help="bag of a run with runtime controller switches, plotted apart")
-    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
-                        help="figures drawn side by side, in processes (default: 2, or 1 on one core)")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="figures drawn side by side, in that many processes (default 1; run.sh: 2)")
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs must be at least 1, got {args.jobs}")
@@ -173,6 +173,9 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
         (out / "report.md").write_text(report(cases, figs, params, offline, calibration, switch_notes))
     except (BagError, OSError, json.JSONDecodeError) as exc:
         print(f"compare: {one_line(exc)}", file=sys.stderr)
+        return 1
+    except BrokenProcessPool as exc:
+        print(f"compare: a figure process died ({one_line(exc)}); try --jobs 1", file=sys.stderr)
         return 1
     print(f"compare: {len(runs)} runs -> {out}/report.md, metrics.json, {len(figs)} figures")
     return 0

@@ -207,16 +207,15 @@ def background() -> None:
     setsid would take half the machine from the runs beside it whatever its nice: then its
     session's group gets nice 10 (only when this process leads its session, so that a user's
     terminal is never lowered), which whoever started it can set back to 0 by writing to
-    /proc/PID/autogroup (run.sh does, after its runs). Else the process gets nice 10."""
+    /proc/PID/autogroup (run.sh does, after its runs). The process gets nice 10 as well,
+    for kernels that do not group by session (autogroup off, or cpu cgroups)."""
+    os.nice(max(0, 10 - os.nice(0)))
     group = Path("/proc/self/autogroup")
     if os.getsid(0) == os.getpid() and group.exists():
         try:
             group.write_text("10")
-            return
         except OSError as exc:
-            print(f"study: --background: cannot lower the session's group ({exc}); nice 10",
-                  file=sys.stderr)
-    os.nice(max(0, 10 - os.nice(0)))
+            print(f"study: --background: cannot lower the session's group ({exc})", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -229,8 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sweep-plants", type=int, default=24, help="plants of the robustness sweep (0: none)")
     ap.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--background", action="store_true",
-                    help="low priority, beside runs that must not be slowed: its session's "
-                         "scheduling group at nice 10 when it leads its session (setsid), else nice 10")
+                    help="low priority, beside runs that must not be slowed: nice 10, and its "
+                         "session's scheduling group at nice 10 when it leads its session (setsid)")
     args = ap.parse_args(argv)
     problems = [msg for bad, msg in (
         (not 0 < args.level <= 5, "--level must be in (0, 5]"), (args.seeds < 1, "--seeds must be >= 1"),

@@ -143,3 +143,20 @@ def test_half_written_bag_still_yields_its_data(tmp_path):
     assert JOINT_NAMES[0] == rows[0]["joints"][0]["joint"]
     assert not rows[0]["complete"]       # no metadata.yaml: the report says which part it covers
     assert "recovered bag" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_figures_drawn_side_by_side_are_the_same_files(tmp_path):
+    """--jobs 2 (run.sh) draws the figures in two processes: the same bytes as one."""
+    write_run(tmp_path / "a", "smc", 0.1)
+    write_run(tmp_path / "b", "pd_fsmc", 0.02, forces=[1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    outs = {}
+    for jobs in (1, 2):
+        out = outs[jobs] = tmp_path / f"out{jobs}"
+        assert compare_main(["--jobs", str(jobs), "--out", str(out), str(tmp_path / "a"), str(tmp_path / "b")]) == 0
+    pngs = sorted(p.name for p in outs[1].glob("*.png"))
+    assert len(pngs) >= 4 and pngs == sorted(p.name for p in outs[2].glob("*.png"))
+    for name in pngs:
+        assert (outs[1] / name).read_bytes() == (outs[2] / name).read_bytes(), name
+    assert (outs[1] / "report.md").read_text() == (outs[2] / "report.md").read_text().replace("out2", "out1")
+    with pytest.raises(SystemExit):
+        compare_main(["--jobs", "0", "--out", str(tmp_path / "x"), str(tmp_path / "a")])

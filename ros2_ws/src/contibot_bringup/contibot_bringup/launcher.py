@@ -458,7 +458,8 @@ class Supervisor:
             self.node.destroy_subscription(s)
 
     def wait_seen(self, seen: dict[str, float | None], seconds: float, until=None) -> None:
-        """Spin for ``seconds``, or until ``until()`` or every topic of ``seen`` has spoken."""
+        """Spin for ``seconds``; with ``until``, stop early once ``until()`` is true or every
+        topic of ``seen`` has spoken (without it, the whole time: what came in that time)."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self.spin(0.1)

@@ -45,7 +45,7 @@ def controllers(argv: list[str]) -> tuple[str, ...]:
 
 def main(args=None) -> None:
     laws = controllers(sys.argv if args is None else args)
-    with fast_acks("robot", heartbeat=0.05):    # the plant's end-of-run wait for acknowledgements
+    with fast_acks("robot", heartbeat=0.2):     # the plant's end-of-run wait for acknowledgements
         spin_nodes(parts(laws), "robot", args,
                    finished=lambda nodes: nodes[0].finished.is_set(),
                    failure=lambda nodes: nodes[0].loop_failure or None)

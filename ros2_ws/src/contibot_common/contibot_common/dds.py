@@ -5,7 +5,9 @@ every 3 s by default, so a writer that waits for its samples to be acknowledged 
 its process ends (``wait_for_all_acked``: the plant at a run's end, the player after each
 message) waits up to 3 s for samples that arrived long before. ``fast_acks()`` gives
 the process's writers a short heartbeat (the player 5 ms, as it waits after each message;
-the plant 50 ms, as a loop that publishes all the time pays for each heartbeat).
+the plant 0.2 s: a loop that publishes all the time pays for every heartbeat, and 50 ms
+cost a lockstep run without a recorder 10-15 % of its speed; 0.2 s costs nothing measurable
+and ends a recorded run within about 0.2 s instead of up to 3 s).
 A profiles file of the user's own (FASTRTPS_DEFAULT_PROFILES_FILE or
 FASTDDS_DEFAULT_PROFILES_FILE) takes its place, and other middlewares are left alone.
 """

@@ -17,6 +17,10 @@ the text as that type, as a user types it: ``50`` for a double is 50.0, ``[1, 2]
 double, integer, bool or string array, ``true``/``false`` a bool. param-get prints the
 value alone, in the form param-set reads (``ros2 param get --hide-type``).
 
+Each request is sent again every 0.5 s until answered (contibot_common.service_call: an
+answer just after discovery can be lost), except a Trigger other than ``.../pause`` and
+``.../resume`` (a reset, a play_next must not be served twice), which is sent once.
+
 Prints the result; exits 1 with the node's reason when refused or not reachable, 2 on
 bad arguments (text that is not of the parameter's type).
 """
@@ -28,7 +32,12 @@ import time
 
 import rclpy
 
-from .service_call import call
+from .service_call import RESEND_S, call
+
+# Trigger services that may be served twice: these are asked again until they answer (an
+# answer can be lost just after discovery); any other (reset, play_next, toggle_paused) is
+# sent once.
+IDEMPOTENT_TRIGGERS = ("/pause", "/resume")
 
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
               6: "a bool array", 7: "an integer array", 8: "a double array", 9: "a string array"}
@@ -107,8 +116,8 @@ def _client(node, srv_type, name: str, timeout: float):
     return client
 
 
-def _send(node, client, request, timeout: float):
-    answer = call(client, request, timeout, lambda s: rclpy.spin_once(node, timeout_sec=s))
+def _send(node, client, request, timeout: float, resend: float | None = RESEND_S):
+    answer = call(client, request, timeout, lambda s: rclpy.spin_once(node, timeout_sec=s), resend)
     if answer is None:
         raise RuntimeError(f"{client.srv_name} did not answer within {timeout} s")
     return answer
@@ -164,7 +173,8 @@ def trigger(node, args):
     client = _client(node, Trigger, args.service, args.timeout)
 
     def send() -> str:
-        response = _send(node, client, Trigger.Request(), args.timeout)
+        resend = RESEND_S if args.service.endswith(IDEMPOTENT_TRIGGERS) else None
+        response = _send(node, client, Trigger.Request(), args.timeout, resend)
         if not response.success:
             raise RuntimeError(f"{args.service}: {response.message}")
         return f"{args.service}: {response.message}"

@@ -6,8 +6,10 @@ response (timeout): client will not receive response"). On a busy machine discov
 takes longer than that, so one request sent as soon as ``service_is_ready()`` can go
 unanswered for ever (a CI run waited 60 s for one node's parameter service that way).
 So a request is sent again every ``resend`` seconds until one of its copies is answered;
-an answer to an earlier copy counts as well. Use it for requests that may be served
-twice: reads, setting a value, start or stop.
+an answer to an earlier copy counts as well. That is for requests that may be served
+twice (reads, setting a value, pause or resume): the lost answer is one the server has
+already acted on. A request that must not be served twice (a reset, a step) is sent once
+(``resend=None``); if its answer is lost, the wait ends at its bound.
 """
 from __future__ import annotations
 
@@ -21,7 +23,7 @@ class PendingCall:
     """One request on one client, polled: ``poll()`` sends (and re-sends) it when due and
     says whether it has been answered. ``cancel()`` forgets the copies still pending."""
 
-    def __init__(self, client, request, resend: float = RESEND_S) -> None:
+    def __init__(self, client, request, resend: float | None = RESEND_S) -> None:
         self.client = client
         self.request = request
         self.resend = resend
@@ -39,7 +41,8 @@ class PendingCall:
                 self.cancel()
                 return True
         now = time.monotonic()
-        if now - self.sent >= self.resend and self.client.service_is_ready():
+        due = not self.copies if self.resend is None else now - self.sent >= self.resend
+        if due and self.client.service_is_ready():
             self.futures.append(self.client.call_async(self.request))
             self.copies += 1
             self.sent = now
@@ -53,7 +56,7 @@ class PendingCall:
 
 
 def call(client, request, timeout: float, wait: Callable[[float], None],
-         resend: float = RESEND_S):
+         resend: float | None = RESEND_S):
     """The answer to request, or None if none came within timeout [s]. ``wait(seconds)``
     lets the caller's node take messages meanwhile (spin it, or sleep where another
     thread spins it)."""

@@ -52,8 +52,11 @@ class PlantNode(Node):
         # The first step loads the compiled kernels (about 0.4 s): taken here, on a copy,
         # before the node answers, so that a realtime arm's first period is not late by that
         # much (4 composed robots started together all left the range in their first 0.6 s).
-        Plant(physical, self.plant.q, self.plant.q_dot, dt=dt, integrator=v["integrator"]).advance(
-            [0.0] * 6, dt)
+        try:
+            Plant(physical, self.plant.q, self.plant.q_dot, dt=dt, integrator=v["integrator"]).advance(
+                [0.0] * 6, dt)
+        except PlantFault:
+            pass        # the real plant reports it when it runs
         self.mode = v["mode"]
         # Lockstep: one command per state, the first answer wins (answers to a re-sent
         # state repeat it); realtime: the newest command wins.
@@ -313,11 +316,11 @@ class PlantNode(Node):
             # process goes, as ros2 bag play --wait-for-all-acked: a recorder that fell behind
             # a fast lockstep run on a busy machine catches up meanwhile (with 1 s, busy runs
             # lost up to half of a bag's end). Bounded at 10 s. Fast DDS acknowledges the last
-            # samples at the writer's next heartbeat: 5 ms in the plant's process (main(),
-            # contibot_common.dds), so an idle run waits milliseconds, not the default 3 s.
+            # samples at the writer's next heartbeat: 0.2 s in the plant's process (main(),
+            # contibot_common.dds), so an idle run waits at most about that, not the default 3 s.
             # The other nodes of a composed robot are destroyed before the plant, their
-            # writers' data repaired meanwhile too. The status: 1 s.
-            for pub, bound in ((self.pub_state, 10.0), (self.pub_clock, 10.0), (self.pub_status, 1.0)):
+            # writers' data repaired meanwhile too. The status: 0.2 s.
+            for pub, bound in ((self.pub_state, 10.0), (self.pub_clock, 10.0), (self.pub_status, 0.2)):
                 if pub is not None:
                     pub.wait_for_all_acked(Duration(seconds=bound))
         except Exception:  # noqa: BLE001 - the context may already be gone at SIGINT
@@ -325,7 +328,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> None:
-    with fast_acks("plant", heartbeat=0.05):    # the end-of-run wait for acknowledgements
+    with fast_acks("plant", heartbeat=0.2):     # the end-of-run wait for acknowledgements
         spin(PlantNode, "plant", args, start=PlantNode.start, stop=PlantNode.stop,
              finished=lambda node: node.finished.is_set(),
              failure=lambda node: node.loop_failure or None)

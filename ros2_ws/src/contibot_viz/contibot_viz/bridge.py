@@ -51,11 +51,13 @@ class Actions:
             **{k: node.create_client(Trigger, name) for k, name in TRIGGERS.items()}}
 
     def call(self, which: str, request, what: str):
-        """A ROS service call, bounded by the timeout, the request sent again until answered
-        (contibot_common.service_call: an answer just after discovery can be lost)."""
+        """A ROS service call, bounded by the timeout; the request is sent again until
+        answered (contibot_common.service_call: an answer just after discovery can be lost),
+        except a reset, which must not be served twice."""
         client = self._clients[which]
         timeout = self.timeout()
-        answer = service_call.call(client, request, timeout, time.sleep)
+        answer = service_call.call(client, request, timeout, time.sleep,
+                                   resend=None if which == "reset" else service_call.RESEND_S)
         if answer is None:
             raise CallError(f"{what}: {client.srv_name} did not answer within {timeout} s "
                             "(is the node running?)")
