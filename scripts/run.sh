@@ -133,7 +133,7 @@ PY
 # beside the graph runs, at low priority (--background: its session's scheduling group at
 # nice 10, as sessions are scheduled apart and a plain nice does not reach across them): it
 # needs no bags, and lockstep runs are exact whatever the load.
-setsid python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 1 --background \
+setsid python -m contibot_analysis.study --params "$ros_params" --out "$out" --workers 2 --background \
   > "$out/logs-study.txt" 2>&1 &
 study_pid=$!
 seed=1
@@ -216,7 +216,14 @@ open(out, "w").write(yaml.safe_dump(params, sort_keys=False))
 PY
 )"
 step python -c "$parameters_py" "$out/parameters.yaml" "$ros_params" "$mode" "$seed"
-echo "run.sh: waiting for the offline study (seeds, sensitivity, model error, sweep)"
+# The two animations read only the bags: drawn while the study finishes, beside it.
+setsid "$root/scripts/animate.sh" "$out/bags/pd_dist0.4" "$out/bags/smc_dist0.4" "$out/bags/pd_fsmc_dist0.4" \
+  --out "$out/animation_disturbance.gif" --fps 10 --stats > "$out/logs-animate-1.txt" 2>&1 &
+anim1=$!
+setsid "$root/scripts/animate.sh" "$demo" --out "$out/animation_switch_demo.gif" --fps 10 --stats \
+  > "$out/logs-animate-2.txt" 2>&1 &
+anim2=$!
+echo "run.sh: animations, and waiting for the offline study (seeds, sensitivity, model error, sweep)"
 rc=0
 wait "$study_pid" || rc=$?
 study_pid=""
@@ -225,14 +232,7 @@ if [ "$rc" != 0 ]; then
   tail -n 5 "$out/logs-study.txt" >&2
   exit 1
 fi
-# The comparison and the two animations read the bags independently: run side by side.
-echo "run.sh: comparison and animations"
-setsid "$root/scripts/animate.sh" "$out/bags/pd_dist0.4" "$out/bags/smc_dist0.4" "$out/bags/pd_fsmc_dist0.4" \
-  --out "$out/animation_disturbance.gif" --fps 10 --stats > "$out/logs-animate-1.txt" 2>&1 &
-anim1=$!
-setsid "$root/scripts/animate.sh" "$demo" --out "$out/animation_switch_demo.gif" --fps 10 --stats \
-  > "$out/logs-animate-2.txt" 2>&1 &
-anim2=$!
+echo "run.sh: comparison"
 step "$root/scripts/compare.sh" --jobs 2 --out "$out" --params "$out/parameters.yaml" --switch-demo "$demo" \
   --calibration "${calibrated%/*}/calibration.yaml" --offline "$out/study.json" "${runs[@]}"
 for k in 1 2; do
