@@ -377,7 +377,8 @@ def bench_robots(out: dict) -> None:
         rows["composed" if composed else "processes"] = _robots(composed)
     out["robots_realtime_200Hz"] = rows
     for kind, by_k in rows.items():
-        ok = [k for k, r in by_k.items() if "error" not in r and r["late_pct"] < 1.0 and not r["robots_faulted"]]
+        ok = [k for k, r in by_k.items()
+              if "error" not in r and not r["robots_faulted"] and r["late_pct"] is not None and r["late_pct"] < 1.0]
         out[f"robots_200Hz_largest_K_ok_{kind}"] = max(ok) if ok else 0
 
 
@@ -392,9 +393,13 @@ def _robots(composed: bool) -> dict:
         launch, out_txt = _launch(["--robots", str(k), "--rate", str(rate)] + (["--composed"] if composed else []))
         logs = out_txt.parent / "logs"
         try:
+            # Every robot running for a second, or stopped by a fault (an arm that left the
+            # range is a result, measured like the others, not a failed bench).
+            def settled(b) -> bool:
+                return any(m.steps > rate or (not m.running and m.fault) for _, m in b)
             try:
-                wait_for(lambda: all(any(m.steps > rate for _, m in b) for b in boxes.values()), 120,
-                         f"{k} robots running")
+                wait_for(lambda: all(settled(b) for b in boxes.values()), 120,
+                         f"{k} robots running or faulted")
             except AssertionError as exc:
                 rows[k] = {"error": str(exc), "logs": str(logs)}
                 print(f"bench: {k} robot(s){' composed' if composed else ''}: {exc}", flush=True)
@@ -406,12 +411,15 @@ def _robots(composed: bool) -> dict:
             time.sleep(10.0)
             c1, wall = _cpu_ticks(pids), time.monotonic() - t0
             last = {r: b[-1][1] for r, b in boxes.items()}
-            # Late over the cycles that should have run (skipped ones count as late).
-            cycles = k * rate * wall
-            late = sum(last[r].late_cycles - first[r].late_cycles for r in boxes)
+            # Late over the cycles that should have run (skipped ones count as late), of the
+            # robots still running.
+            alive = [r for r in boxes if last[r].running]
+            cycles = len(alive) * rate * wall
+            late = sum(last[r].late_cycles - first[r].late_cycles for r in alive)
             rows[k] = {"processes": len(pids) - 1,
                        "cpu_cores_used": (c1 - c0) / os.sysconf("SC_CLK_TCK") / wall,
-                       "late_pct": 100.0 * late / max(1, cycles),
+                       "late_pct": 100.0 * late / max(1, cycles) if alive else None,
+                       "faulted_at_sim_s": sorted(round(last[r].sim_time, 3) for r in boxes if not last[r].running),
                        "achieved_hz_mean": float(np.mean([last[r].publish_rate_achieved for r in boxes])),
                        # robots whose arm went unstable and whose plant stopped (fault until reset)
                        "robots_faulted": sum(1 for r in boxes if not last[r].running),

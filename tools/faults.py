@@ -529,6 +529,22 @@ class KillCampaign:
                  "a plant status")
         return decode(self.status.items[-1][1], self.T["PlantStatus"])
 
+    def plant_advanced(self, t: float, seconds: float, timeout: float) -> None:
+        """Wait (at most ``timeout`` s more) until the plant's own time has passed ``seconds``
+        beyond its newest state received by wall time t. An outage is meant in the plant's
+        time: a starved machine can stall the plant itself for seconds (a busy test run saw
+        a 2 s gap), and a check of what the plant did meanwhile needs it to have run."""
+        before = [cdr_stamp(d) for _, d, _, _ in self.states.between(t - 2.0, t)]
+        if not before:
+            return
+        target = max(before) + round(seconds * 1e9)
+        last = self.states.last
+        try:
+            wait_for(lambda: last() is not None and cdr_stamp(last()[1]) >= target, timeout,
+                     f"the plant's time to pass {seconds:g} s beyond the kill")
+        except AssertionError:
+            pass          # the checks that follow say what the plant did not do
+
     def status_before(self, t: float):
         items = [m for m in self.status.items if m[0] <= t]
         return decode(items[-1][1], self.T["PlantStatus"]) if items else None
@@ -767,6 +783,7 @@ class KillCampaign:
         before = self.plant_status()
         t_kill = self.procs.kill(self.nodes[key])
         time.sleep(self.s.outage)
+        self.plant_advanced(t_kill, COMMAND_TIMEOUT + 8 * self.period, 10.0)
         t_until = time.monotonic()
         self.zero_force(subject, t_kill, t_until, before.latency_p99)
         after = self.plant_status(after=t_until)
