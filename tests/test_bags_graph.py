@@ -54,7 +54,8 @@ def record_loop(procs, probe, bag, sim_duration=2.0, **recorder):
               "/status": 1, "/pd_controller/actuator_forces": 2, "/pd_controller/state": 1,
               "/controller_switch": 1}
     wait_for(lambda: all(probe.node.count_subscribers(t) >= n for t, n in wanted.items()), 60,
-             "the recorder to subscribe to the graph")
+             "the graph's nodes to subscribe")
+    probe.wait_recording(wanted)
     assert answered(probe, Trigger, "plant/resume", Trigger.Request()).success   # idempotent
     plant.wait(90)
     time.sleep(0.5)

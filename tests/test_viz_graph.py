@@ -158,7 +158,8 @@ def test_animate_a_recorded_run(procs, probe, tmp_path):
     procs.start("contibot_control", "controller_manager", {"active_controller": "pd"})
     wanted = {"/joint_states": 3, "/reference": 2, "/actuator_forces": 2, "/controller_switch": 1}
     wait_for(lambda: all(probe.node.count_subscribers(t) >= n for t, n in wanted.items()), 60,
-             "the recorder to subscribe to the graph")
+             "the graph's nodes to subscribe")
+    probe.wait_recording(wanted)
     assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
     assert plant.wait(90) == 0, procs.log(plant)
     time.sleep(0.5)

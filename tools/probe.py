@@ -109,6 +109,14 @@ class Probe:
     def subscriber_nodes(self, topic: str) -> list[str]:
         return [i.node_name for i in self.node.get_subscriptions_info_by_topic(topic)]
 
+    def wait_recording(self, topics, timeout: float = 60.0, grace: float = 0.5) -> None:
+        """Until the node named ``recorder`` subscribes to every topic, then ``grace`` s for
+        the publishers to match it (what launch.sh does before time starts). A subscriber
+        count alone can be met by the graph's other nodes before the recorder is there."""
+        wait_for(lambda: all("recorder" in self.subscriber_nodes(t) for t in topics), timeout,
+                 "the recorder to subscribe to " + ", ".join(topics))
+        time.sleep(grace)
+
     def publisher_nodes(self, topic: str) -> list[str]:
         return [i.node_name for i in self.node.get_publishers_info_by_topic(topic)]
 
