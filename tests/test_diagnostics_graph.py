@@ -20,13 +20,19 @@ def test_plant_manager_and_recorder_report_their_health(procs, probe, tmp_path):
     box = probe.collect(DiagnosticArray, "/diagnostics", qos=100)
     # Lockstep: in realtime a busy machine can delay the forces until the arm leaves its
     # range (a plant fault, which stops the states the manager's fallback is driven by).
-    procs.start("contibot_sim", "plant", {"publish_rate": 200.0, "mode": "lockstep"})
+    procs.start("contibot_sim", "plant", {"publish_rate": 200.0, "mode": "lockstep", "start_paused": True})
     procs.start("contibot_control", "reference")
     pd = procs.start("contibot_control", "pd_controller")
     procs.start("contibot_control", "smc_controller")
     procs.start("contibot_control", "controller_manager", {"active_controller": "pd",
                                                            "fallback_controller": "smc"})
     procs.start("contibot_bag", "recorder", {"output": str(tmp_path / "bag")})
+    # Time starts once both controllers listen (as launch.sh does): a state the active
+    # controller cannot answer yet would make the manager fall back, which is not this test.
+    listeners = {"pd_controller", "smc_controller", "controller_manager"}
+    wait_for(lambda: listeners <= set(probe.subscriber_nodes("/joint_states")), 60,
+             "the controllers and the manager to subscribe to /joint_states")
+    assert probe.trigger("/plant/resume").success
     wait_for(lambda: all(latest(box, n)[0] is not None for n in ("/plant", "/controller_manager", "/recorder")),
              60, "a diagnostic status from the plant, the manager and the recorder")
     wait_for(lambda: int(latest(box, "/recorder")[1].get("messages_written", "0")) > 100, 30,
