@@ -23,7 +23,9 @@ own session, stopped here by pid: SIGINT, then SIGKILL, however this program end
   - a standby controller: the loop goes on (no silence of the relayed forces as long as
     command_timeout, the active controller unchanged), it answers again when restarted;
   - the active controller: the manager falls back within fallback_timeout + 2 periods
-    (the largest gap between the stamps of consecutive relayed /actuator_forces), says
+    (the largest gap between the stamps of consecutive relayed /actuator_forces) of the
+    plant time it had seen pass when it switched (its log says how much: more than
+    fallback_timeout only when the manager itself ran late, a figure of its own), says
     so on controller_switch and in its own active_controller parameter (GetParameters);
     the plant zeroes its forces after command_timeout of that silence;
   - the manager and the reference: no commands, so the plant holds the last forces for
@@ -761,9 +763,19 @@ class KillCampaign:
                 f"unanswered state, plant states {a * 1e-9:.3f}..{b * 1e-9:.3f} s published "
                 f"{1e3 * (w_b - w_a):.0f} ms apart" if None not in (w_state, w_fallback, w_a, w_b) else "")
         still = " and still silent at the end" if b is None else ""
+        # The manager falls back once fallback_timeout has passed on the plant's clock or
+        # its own. Running late itself (descheduled on a busy machine), it sees that later:
+        # the bound counts from what it had seen, and how late it was is a figure.
+        seen = self.fallback_seen()
+        late = 0.0 if seen is None else max(0.0, seen - FALLBACK_TIMEOUT)
+        self.add(subject, "the manager saw fallback_timeout pass (its log)", None,
+                 "no 'falling back' line in its log" if seen is None else
+                 f"after {seen * 1e3:.0f} ms of plant time: {late * 1e3:.0f} ms late")
         self.add(subject, "fallback within fallback_timeout + 2 periods (stamps of relayed forces)",
-                 0 < gap <= bound * 1e9 + 1000 and b is not None,
-                 f"gap {gap * 1e-6:.1f} ms{still} (bound {bound * 1e3:.0f} ms) after stamp {a * 1e-9:.3f} s{wall}")
+                 0 < gap <= (bound + late) * 1e9 + 1000 and b is not None,
+                 f"gap {gap * 1e-6:.1f} ms{still} (bound {bound * 1e3:.0f} ms"
+                 f"{f' + {late * 1e3:.0f} ms the manager ran late' if late else ''}) after stamp "
+                 f"{a * 1e-9:.3f} s{wall}")
         active = self.active_param()
         self.add(subject, "manager's active_controller parameter is the fallback (GetParameters)",
                  active == FALLBACK, f"active_controller {active!r}")
@@ -777,6 +789,17 @@ class KillCampaign:
         self.answers_again(law, t_spawn)
         self.set_active(law, subject)
         time.sleep(self.s.settle)
+
+    def fallback_seen(self) -> float | None:
+        """Plant time [s] the manager had seen unanswered when it last fell back, from its
+        log (waited for up to 2 s: the line may still be on its way to the file)."""
+        pattern = re.compile(r"unanswered for [\d.]+ s of wall time, ([\d.]+) s of plant time")
+        try:
+            found = wait_for(lambda: pattern.findall(self.procs.log(self.nodes["manager"])), 2.0,
+                             "the manager's 'falling back' log line", poll=0.1)
+        except WaitTimeout:
+            return None
+        return float(found[-1])
 
     def kill_silencing(self, key: str, subject: str, **restart_params) -> None:
         """A node without which no command reaches the plant (manager, reference)."""

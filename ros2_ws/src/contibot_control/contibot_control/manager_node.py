@@ -14,9 +14,13 @@ state at which it began, with the gap between the two outputs and the largest st
 the relayed forces. The name of the relayed controller is also on the latched topic
 ``active_controller`` (std_msgs/String), published at once, so that standby
 controllers freeze their adaptation.
-If the active controller leaves the plant's states unanswered for ``fallback_timeout``
-(wall time since the first unanswered state arrived), the manager switches to
-``fallback_controller`` and sets its own ``active_controller`` parameter to it. Silence
+If the active controller leaves the plant's states unanswered for ``fallback_timeout``,
+the manager switches to ``fallback_controller`` and sets its own ``active_controller``
+parameter to it. The timeout counts on two clocks, whichever passes it first: the wall
+time since the first unanswered state arrived (a one-shot timer; the only clock while a
+lockstep plant re-sends one state), and the plant's own time, from that state's stamp to
+the newest state's (so that states reaching the manager late, on a busy machine, do not
+lengthen the plant's time without commands). Silence
 while no state arrives (the plant paused or not started) is not a controller fault.
 A state the plant sends again (lockstep re-sends a state nobody answered) gets the same
 relayed command again: relaying is idempotent per stamp.
@@ -107,13 +111,19 @@ class ControllerManager(Node):
                 return
             self._on_time_reset()
         self._older_in_a_row = 0
-        self._state_key = key
+        previous, self._state_key = self._state_key, key
         if key > self._answered_key and key not in self._pending:
             self._pending[key] = now
             while len(self._pending) > 1000:
                 self._pending.popitem(last=False)
             if self._fallback_timer is None:   # else it re-arms itself for what is left
                 self._arm(self.params["fallback_timeout"] - (now - self._unanswered_since()))
+        if self._pending:
+            # Unanswered for fallback_timeout of plant time: checked once, as the newest
+            # state crosses it (the 0.1 s watchdog repeats it while no fallback is possible).
+            deadline = next(iter(self._pending)) + self.params["fallback_timeout"] * 1e9 - 1e3
+            if key >= deadline > previous:
+                self._watchdog()
 
     def _unanswered_since(self) -> float | None:
         """Arrival time of the oldest state the active controller has not answered."""
@@ -268,19 +278,25 @@ class ControllerManager(Node):
             self._finish_blend()
 
     def _watchdog(self) -> None:
+        """Fall back once the oldest unanswered state has waited ``fallback_timeout``, of
+        wall time or of plant time (its stamp to the newest state's), whichever is first."""
         since = self._unanswered_since()
-        timeout = self.params["fallback_timeout"]
-        if since is None or time.monotonic() - since < timeout - 2e-4:
+        if since is None:
             return
+        timeout = self.params["fallback_timeout"]
+        wall = time.monotonic() - since
+        plant = (self._state_key - next(iter(self._pending))) * 1e-9
+        if wall < timeout - 2e-4 and plant < timeout - 1e-6:
+            return
+        waited = f"{wall:.3f} s of wall time, {plant:.3f} s of plant time"
         fallback = self.params["fallback_controller"]
         if fallback == self.active or not self._alive(fallback):
             self.get_logger().error(
                 f"active controller {self.active!r} has left the plant's states unanswered for "
-                f"{time.monotonic() - since:.1f} s and fallback {fallback!r} is not available",
-                throttle_duration_sec=1.0)
+                f"{waited} and fallback {fallback!r} is not available", throttle_duration_sec=1.0)
             return
-        self.get_logger().warn(f"{self.active!r} left states unanswered for {timeout} s: "
-                               f"falling back to {fallback!r}")
+        self.get_logger().warn(f"{self.active!r} left the plant's states unanswered for {waited} "
+                               f"(fallback_timeout {timeout} s): falling back to {fallback!r}")
         self._switch(fallback, "fallback")
         # The parameter itself, so that `ros2 param get` (GetParameters) tells the truth;
         # validation and apply see the new value already active: accepted, no second switch.
