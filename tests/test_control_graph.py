@@ -1,17 +1,29 @@
 """Controllers and the controller manager closing the loop with the plant over DDS."""
+import re
 import signal
+import time
 
 import numpy as np
 import pytest
 from rcl_interfaces.srv import GetParameters
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from contibot_common.conversions import forces_from_msg, joint_state_arrays, stamp_key, time_from_msg
+from contibot_common.conversions import (
+    forces_from_msg,
+    forces_msg,
+    joint_state_arrays,
+    joint_state_msg,
+    stamp_key,
+    time_from_msg,
+    time_to_msg,
+)
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
+from contibot_sim.dynamics import ContinuumParams, rest_state
 from graph import call, set_parameters, wait_for
 
 PERIOD = 0.002
@@ -188,6 +200,40 @@ def test_fallback_within_its_bound_in_realtime(procs, probe):
     gap = (t_switch - last_smc) * 1e-9
     print(f"fallback gap {gap * 1e3:.1f} ms (bound {(timeout + 2 * period) * 1e3:.0f} ms)")
     assert gap <= timeout + 2 * period + 1e-9, gap
+
+
+def test_fallback_timeout_counts_on_the_plants_clock(procs, probe):
+    """States stamped faster than the wall clock (as a manager sees them when they reach
+    it late, in a burst): the active controller (smc, never started) leaves
+    fallback_timeout of plant time unanswered long before that much wall time passes, and
+    the manager falls back then, not after fallback_timeout of its own wall time. The
+    probe is the plant and the fallback controller pd."""
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    pub_state = probe.node.create_publisher(JointState, "joint_states", qos)
+    pub_pd = probe.node.create_publisher(ActuatorForces, "pd_controller/actuator_forces", qos)
+    timeout = 2.0
+    manager = procs.start("contibot_control", "controller_manager",
+                          {"active_controller": "smc", "fallback_controller": "pd",
+                           "fallback_timeout": timeout})
+    probe.wait_discovered()
+    wait_for(lambda: probe.node.count_subscribers("pd_controller/actuator_forces") >= 1
+             and probe.node.count_subscribers("joint_states") >= 1, 30,
+             "the manager subscribed to joint_states and pd_controller/actuator_forces")
+    q = rest_state(ContinuumParams()).tolist()
+    # 3 s of plant time (every 10 ms) in about 0.3 s of wall time; pd answers each state.
+    for k in range(301):
+        pub_state.publish(joint_state_msg(k * 0.01, q, [0.0] * 6, [0.0] * 6))
+        pub_pd.publish(forces_msg([0.0] * 6, time_to_msg(k * 0.01)))
+        time.sleep(0.001)
+    pattern = re.compile(r"unanswered for ([\d.]+) s of wall time, ([\d.]+) s of plant time "
+                         r"\(fallback_timeout [\d.]+ s\): falling back to 'pd'")
+    found = wait_for(lambda: pattern.findall(procs.log(manager)), 10, "the manager falling back to pd")
+    wall, plant = map(float, found[0])
+    print(f"fell back after {wall:.3f} s of wall time, {plant:.3f} s of plant time")
+    assert timeout <= plant < timeout + 0.1 and wall < timeout, (wall, plant)
+    request = GetParameters.Request(names=["active_controller"])
+    value = call(probe, GetParameters, "controller_manager/get_parameters", request).values[0]
+    assert value.string_value == "pd"
 
 
 def test_pausing_the_plant_is_not_a_controller_fault(procs, probe, tmp_path):
