@@ -48,6 +48,9 @@ TARGETS = {
     "recorder_max_lossless_rate": (">=", 20000.0),
     "recorder_20k_60s_lost": ("<=", 0.0),
     "robots_200Hz_largest_K_ok_composed": (">=", 8.0),
+    # rows (200 and 500 Hz x the four controllers) that hold: p99 <= period, < 1 % late
+    "realtime_full_graph_recorded_holding": (">=", 8.0),
+    "realtime_full_graph_recorded_composed_holding": (">=", 8.0),
 }
 
 
@@ -196,7 +199,8 @@ def bench_graph(out: dict) -> None:
     """The graphs launch.sh starts, as users start them: lockstep steps per second of the
     full graph (four controllers) as separate processes and composed, and of one controller
     composed (how run.sh runs); realtime at 200 and 500 Hz with the recorder, each
-    controller, ``--graph-seconds`` each: late cycles, state-to-force latency, faults."""
+    controller, as processes and composed, ``--graph-seconds`` each: late cycles,
+    state-to-force latency, faults."""
     for key, extra in (("full_processes", []), ("full_composed", ["--composed"]),
                        ("one_controller_composed", ["--composed", "--controllers", "pd"]),
                        ("one_controller_composed_recorded", ["--composed", "--controllers", "pd", "--record",
@@ -205,27 +209,31 @@ def bench_graph(out: dict) -> None:
         out[f"lockstep_launch_{key}_steps_per_s"] = (last.steps - first.steps) / wall
         out[f"lockstep_launch_{key}_cpu_cores"] = cores
         print(f"bench: lockstep {key}: {out[f'lockstep_launch_{key}_steps_per_s']:.0f} steps/s", flush=True)
-    rows = {}
-    for rate in (200, 500):
-        for law in LAW_NAMES:
-            bag = tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"
-            try:
-                first, last, wall, cores = _launch_status(
-                    ["--mode", "realtime", "--rate", str(rate), "--controller", law, "--record", bag], 3.0,
-                    GRAPH_SECONDS)
-            except AssertionError as exc:
-                rows[f"{rate}Hz_{law}"] = {"error": str(exc)[:300]}
-                continue
-            cycles = max(1, last.steps - first.steps)
-            row = {"late_pct": 100.0 * (last.late_cycles - first.late_cycles) / cycles,
-                   "latency_p99_ms": last.latency_p99 * 1e3, "period_ms": 1e3 / rate,
-                   "clamped": last.clamped_commands - first.clamped_commands,
-                   "faulted": bool(last.fault), "cpu_cores": cores, "seconds": wall}
-            row["holds"] = row["late_pct"] < 1.0 and row["latency_p99_ms"] <= row["period_ms"] and not row["faulted"]
-            rows[f"{rate}Hz_{law}"] = row
-            print(f"bench: realtime full graph + recorder {rate} Hz {law}: {row}", flush=True)
-    out["realtime_full_graph_recorded"] = rows
-    out["realtime_full_graph_recorded_holding"] = float(sum(1 for r in rows.values() if r.get("holds")))
+    # The same graph as separate processes (launch.sh's default) and composed.
+    for suffix, layout in (("", []), ("_composed", ["--composed"])):
+        rows = {}
+        for rate in (200, 500):
+            for law in LAW_NAMES:
+                bag = tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"
+                try:
+                    first, last, wall, cores = _launch_status(
+                        ["--mode", "realtime", "--rate", str(rate), "--controller", law, "--record", bag,
+                         *layout], 3.0, GRAPH_SECONDS)
+                except AssertionError as exc:
+                    rows[f"{rate}Hz_{law}"] = {"error": str(exc)[:300]}
+                    continue
+                cycles = max(1, last.steps - first.steps)
+                row = {"late_pct": 100.0 * (last.late_cycles - first.late_cycles) / cycles,
+                       "latency_p99_ms": last.latency_p99 * 1e3, "period_ms": 1e3 / rate,
+                       "clamped": last.clamped_commands - first.clamped_commands,
+                       "faulted": bool(last.fault), "cpu_cores": cores, "seconds": wall}
+                row["holds"] = (row["late_pct"] < 1.0 and row["latency_p99_ms"] <= row["period_ms"]
+                                and not row["faulted"])
+                rows[f"{rate}Hz_{law}"] = row
+                print(f"bench: realtime full graph{suffix.replace('_', ' ')} + recorder {rate} Hz {law}: {row}",
+                      flush=True)
+        out[f"realtime_full_graph_recorded{suffix}"] = rows
+        out[f"realtime_full_graph_recorded{suffix}_holding"] = float(sum(1 for r in rows.values() if r.get("holds")))
 
 
 def bench_startup(out: dict) -> None:

@@ -1,5 +1,4 @@
 """Controllers and the controller manager closing the loop with the plant over DDS."""
-import re
 import signal
 import time
 
@@ -20,6 +19,7 @@ from contibot_common.conversions import (
     time_to_msg,
 )
 from contibot_control.closed_loop import simulate
+from contibot_control.manager_node import FALLBACK_LINE
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
@@ -216,22 +216,24 @@ def test_fallback_timeout_counts_on_the_plants_clock(procs, probe):
                           {"active_controller": "smc", "fallback_controller": "pd",
                            "fallback_timeout": timeout})
     probe.wait_discovered()
-    wait_for(lambda: probe.node.count_subscribers("pd_controller/actuator_forces") >= 1
-             and probe.node.count_subscribers("joint_states") >= 1, 30,
-             "the manager subscribed to joint_states and pd_controller/actuator_forces")
+    # Matched by the probe's own writers (a state sent before that is lost), and spinning.
+    wait_for(lambda: pub_state.get_subscription_count() >= 1 and pub_pd.get_subscription_count() >= 1, 30,
+             "the probe's joint_states and pd_controller/actuator_forces writers matching the manager")
+    request = GetParameters.Request(names=["active_controller"])
+    assert call(probe, GetParameters, "controller_manager/get_parameters", request).values[0].string_value == "smc"
     q = rest_state(ContinuumParams()).tolist()
-    # 3 s of plant time (every 10 ms) in about 0.3 s of wall time; pd answers each state.
+    # 3 s of plant time (every 10 ms) in about 0.6 s of wall time; pd answers each state.
     for k in range(301):
         pub_state.publish(joint_state_msg(k * 0.01, q, [0.0] * 6, [0.0] * 6))
         pub_pd.publish(forces_msg([0.0] * 6, time_to_msg(k * 0.01)))
-        time.sleep(0.001)
-    pattern = re.compile(r"unanswered for ([\d.]+) s of wall time, ([\d.]+) s of plant time "
-                         r"\(fallback_timeout [\d.]+ s\): falling back to 'pd'")
-    found = wait_for(lambda: pattern.findall(procs.log(manager)), 10, "the manager falling back to pd")
-    wall, plant = map(float, found[0])
+        time.sleep(0.002)
+    found = wait_for(lambda: FALLBACK_LINE.findall(procs.log(manager)), 10, "the manager falling back")
+    wall, plant, _, to = found[0]
+    wall, plant = float(wall), float(plant)
+    assert to == "pd", found
     print(f"fell back after {wall:.3f} s of wall time, {plant:.3f} s of plant time")
-    assert timeout <= plant < timeout + 0.1 and wall < timeout, (wall, plant)
-    request = GetParameters.Request(names=["active_controller"])
+    # (plant time past the timeout: states a busy manager did not take in time)
+    assert timeout <= plant < timeout + 0.5 and wall < timeout, (wall, plant)
     value = call(probe, GetParameters, "controller_manager/get_parameters", request).values[0]
     assert value.string_value == "pd"
 

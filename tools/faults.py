@@ -71,6 +71,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from contibot_common.stamps import seconds as stamp_seconds
+from contibot_control.manager_node import FALLBACK_LINE
 from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
     Processes,
@@ -738,6 +739,7 @@ class KillCampaign:
     def kill_active(self, law: str) -> None:
         subject = f"kill {law} (active)"
         before = self.plant_status()
+        log_mark = len(self.procs.log(self.nodes["manager"]))
         t_kill = self.procs.kill(self.nodes[law])
         try:
             wait_for(lambda: [m for m in self.switches_since(t_kill) if m.reason == "fallback"],
@@ -766,11 +768,15 @@ class KillCampaign:
         # The manager falls back once fallback_timeout has passed on the plant's clock or
         # its own. Running late itself (descheduled on a busy machine), it sees that later:
         # the bound counts from what it had seen, and how late it was is a figure.
-        seen = self.fallback_seen()
-        late = 0.0 if seen is None else max(0.0, seen - FALLBACK_TIMEOUT)
+        seen = self.fallback_seen(log_mark)
+        late = 0.0 if seen is None or seen[2] is None else max(0.0, seen[2] - self.period)
         self.add(subject, "the manager saw fallback_timeout pass (its log)", None,
-                 "no 'falling back' line in its log" if seen is None else
-                 f"after {seen * 1e3:.0f} ms of plant time: {late * 1e3:.0f} ms late")
+                 "no 'falling back' line in its log since the kill" if seen is None else
+                 f"after {seen[0] * 1e3:.0f} ms of wall time, {seen[1] * 1e3:.0f} ms of plant time; "
+                 + ("the wall clock's timeout" if seen[2] is None else
+                    f"the plant-time deadline crossed by a state {seen[2] * 1e3:.0f} ms after the one "
+                    f"before it" + (f": {late * 1e3:.0f} ms of states it did not see in time (it ran late)"
+                                    if late > 0 else " (it saw every state)")))
         self.add(subject, "fallback within fallback_timeout + 2 periods (stamps of relayed forces)",
                  0 < gap <= (bound + late) * 1e9 + 1000 and b is not None,
                  f"gap {gap * 1e-6:.1f} ms{still} (bound {bound * 1e3:.0f} ms"
@@ -790,16 +796,18 @@ class KillCampaign:
         self.set_active(law, subject)
         time.sleep(self.s.settle)
 
-    def fallback_seen(self) -> float | None:
-        """Plant time [s] the manager had seen unanswered when it last fell back, from its
-        log (waited for up to 2 s: the line may still be on its way to the file)."""
-        pattern = re.compile(r"unanswered for [\d.]+ s of wall time, ([\d.]+) s of plant time")
+    def fallback_seen(self, mark: int) -> tuple[float, float, float | None] | None:
+        """(wall, plant [s] the oldest unanswered state had waited, the plant time [s]
+        between the states about the plant-time deadline or None when the wall clock's
+        timeout came first) of the manager's first fallback after ``mark`` (a length of its
+        log), from that log; waited for up to 2 s: the line may still be on its way."""
+        def found():
+            return FALLBACK_LINE.findall(self.procs.log(self.nodes["manager"])[mark:])
         try:
-            found = wait_for(lambda: pattern.findall(self.procs.log(self.nodes["manager"])), 2.0,
-                             "the manager's 'falling back' log line", poll=0.1)
+            wall, plant, crossing, _ = wait_for(found, 2.0, "the manager's 'falling back' log line", poll=0.1)[0]
         except WaitTimeout:
             return None
-        return float(found[-1])
+        return float(wall), float(plant), float(crossing) * 1e-3 if crossing else None
 
     def kill_silencing(self, key: str, subject: str, **restart_params) -> None:
         """A node without which no command reaches the plant (manager, reference)."""

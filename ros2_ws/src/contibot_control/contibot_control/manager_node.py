@@ -28,6 +28,7 @@ relayed command again: relaying is idempotent per stamp.
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections import OrderedDict
 
@@ -49,6 +50,12 @@ from .registry import LAW_NAMES
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The warning the manager logs when it falls back (from _watchdog), for tools that read
+# its log: wall and plant time waited [s], and the crossing [ms] when the plant's clock
+# passed the timeout first.
+FALLBACK_LINE = re.compile(r"unanswered for ([\d.]+) s of wall time, ([\d.]+) s of plant time"
+                           r"(?:, crossed by a state ([\d.]+) ms after the one before)? "
+                           r"\(fallback_timeout [\d.]+ s\): falling back to '([^']*)'")
 ACTIVE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -82,6 +89,9 @@ class ControllerManager(Node):
         # millisecond (a one-shot timer armed when that state arrives), not on a coarse tick;
         # the slow timer only repeats the complaint while no fallback is possible.
         self._fallback_timer = None
+        # Plant time [s] from the state before the plant-time deadline to the one that
+        # crossed it (see _on_state): more than a period when the manager ran late.
+        self._crossing = math.nan
         self.create_timer(0.1, self._watchdog)
         self._last_switch = "none"
         self._fallbacks = 0
@@ -114,16 +124,30 @@ class ControllerManager(Node):
         previous, self._state_key = self._state_key, key
         if key > self._answered_key and key not in self._pending:
             self._pending[key] = now
-            while len(self._pending) > 1000:
+            if len(self._pending) > 1000:
+                # Bounded, but never by dropping the oldest: both clocks count from it.
+                oldest = self._pending.popitem(last=False)
                 self._pending.popitem(last=False)
+                self._pending[oldest[0]] = oldest[1]
+                self._pending.move_to_end(oldest[0], last=False)
             if self._fallback_timer is None:   # else it re-arms itself for what is left
                 self._arm(self.params["fallback_timeout"] - (now - self._unanswered_since()))
         if self._pending:
-            # Unanswered for fallback_timeout of plant time: checked once, as the newest
-            # state crosses it (the 0.1 s watchdog repeats it while no fallback is possible).
-            deadline = next(iter(self._pending)) + self.params["fallback_timeout"] * 1e9 - 1e3
+            # Unanswered for fallback_timeout of plant time, as the newest state crosses it:
+            # decided by the one-shot timer at once, so that answers already queued behind
+            # this state are taken first (the 0.1 s watchdog repeats it while no fallback
+            # is possible).
+            deadline = next(iter(self._pending)) + self._timeout_ns()
             if key >= deadline > previous:
-                self._watchdog()
+                self._crossing = (key - previous) * 1e-9 if previous >= 0 else math.nan
+                self._arm(0.0)
+
+    def _timeout_ns(self) -> int:
+        return round(self.params["fallback_timeout"] * 1e9) - 1000
+
+    def _plant_waited_ns(self) -> int:
+        """Plant time from the oldest unanswered state to the newest state [ns]."""
+        return self._state_key - next(iter(self._pending)) if self._pending else 0
 
     def _unanswered_since(self) -> float | None:
         """Arrival time of the oldest state the active controller has not answered."""
@@ -143,6 +167,7 @@ class ControllerManager(Node):
         self._answered_key, self._state_key = -1, -1
         self._pending.clear()
         self._latest.clear()
+        self._crossing = math.nan
 
     def _arm(self, delay: float) -> None:
         if self._fallback_timer is not None:
@@ -156,7 +181,7 @@ class ControllerManager(Node):
         since = self._unanswered_since()
         if since is not None:
             left = self.params["fallback_timeout"] - (time.monotonic() - since)
-            if left > 1e-4:
+            if left > 1e-4 and self._plant_waited_ns() < self._timeout_ns():
                 self._arm(left)        # answered and unanswered again since it was armed
                 return
         self._watchdog()
@@ -285,10 +310,14 @@ class ControllerManager(Node):
             return
         timeout = self.params["fallback_timeout"]
         wall = time.monotonic() - since
-        plant = (self._state_key - next(iter(self._pending))) * 1e-9
-        if wall < timeout - 2e-4 and plant < timeout - 1e-6:
+        plant_ns = self._plant_waited_ns()
+        if wall < timeout - 2e-4 and plant_ns < self._timeout_ns():
             return
-        waited = f"{wall:.3f} s of wall time, {plant:.3f} s of plant time"
+        waited = f"{wall:.3f} s of wall time, {plant_ns * 1e-9:.3f} s of plant time"
+        if plant_ns >= self._timeout_ns() and math.isfinite(self._crossing):
+            # how far the manager's view jumped as it crossed (> 1 period: states it never
+            # saw, because it ran late)
+            waited += f", crossed by a state {self._crossing * 1e3:.0f} ms after the one before"
         fallback = self.params["fallback_controller"]
         if fallback == self.active or not self._alive(fallback):
             self.get_logger().error(
