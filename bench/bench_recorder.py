@@ -4,7 +4,7 @@
 a writer thread serializes, compresses and writes behind a bounded queue); ``inline`` is
 the recorder as it was (one message per executor wake-up, written on the receiving
 thread, history depth 1000), selected with the recorder's ``writer_thread:=false
-take_batch:=1 depth:=1000``. Each run
+take_batch:=1 depth:=1000 take_interval:=0``. Each run
 offers JointState-sized messages from a separate process (bench/load.py) and counts what
 reached the bag. Figures: the highest lossless offered rate of each, their CPU, peak RSS
 and peak queue, and a 60 s run at 20000 msg/s over 4 topics with the threaded recorder.
@@ -21,7 +21,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = {"threaded": {"writer_thread": True, "take_batch": 1000, "depth": 10000},
-            "inline": {"writer_thread": False, "take_batch": 1, "depth": 1000}}
+            "inline": {"writer_thread": False, "take_batch": 1, "depth": 1000, "take_interval": 0.0}}
 SEARCH = ((1, 5000), (1, 10000), (4, 20000), (8, 20000), (4, 40000))   # (topics, msg/s)
 SEARCH_SECONDS = 5.0
 
