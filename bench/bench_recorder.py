@@ -1,7 +1,8 @@
 """Bench section ``recorder``: the recorder against its old self, in the same run.
 
-``threaded`` is today's recorder (each callback takes everything its subscription holds;
-a writer thread serializes, compresses and writes behind a bounded queue); ``inline`` is
+``threaded`` is today's recorder (it wakes at most every ``take_interval`` and takes
+everything every subscription holds; a writer thread serializes, compresses and writes
+behind a bounded queue); ``inline`` is
 the recorder as it was (one message per executor wake-up, written on the receiving
 thread, history depth 1000), selected with the recorder's ``writer_thread:=false
 take_batch:=1 depth:=1000 take_interval:=0``. Each run

@@ -30,8 +30,8 @@
     # most messages taken from one subscription per callback (>= 1 and <= 100000; start-up only)
     take_batch: 1000
     # the receiving thread wakes at most this often and then takes what every subscription holds
-    #   (one wake-up for many messages; 0: a wake-up per message) [s] (>= 0.0 and <= 0.1; start-
-    #   up only)
+    #   (one wake-up for many messages; a log time is up to this late); 0: each callback takes
+    #   its own subscription's messages at once [s] (>= 0.0 and <= 0.1; start-up only)
     take_interval: 0.005
     # write on a thread of its own (false: on the receiving thread, the old recorder, kept as
     #   the bench's baseline) (start-up only)

@@ -26,8 +26,9 @@ RECORDER = [
     Spec("take_batch", 1000, "most messages taken from one subscription per callback", 1, 100000,
          runtime=False),
     Spec("take_interval", 0.005, "the receiving thread wakes at most this often and then takes "
-         "what every subscription holds (one wake-up for many messages; 0: a wake-up per "
-         "message) [s]", 0.0, 0.1, runtime=False),
+         "what every subscription holds (one wake-up for many messages; a log time is up to "
+         "this late); 0: each callback takes its own subscription's messages at once [s]",
+         0.0, 0.1, runtime=False),
     Spec("writer_thread", True, "write on a thread of its own (false: on the receiving thread, "
          "the old recorder, kept as the bench's baseline)", runtime=False),
     Spec("discovery_period", 0.2, "how often new topics are looked for [s]", 0.01, 10.0, runtime=False),

@@ -1,29 +1,27 @@
 """Node ``recorder``: every topic of the graph (or a chosen list) into an MCAP bag.
 
-Subscriptions are raw (serialized CDR, never decoded); log_time is the time the message
-was received (DDS's reception timestamp, wall time), publish_time the publisher's source
-timestamp (wall time). With ``use_sim_time:=true`` (rclpy's own parameter, as ``ros2 bag
-record --use-sim-time``) the log times are the graph's sim time from ``/clock``, so that
-a lockstep run replays in robot time; launch.sh sets it in lockstep. A message is then
-logged at the newest ``/clock`` the recorder had received when it received the message
-(0 before the first; several messages may share a log time), read from the recorded
-``/clock`` itself; without ``/clock`` among the topics, at the node's clock when taken.
-Topic discovery runs on steady time, so that it works before sim time starts.
+Subscriptions are raw (serialized CDR, never decoded); log_time is the time the recorder
+takes the message, on this node's clock, publish_time the publisher's source timestamp
+(wall time). With ``use_sim_time:=true`` (rclpy's own parameter, as ``ros2 bag record
+--use-sim-time``) the log times are the graph's sim time from ``/clock``, so that a
+lockstep run replays in robot time; launch.sh sets it in lockstep. Messages taken before
+the first ``/clock`` are logged at 0, and a message is logged at the newest ``/clock`` the
+recorder has received when it takes it (as rosbag2 does: several messages may share a
+log time). Topic discovery runs on steady time, so that it works before sim time starts.
 
 The receiving thread only takes messages: it wakes at most every ``take_interval`` and
 then takes everything every subscription has waiting (one executor wake-up for many
 messages, not one per message: at a robot's rates the wake-ups, not the messages, were
-the cost) and queues it; a writer thread (``writer_thread``) serializes, compresses and splits, behind a
-queue bounded by ``max_queue_bytes`` (what does not fit is dropped and counted as lost).
+the cost; a log time is therefore up to ``take_interval`` after the arrival) and queues
+it; a writer thread (``writer_thread``) serializes, compresses and splits, behind a queue
+bounded by ``max_queue_bytes`` (what does not fit is dropped and counted as lost).
 New topics are picked up as they appear. SIGINT/SIGTERM close the file
 complete and indexed; after SIGKILL, ``python -m contibot_bag.bag_cli recover`` gets
 back everything up to the last written chunk. Services ``~/pause`` and ``~/resume``.
 """
 from __future__ import annotations
 
-import bisect
 import importlib
-import struct
 import time
 from pathlib import Path
 
@@ -86,41 +84,6 @@ def offered_type_hash(infos) -> str | None:
     return None
 
 
-def clock_ns(data: bytes) -> int | None:
-    """The time in a serialized rosgraph_msgs/Clock [ns], None when it is not one."""
-    if len(data) < 12:
-        return None
-    sec, nanosec = struct.unpack_from("<iI" if data[1] & 1 else ">iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
-class ClockTimeline:
-    """The /clock messages as received: sim time [ns] at a reception time [ns]."""
-
-    KEEP = 20000
-
-    def __init__(self) -> None:
-        self.received: list[int] = []
-        self.sim: list[int] = []
-        self.trimmed = False
-
-    def add(self, received: int, sim: int) -> None:
-        if self.received and received < self.received[-1]:
-            received = self.received[-1]
-        self.received.append(received)
-        self.sim.append(sim)
-        if len(self.received) > self.KEEP:
-            del self.received[:self.KEEP // 2], self.sim[:self.KEEP // 2]
-            self.trimmed = True
-
-    def at(self, received: int) -> int:
-        """The newest sim time received by ``received`` (0 before the first /clock)."""
-        i = bisect.bisect_right(self.received, received) - 1
-        if i < 0:
-            return self.sim[0] if self.trimmed else 0
-        return self.sim[i]
-
-
 class Recorder(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
@@ -135,7 +98,6 @@ class Recorder(Node):
         self._take_batch = v["take_batch"]
         self._take_interval = v["take_interval"]
         self._last_sweep = 0.0
-        self._timeline = ClockTimeline()
         # Loss detection: gaps in the publisher's sequence numbers (topics with one publisher).
         # Sequence numbers are per publisher and the message info does not say which
         # publisher sent a message: gaps count only on topics seen with one publisher
@@ -191,40 +153,40 @@ class Recorder(Node):
             self.get_logger().info(f"recording {topic} [{type_name}]")
 
     def _on_message(self, topic: str, data: bytes, info) -> None:
-        """The executor took one message: wait until ``take_interval`` has passed since
-        the last sweep, so that what arrives meanwhile on every topic comes in this one
-        wake-up, then take everything every subscription holds."""
-        wait = self._last_sweep + self._take_interval - time.monotonic()
-        if wait > 0:
-            time.sleep(wait)
-        self._last_sweep = time.monotonic()
+        """The executor took one message. With ``take_interval``: wait until that long has
+        passed since the last sweep, so that what arrives meanwhile on every topic comes in
+        this one wake-up, then take everything every subscription holds (0: only this
+        subscription's, at once). Log times are read as each message is taken, so the
+        file's order is log-time order."""
+        topics = [topic]
+        if self._take_interval > 0:
+            wait = self._last_sweep + self._take_interval - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            self._last_sweep = time.monotonic()
+            topics += [t for t in self._subs if t != topic]
         clock = self.get_clock()
         taken = {topic: [(data, info, clock.now().nanoseconds)]}
-        for name in [topic] + [t for t in self._subs if t != topic]:
-            sub = self._subs[name]
-            if sub is None:
-                continue
-            batch = taken.setdefault(name, [])
-            with sub.handle:
-                while len(batch) < self._take_batch:
-                    more = sub.handle.take_message(sub.msg_type, True)
-                    if more is None:
-                        break
-                    batch.append((more[0], more[1], clock.now().nanoseconds))
-        if self.paused:
-            return
-        sim = clock.ros_time_is_active
-        for payload, meta, _ in taken.get("/clock", ()):
-            t = clock_ns(payload)
-            if t is not None and meta.get("received_timestamp"):
-                self._timeline.add(meta["received_timestamp"], t)
-        from_timeline = sim and "/clock" in self._subs
-        records = []
-        for name, batch in taken.items():
-            records += self._records(name, batch, sim, from_timeline)
-        self.writer.put_many(records)
+        try:
+            for name in topics:
+                sub = self._subs[name]
+                if sub is None:
+                    continue
+                batch = taken.setdefault(name, [])
+                with sub.handle:
+                    while len(batch) < self._take_batch:
+                        more = sub.handle.take_message(sub.msg_type, True)
+                        if more is None:
+                            break
+                        batch.append((more[0], more[1], clock.now().nanoseconds))
+        finally:        # (SIGINT mid-sweep: what was taken is still written)
+            if not self.paused:
+                records = []
+                for name, batch in taken.items():
+                    records += self._records(name, batch)
+                self.writer.put_many(records)
 
-    def _records(self, topic: str, batch: list, sim: bool, from_timeline: bool) -> list:
+    def _records(self, topic: str, batch: list) -> list:
         """(topic, payload, log time, publish time) of one topic's taken messages, with
         the loss count from their sequence numbers."""
         single = self._single_publisher.get(topic)
@@ -241,14 +203,7 @@ class Recorder(Node):
                     self.get_logger().warn(f"{topic}: {seq - last - 1} message(s) lost before this one",
                                            throttle_duration_sec=1.0)
                 self._last_seq[topic] = seq
-            received = meta.get("received_timestamp") or 0
-            if from_timeline and received:
-                log = self._timeline.at(received)
-            elif not sim and received:
-                log = received
-            else:
-                log = taken_at
-            records.append((topic, payload, log, int(meta.get("source_timestamp", taken_at))))
+            records.append((topic, payload, taken_at, int(meta.get("source_timestamp", taken_at))))
         return records
 
     def _diagnose(self):
@@ -278,6 +233,8 @@ class Recorder(Node):
         return response
 
     def _resume(self, request, response):
+        # What was discarded while paused is not lost: sequence gaps count from here.
+        self._last_seq.clear()
         self.paused, response.success, response.message = False, True, "recording resumed"
         return response
 
