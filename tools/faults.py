@@ -545,7 +545,7 @@ class KillCampaign:
         try:
             wait_for(lambda: last() is not None and cdr_stamp(last()[1]) >= target, timeout,
                      f"the plant's time to pass {seconds:g} s beyond the kill")
-        except AssertionError:
+        except WaitTimeout:
             pass          # the checks that follow say what the plant did not do
 
     def status_before(self, t: float):

@@ -32,12 +32,7 @@ import time
 
 import rclpy
 
-from .service_call import RESEND_S, call
-
-# Trigger services that may be served twice: these are asked again until they answer (an
-# answer can be lost just after discovery); any other (reset, play_next, toggle_paused) is
-# sent once.
-IDEMPOTENT_TRIGGERS = ("/pause", "/resume")
+from .service_call import RESEND_S, call, trigger_resend
 
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
               6: "a bool array", 7: "an integer array", 8: "a double array", 9: "a string array"}
@@ -173,8 +168,7 @@ def trigger(node, args):
     client = _client(node, Trigger, args.service, args.timeout)
 
     def send() -> str:
-        resend = RESEND_S if args.service.endswith(IDEMPOTENT_TRIGGERS) else None
-        response = _send(node, client, Trigger.Request(), args.timeout, resend)
+        response = _send(node, client, Trigger.Request(), args.timeout, trigger_resend(args.service))
         if not response.success:
             raise RuntimeError(f"{args.service}: {response.message}")
         return f"{args.service}: {response.message}"

@@ -55,6 +55,17 @@ class PendingCall:
         self.futures = []
 
 
+# Trigger services that may be served twice: asked again until they answer. Any other
+# Trigger (a reset, play_next, toggle_paused) is sent once.
+IDEMPOTENT_TRIGGERS = ("/pause", "/resume")
+
+
+def trigger_resend(service: str) -> float | None:
+    """The ``resend`` for a std_srvs/Trigger service of this name: RESEND_S when it may be
+    served twice (``.../pause``, ``.../resume``), else None (sent once)."""
+    return RESEND_S if service.endswith(IDEMPOTENT_TRIGGERS) else None
+
+
 def call(client, request, timeout: float, wait: Callable[[float], None],
          resend: float | None = RESEND_S):
     """The answer to request, or None if none came within timeout [s]. ``wait(seconds)``

@@ -31,6 +31,7 @@ import math
 import re
 import time
 from collections import OrderedDict
+from itertools import islice
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -126,10 +127,7 @@ class ControllerManager(Node):
             self._pending[key] = now
             if len(self._pending) > 1000:
                 # Bounded, but never by dropping the oldest: both clocks count from it.
-                oldest = self._pending.popitem(last=False)
-                self._pending.popitem(last=False)
-                self._pending[oldest[0]] = oldest[1]
-                self._pending.move_to_end(oldest[0], last=False)
+                del self._pending[next(islice(self._pending, 1, None))]
             if self._fallback_timer is None:   # else it re-arms itself for what is left
                 self._arm(self.params["fallback_timeout"] - (now - self._unanswered_since()))
         if self._pending:

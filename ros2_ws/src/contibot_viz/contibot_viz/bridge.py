@@ -56,8 +56,8 @@ class Actions:
         except a reset, which must not be served twice."""
         client = self._clients[which]
         timeout = self.timeout()
-        answer = service_call.call(client, request, timeout, time.sleep,
-                                   resend=None if which == "reset" else service_call.RESEND_S)
+        resend = service_call.trigger_resend(client.srv_name) if which in TRIGGERS else service_call.RESEND_S
+        answer = service_call.call(client, request, timeout, time.sleep, resend=resend)
         if answer is None:
             raise CallError(f"{what}: {client.srv_name} did not answer within {timeout} s "
                             "(is the node running?)")
