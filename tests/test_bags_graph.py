@@ -21,7 +21,7 @@ from std_srvs.srv import Trigger
 from contibot_bag.bag import BagWriter, bag_files, iter_records
 from contibot_bag.player_node import message_class
 from contibot_common.conversions import joint_state_msg, stamp_key
-from contibot_common.service_call import call
+from contibot_common.service_call import RESEND_S, call
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_msgs.msg import ActuatorForces, Reference
 from graph import wait_for
@@ -200,21 +200,24 @@ def collect_matched(probe, msg_type, topic: str, qos: int = 1000):
 class Service:
     """A service client of the probe whose calls are repeated until answered
     (contibot_common.service_call): the first answer of a service just discovered can be
-    lost. A copy every ``timeout`` s: for idempotent calls, or calls whose answer says what
-    was done."""
+    lost. A copy every ``timeout`` s (for calls whose answer says what was done), or every
+    ``resend`` s when given (for idempotent calls: a resume whose answer was lost has
+    already been served, and the next copy must come before the player has finished)."""
 
-    def __init__(self, probe, srv_type, name: str) -> None:
+    def __init__(self, probe, srv_type, name: str, resend: float | None = None) -> None:
         self.client, self.name = probe.node.create_client(srv_type, name), name
+        self.resend = resend
         assert self.client.wait_for_service(timeout_sec=30), f"service {name} not available"
 
     def __call__(self, request, attempts: int = 3, timeout: float = 10.0):
-        answer = call(self.client, request, attempts * timeout, time.sleep, resend=timeout)
+        answer = call(self.client, request, attempts * timeout, time.sleep, resend=self.resend or timeout)
         assert answer is not None, f"no answer of {self.name} in {attempts} calls of {timeout} s"
         return answer
 
 
 def answered(probe, srv_type, name: str, request):
-    return Service(probe, srv_type, name)(request)
+    """An idempotent call (a resume), asked again every RESEND_S until answered."""
+    return Service(probe, srv_type, name, resend=RESEND_S)(request)
 
 
 def play(procs, probe, params, topic="joint_states"):
