@@ -35,7 +35,7 @@ def latest_key(box) -> int:
 
 
 def start_graph(procs, probe, active="pd", laws=("pd", "smc", "pd_fsmc"), fallback="pd",
-                plant=None, blend_time=0.05):
+                plant=None, blend_time=0.05, manager=None):
     """Lockstep plant, reference, the given controllers and the manager; the plant is
     resumed once the probe knows the publishers of every topic it collects."""
     procs.start("contibot_sim", "plant", {"mode": "lockstep", "start_paused": True, **(plant or {})})
@@ -43,7 +43,7 @@ def start_graph(procs, probe, active="pd", laws=("pd", "smc", "pd_fsmc"), fallba
     controllers = {law: procs.start("contibot_control", f"{law}_controller") for law in laws}
     procs.start("contibot_control", "controller_manager",
                 {"active_controller": active, "fallback_controller": fallback,
-                 "blend_time": blend_time})
+                 "blend_time": blend_time, **(manager or {})})
     probe.wait_discovered()
     assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
     return controllers
@@ -128,6 +128,44 @@ def test_runtime_switch_through_set_parameters(procs, probe):
     print(f"hard switch pd -> smc at t={time_from_msg(switch.header.stamp):.3f} s, "
           f"force jump {switch.force_jump:.3f} N")
     assert switch.blend_time == 0.0 and np.isfinite(switch.force_gap) and np.isfinite(switch.force_jump)
+
+
+def test_scheduled_switch_lands_on_the_state_of_its_time(procs, probe):
+    """A switch scheduled at robot time T (at start, from a parameters file's values, and at
+    runtime) lands on the state stamped T, every core kept busy; a time already passed is
+    refused and nothing is scheduled."""
+    from test_launch_graph import Hogs
+    relayed = probe.collect(ActuatorForces, "actuator_forces", qos=1000)
+    smc = probe.collect(ActuatorForces, "smc_controller/actuator_forces", qos=1000)
+    switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
+    hogs = Hogs(seconds=120)
+    try:
+        start_graph(procs, probe, active="pd", laws=("pd", "smc"), blend_time=0.0,
+                    manager={"scheduled_controller": "smc", "scheduled_time": 0.5})
+        wait_for(lambda: any(m.reason == "scheduled" for _, m in switches), 60, "the scheduled switch")
+        first = next(m for _, m in switches if m.reason == "scheduled")
+        assert (first.previous, first.active) == ("pd", "smc")
+        assert stamp_key(first.header.stamp) == 500_000_000, time_from_msg(first.header.stamp)
+        wait_for(lambda: latest_key(relayed) > 600_000_000, 60, "the loop under smc")
+        # From the scheduled state on, every relayed command is smc's (a hard switch).
+        assert_from([m for _, m in relayed if stamp_key(m.header.stamp) >= 500_000_000][:50], smc)
+        values = probe.get_parameters("controller_manager", ["active_controller", "scheduled_controller"])
+        assert values == {"active_controller": "smc", "scheduled_controller": ""}, values
+        # The past is refused, naming the parameter and the robot's time.
+        result = set_parameters(probe, "controller_manager", scheduled_time=0.1)[0]
+        assert result.successful        # no controller scheduled: a time alone schedules nothing
+        result = set_parameters(probe, "controller_manager", scheduled_controller="pd")[0]
+        assert not result.successful and "scheduled_time 0.1 s has passed" in result.reason, result.reason
+        # At runtime: the time first, then the controller (two `ros2 param set` calls).
+        at = round(latest_key(relayed) * 1e-9 + 1.0, 2)
+        results = set_parameters(probe, "controller_manager", scheduled_time=at, scheduled_controller="pd")
+        assert all(r.successful for r in results), [r.reason for r in results]
+        wait_for(lambda: sum(m.reason == "scheduled" for _, m in switches) == 2, 60, "the second switch")
+        second = [m for _, m in switches if m.reason == "scheduled"][1]
+        assert (second.previous, second.active) == ("smc", "pd")
+        assert stamp_key(second.header.stamp) == round(at * 1e9), (at, time_from_msg(second.header.stamp))
+    finally:
+        hogs.stop()
 
 
 def test_bad_names_and_gains_are_refused_with_reasons(procs, probe):

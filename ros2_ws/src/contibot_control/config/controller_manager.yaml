@@ -14,3 +14,11 @@
     blend_time: 0.05
     # silence of the active controller before fallback [s] (> 0.0 and <= 10.0; runtime)
     fallback_timeout: 0.25
+    # switch to this controller at the first state stamped at or after scheduled_time (the graph
+    #   keeps the time, not a client; '' = none; set it with scheduled_time in one
+    #   SetParametersAtomically or a parameters file) (one of ['', 'pd', 'smc', 'pd_fsmc',
+    #   'ctc']; runtime)
+    scheduled_controller: ''
+    # robot time of the scheduled switch; refused once the robot has passed it [s] (>= 0.0 and
+    #   <= 10000000.0; runtime)
+    scheduled_time: 0.0

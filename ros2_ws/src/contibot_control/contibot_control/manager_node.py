@@ -24,6 +24,15 @@ lengthen the plant's time without commands). Silence
 while no state arrives (the plant paused or not started) is not a controller fault.
 A state the plant sends again (lockstep re-sends a state nobody answered) gets the same
 relayed command again: relaying is idempotent per stamp.
+
+A switch at a given robot time is kept by the graph, not by a client racing the clock:
+``scheduled_controller`` and ``scheduled_time`` (set together, or in a parameters file)
+make the manager switch at the first state stamped at or after that time, whichever of
+that state and an answer to it reaches the manager first. In lockstep the plant waits for
+that state's answer, so the switch lands on exactly that state whatever the load; in
+realtime on the first state the manager sees from that time on. A time the robot has
+already passed is refused. Like a fallback, a scheduled switch blends from the forces
+last relayed (what the plant applies), so that it is the same in every lockstep run.
 """
 from __future__ import annotations
 
@@ -96,6 +105,8 @@ class ControllerManager(Node):
         self.create_timer(0.1, self._watchdog)
         self._last_switch = "none"
         self._fallbacks = 0
+        self._schedule: tuple[str, int] | None = None    # (controller, stamp key [ns])
+        self._set_schedule()
         Diagnostics(self, self._diagnose)
         self._announce(0.0, "", self.active, "startup", math.nan, math.nan)
 
@@ -123,6 +134,7 @@ class ControllerManager(Node):
             self._on_time_reset()
         self._older_in_a_row = 0
         previous, self._state_key = self._state_key, key
+        self._scheduled_switch(key)
         if key > self._answered_key and key not in self._pending:
             self._pending[key] = now
             if len(self._pending) > 1000:
@@ -185,18 +197,64 @@ class ControllerManager(Node):
         self._watchdog()
 
     def _validate(self, changes: dict) -> str:
-        """On-set: a switch only to a running controller (nothing changes here)."""
+        """On-set: a switch only to a running controller, a schedule only for a time still
+        to come (nothing changes here)."""
         name = changes.get("active_controller")
-        if name is None or name == self.active or self._alive(name):
-            return ""
-        return (f"controller {name!r} is not running (no forces from "
-                f"{name}_controller/actuator_forces); active stays {self.active!r}")
+        if name is not None and name != self.active and not self._alive(name):
+            return (f"controller {name!r} is not running (no forces from "
+                    f"{name}_controller/actuator_forces); active stays {self.active!r}")
+        merged = {**self.params.values, **changes}
+        scheduled = merged["scheduled_controller"]
+        if scheduled and ({"scheduled_controller", "scheduled_time"} & changes.keys()):
+            at = merged["scheduled_time"]
+            if round(at * 1e9) <= self._state_key:
+                return (f"scheduled_time {at} s has passed: the robot is at t = "
+                        f"{self._state_key * 1e-9:.3f} s (ask for a later time, or set "
+                        f"active_controller to switch now); nothing scheduled")
+        return ""
 
     def _apply(self, changes: dict) -> None:
-        """Post-set: switch (a fallback has switched already and then set the parameter)."""
+        """Post-set: switch (a fallback or a scheduled switch has switched already and then
+        set the parameter), or keep the new schedule."""
         name = changes.get("active_controller")
         if name is not None and name != self.active:
             self._switch(name, "parameter")
+        if {"scheduled_controller", "scheduled_time"} & changes.keys():
+            self._set_schedule()
+
+    def _set_schedule(self) -> None:
+        name, at = self.params["scheduled_controller"], self.params["scheduled_time"]
+        previous, self._schedule = self._schedule, (name, round(at * 1e9)) if name else None
+        if self._schedule is not None:
+            self.get_logger().info(f"switch to {name!r} scheduled at robot time {at} s")
+        elif previous is not None:
+            self.get_logger().info(f"scheduled switch to {previous[0]!r} cleared")
+
+    def _scheduled_switch(self, key: int) -> bool:
+        """Switch as scheduled once a state (or an answer) stamped ``key`` [ns] reaches the
+        scheduled time; the parameters then say what happened (active_controller set,
+        scheduled_controller cleared). True when it switched."""
+        if self._schedule is None or key < self._schedule[1]:
+            return False
+        name, at = self._schedule
+        self._schedule = None
+        switched = False
+        if name != self.active:
+            if not self._alive(name):
+                self.get_logger().error(
+                    f"scheduled switch to {name!r} at t = {at * 1e-9:.3f} s not done: it is not "
+                    f"running (no forces from {name}_controller/actuator_forces); active stays "
+                    f"{self.active!r}")
+            else:
+                self._switch(name, "scheduled")
+                switched = True
+        updates = [Parameter("scheduled_controller", value="")]
+        if self.active == name:
+            updates.append(Parameter("active_controller", value=name))
+        for result in self.set_parameters(updates):
+            if not result.successful:
+                self.get_logger().error(f"after the scheduled switch: {result.reason}")
+        return switched
 
     def _switch(self, name: str, reason: str) -> None:
         mid_blend = self._blend is not None
@@ -205,7 +263,7 @@ class ControllerManager(Node):
         previous, self.active = self.active, name
         # From what the plant gets now: the old controller's output, or, after a fallback
         # or in the middle of another blend, the forces last relayed (held).
-        held = self._last_relayed if reason == "fallback" or mid_blend else None
+        held = self._last_relayed if reason in ("fallback", "scheduled") or mid_blend else None
         self._blend = Blend(previous, reason, held)
         # What the new one has answered already no longer waits.
         self._pending.clear()
@@ -264,6 +322,7 @@ class ControllerManager(Node):
             return
         self._last_seen[name] = time.monotonic()
         self._latest[name] = msg
+        switched = self._scheduled_switch(stamp_key(msg.header.stamp))
         if name != self.active:
             return
         key = stamp_key(msg.header.stamp)
@@ -274,7 +333,7 @@ class ControllerManager(Node):
         self._answered(key)
         if key != self._relayed_key:
             self._relay(msg)
-        elif self._relayed_msg is not None:
+        elif self._relayed_msg is not None and not switched:
             # A second answer to the same stamp (the plant sent that state again because
             # the first command did not reach it): send the same command again.
             self.pub.publish(self._relayed_msg)

@@ -38,6 +38,12 @@ MANAGER = [
          0.0, 5.0),
     Spec("fallback_timeout", 0.25, "silence of the active controller before fallback [s]",
          0.0, 10.0, open_lo=True),
+    Spec("scheduled_controller", "", "switch to this controller at the first state stamped at "
+         "or after scheduled_time (the graph keeps the time, not a client; '' = none; set it "
+         "with scheduled_time in one SetParametersAtomically or a parameters file)",
+         choices=("",) + tuple(LAW_NAMES)),
+    Spec("scheduled_time", 0.0, "robot time of the scheduled switch; refused once the robot "
+         "has passed it [s]", 0.0, 1e7),
 ]
 
 NODES: dict[str, list[Spec]] = {"reference": REFERENCE, "controller_manager": MANAGER,

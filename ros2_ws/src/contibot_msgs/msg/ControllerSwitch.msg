@@ -2,7 +2,7 @@
 std_msgs/Header header   # stamp: the state stamp at which the new controller took over [s]
 string previous          # controller in charge before ("" at start)
 string active            # controller in charge from now on
-string reason            # "parameter", "fallback" or "startup"
+string reason            # "parameter", "scheduled" (scheduled_controller/scheduled_time), "fallback" or "startup"
 float64 blend_time       # the forces moved from the old output to the new one over this time [s]
 float64 force_gap        # largest difference of one actuator force between the two outputs at the switch: what a hard switch would apply [N] (NaN at startup)
 float64 force_jump       # largest change of one relayed actuator force between consecutive commands during the switch [N] (NaN at startup)
