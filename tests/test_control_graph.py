@@ -99,6 +99,37 @@ def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe, max_force
     assert np.all(rms < 0.1 * amplitude + 1e-4), rms
 
 
+def test_lockstep_actuation_delay_equals_the_offline_loop_and_is_measured(procs, probe):
+    """actuation_delay 2: the lockstep states equal the offline loop's with delay_periods 2
+    (to 1e-9, as without delay), PlantStatus says every applied command was 2 periods old, and a delay that
+    is negative, not whole or beyond the bound is refused naming the parameter."""
+    states = probe.collect(JointState, "joint_states", qos=1000)
+    status = probe.collect(PlantStatus, "status")
+    start_graph(procs, probe, active="smc", laws=("smc",), fallback="smc",
+                plant={"actuation_delay": 2})
+    wait_for(lambda: len(states) > 501, 60, "1 s of lockstep states")
+    got = {stamp_key(m.header.stamp): joint_state_arrays(m) for _, m in states}
+    trace = simulate(build("smc", defaults("smc")), Reference(), duration=1.0, delay_periods=2)
+    compared = 0
+    for t, q, q_dot in zip(trace.t, trace.q, trace.q_dot):
+        if round(t * 1e9) in got:
+            np.testing.assert_allclose(got[round(t * 1e9)][0], q, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(got[round(t * 1e9)][1], q_dot, rtol=0, atol=1e-9)
+            compared += 1
+    assert compared > 0.9 * len(trace.t), compared
+    # ... and not the undelayed loop's
+    undelayed = simulate(build("smc", defaults("smc")), Reference(), duration=1.0, delay_periods=0)
+    assert np.max(np.abs(undelayed.q[-1] - trace.q[-1])) > 1e-6
+    wait_for(lambda: status and status[-1][1].sim_time > 0.5, 10, "plant status")
+    last = status[-1][1]
+    assert last.actuation_delay == 2
+    assert last.command_age_p50 == last.command_age_p99 == last.command_age_max == 2.0, last
+    for bad in (-1, 1.5, 51, "one"):
+        result = set_parameters(probe, "plant", actuation_delay=bad)[0]
+        assert not result.successful and "actuation_delay" in result.reason, (bad, result.reason)
+    assert probe.get_parameters("plant", ["actuation_delay"]) == {"actuation_delay": 2}
+
+
 def test_runtime_switch_through_set_parameters(procs, probe):
     relayed = probe.collect(ActuatorForces, "actuator_forces", qos=1000)
     smc = probe.collect(ActuatorForces, "smc_controller/actuator_forces", qos=1000)

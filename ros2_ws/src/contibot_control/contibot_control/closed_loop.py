@@ -1,9 +1,10 @@
 """Closed loop without DDS: the plant core and a control law, sampled like lockstep.
 
 Each control period T the law sees the state at t_k and its forces, through the plant
-node's own command gate (refusal, clamp at ``max_force``, timeout), are held over
-[t_k, t_k + T] — exactly what the plant node does in lockstep mode, so offline results
-and recorded lockstep runs agree, clamp included.
+node's own command gate (refusal, clamp at ``max_force``, timeout) and delay line
+(``actuation_delay``: held over [t_{k+d}, t_{k+d+1}]), are applied — exactly what the
+plant node does in lockstep mode, so offline results and recorded lockstep runs agree,
+clamp and delay included.
 """
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY, ActuationDelay
 from contibot_sim.command_gate import CommandGate
 from contibot_sim.disturbance import DEFAULT_SIGMA, BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state
@@ -34,14 +36,14 @@ class Trace:
 
 def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, period: float = 0.002,
              plant_params: ContinuumParams | None = None, disturbance: float = 0.0,
-             seed: int = 1, dt: float = 0.001, delay_periods: int = 0,
+             seed: int = 1, dt: float = 0.001, delay_periods: int = DEFAULT_ACTUATION_DELAY,
              max_force: float = 200.0, command_timeout: float = 0.1,
              disturbance_mode: str = "additive", sigma: Sequence[float] = DEFAULT_SIGMA,
              noise: BandLimitedNoise | None = None, stop_on_fault: bool = False) -> Trace:
     """Run law against a plant starting at rest for ``duration`` seconds.
 
-    delay_periods: how many periods late the forces are applied (0 = lockstep; realtime
-    over DDS answers within a period, so its forces act one period late: 1).
+    delay_periods: the plant's ``actuation_delay``, how many periods after its state a
+    command acts (0: the paper's idealised loop; 1: a real stack's read-update-write).
     max_force, command_timeout: the plant node's parameters of the same names (defaults
     equal). disturbance, seed, disturbance_mode, sigma: the plant node's disturbance_level,
     disturbance_seed, disturbance_mode, disturbance_sigma (``contibot_sim.disturbance``);
@@ -58,19 +60,17 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     rows = []
     fault = ""
     gate = CommandGate(max_force, command_timeout, first_answer_wins=True)
-    pending: list[tuple[int, np.ndarray]] = []
+    delay = ActuationDelay(delay_periods)
     for k in range(n):
         q, q_dot = np.array(plant.q), np.array(plant.q_dot)
         ref = reference.sample(plant.t)
         # dt = 0 at the first update, as a controller node that has seen no state yet.
         out = law.update(plant.t, period if k else 0.0, q, q_dot, ref)
         rows.append((plant.t, q, q_dot, ref.q_ref, out.u, out.surface))
-        pending.append((int(round(plant.t * 1e9)), out.u))
-        if len(pending) > delay_periods:
-            key, u = pending.pop(0)
-            gate.receive(key, u, plant.t)
+        gate.receive(int(round(plant.t * 1e9)), out.u, plant.t)
+        key, forces, _ = gate.held(plant.t)
         try:
-            plant.advance(gate.forces(plant.t)[0], period)
+            plant.advance(delay.push(key, forces)[1], period)
         except PlantFault as exc:
             if not stop_on_fault:
                 raise

@@ -16,3 +16,7 @@ uint64 lockstep_resends         # lockstep: states sent again because no answer 
 bool paused                     # held by ~/pause (or start_paused) until ~/resume
 float64 latency_p50             # state-to-force latency, wall clock [s]
 float64 latency_p99             # [s]
+uint32 actuation_delay          # periods from a state to the period its answer acts in (lockstep: exactly; realtime: at least)
+float64 command_age_p50         # age of the applied commands, from the state each answered to the period it acts in [periods] (NaN before any)
+float64 command_age_p99         # [periods]
+float64 command_age_max         # [periods]

@@ -20,6 +20,12 @@
     # no valid command for this long (sim time) zeroes the forces [s] (> 0.0 and <= 60.0;
     #   runtime)
     command_timeout: 0.1
+    # periods from a state to the period its answer acts in (docs/model.md section 4). Lockstep:
+    #   exactly this (1: a ros2_control loop's read-update-write; 0: the paper's idealised
+    #   loop). Realtime: at least this, a command answering the newest state acting from the
+    #   next period at the earliest; status.command_age_* measure it [periods] (>= 0 and <= 50;
+    #   runtime)
+    actuation_delay: 0
     # lockstep: wall time to wait for the forces answering a state (re-sending it every
     #   lockstep_resend) before advancing with the last ones; counted in
     #   status.lockstep_timeouts. The first state waits for the graph to come up and is re-sent

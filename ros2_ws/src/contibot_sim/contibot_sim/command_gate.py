@@ -112,13 +112,21 @@ class CommandGate:
 
     def forces(self, sim_time: float) -> tuple[list[float], bool]:
         """The forces to hold from ``sim_time`` on, and whether they just timed out."""
+        _, forces, just_timed_out = self.held(sim_time)
+        return forces, just_timed_out
+
+    def held(self, sim_time: float) -> tuple[int, list[float], bool]:
+        """As :meth:`forces`, with the stamp key [ns] of the state the forces answer (-1:
+        zero forces, no command or timed out) first."""
         with self._lock:
             just_timed_out = False
             if not self.timed_out and sim_time - self.command_time > self.command_timeout:
                 self.timed_out = True
                 self.counts["timeouts"] += 1
                 just_timed_out = True
-            return ([0.0] * 6 if self.timed_out else list(self.command)), just_timed_out
+            if self.timed_out:
+                return -1, [0.0] * 6, just_timed_out
+            return self.command_key, list(self.command), just_timed_out
 
     def latencies(self) -> list[float]:
         with self._lock:

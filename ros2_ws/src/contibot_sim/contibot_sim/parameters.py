@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from contibot_common.params import Spec
 
+from .actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
 from .disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
 from .dynamics import ContinuumParams
 
@@ -29,6 +30,11 @@ PLANT = [
          0.0, 1e6, open_lo=True),
     Spec("command_timeout", 0.1, "no valid command for this long (sim time) zeroes the forces [s]",
          0.0, 60.0, open_lo=True),
+    Spec("actuation_delay", DEFAULT_ACTUATION_DELAY, "periods from a state to the period its "
+         "answer acts in (docs/model.md section 4). Lockstep: exactly this (1: a ros2_control "
+         "loop's read-update-write; 0: the paper's idealised loop). Realtime: at least this, "
+         "a command answering the newest state acting from the next period at the earliest; "
+         "status.command_age_* measure it [periods]", 0, MAX_DELAY),
     Spec("lockstep_timeout", 5.0, "lockstep: wall time to wait for the forces answering a "
          "state (re-sending it every lockstep_resend) before advancing with the last ones; "
          "counted in status.lockstep_timeouts. The first state waits for the graph to come "

@@ -28,6 +28,7 @@ from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
+from .actuation import ActuationDelay, CommandAge
 from .command_gate import CommandGate
 from .disturbance import BandLimitedNoise
 from .dynamics import ContinuumParams, rest_state
@@ -62,6 +63,11 @@ class PlantNode(Node):
         # state repeat it); realtime: the newest command wins.
         self.gate = CommandGate(v["max_force"], v["command_timeout"],
                                 first_answer_wins=v["mode"] == "lockstep")
+        # What the gate holds reaches the plant actuation_delay periods later (lockstep), or
+        # that many periods late at least (realtime, whose step starts at the state it
+        # publishes: the answer to that state acts from the next period on at the earliest).
+        self.delay = ActuationDelay(self._line_length(v))
+        self.age = CommandAge(round(self.period * 1e9))
         self._last_msg: JointState | None = None
         drives = (self._publish, self._step, lambda: self.plant.running)
         if self.mode == "lockstep":
@@ -97,6 +103,9 @@ class PlantNode(Node):
     def _initial_q(p: ContinuumParams, offset) -> list[float]:
         return (rest_state(p) + np.asarray(offset, dtype=float)).tolist()
 
+    def _line_length(self, v: dict) -> int:
+        return v["actuation_delay"] if self.mode == "lockstep" else max(0, v["actuation_delay"] - 1)
+
     @staticmethod
     def _disturbance(v: dict) -> BandLimitedNoise | None:
         if v["disturbance_level"] == 0.0:
@@ -128,6 +137,8 @@ class PlantNode(Node):
             self.plant.q0, self.plant.q_dot0 = q0, list(v["initial_velocity"])
             if any(k in changes for k in DISTURBANCE):
                 self.plant.disturbance = self._disturbance(v)
+            if "actuation_delay" in changes:
+                self.delay.resize(self._line_length(v))
 
     # -- inputs -----------------------------------------------------------------------
     def _on_forces(self, msg: ActuatorForces) -> None:
@@ -152,6 +163,7 @@ class PlantNode(Node):
         with self._lock:
             self.plant.reset()
             self.gate.reset()
+            self.delay.reset()
             self._last_msg = None        # never re-send a state of the old time line
             self._reset_pending.set()    # the loop sends the t = 0 state before any step
             self.pacer.wake()            # a lockstep wait ends at once
@@ -172,11 +184,14 @@ class PlantNode(Node):
 
     # -- the loop ---------------------------------------------------------------------
     def _current_forces(self) -> list[float]:
-        forces, just_timed_out = self.gate.forces(self.plant.t)
+        """The forces for the period that starts now: the gate's, through the delay line."""
+        key, forces, just_timed_out = self.gate.held(self.plant.t)
         if just_timed_out:
             self.get_logger().warn(
                 f"no actuator_forces for {self.gate.command_timeout} s: forces set to zero")
-        return forces
+        applied_key, applied = self.delay.push(key, forces)
+        self.age.applied(stamp_key(time_to_msg(self.plant.t)), applied_key)
+        return applied
 
     def _publish(self, again: bool = False) -> int:
         """Send the current state (``again``: the same message once more, unless a reset
@@ -275,6 +290,8 @@ class PlantNode(Node):
         msg.paused = self.pacer.paused
         msg.latency_p50 = float(np.percentile(lat, 50))
         msg.latency_p99 = float(np.percentile(lat, 99))
+        msg.actuation_delay = self.params["actuation_delay"]
+        msg.command_age_p50, msg.command_age_p99, msg.command_age_max = self.age.summary()
         self.pub_status.publish(msg)
 
     def _diagnose(self):
@@ -291,7 +308,9 @@ class PlantNode(Node):
                   "clamped_commands": self.gate.counts["clamped"],
                   "command_timeouts": self.gate.counts["timeouts"],
                   "lockstep_timeouts": counts["lockstep_timeouts"], "fault": self.plant.fault,
-                  "paused": self.pacer.paused}
+                  "paused": self.pacer.paused, "actuation_delay": self.params["actuation_delay"],
+                  **dict(zip(("command_age_p50", "command_age_p99", "command_age_max"),
+                             self.age.summary()))}
         if self.plant.fault:
             return ERROR, f"stopped: {self.plant.fault}", values
         if self.mode == "realtime" and d_late > 0.01 * max(1, d_steps + d_late):
