@@ -1,13 +1,15 @@
 """Offline comparison of recorded runs: metrics.json, report.md and figures.
 
-    python -m contibot_analysis.compare --out results/ BAG [BAG ...]
+    python -m contibot_analysis.compare [--out DIR | --results-root DIR] BAG [BAG ...]
 
 Each bag holds one run per robot namespace; the controller and the disturbance come from
 the bag's ``metadata.yaml`` custom_data or the ``run.yaml`` beside it (``runs``). The
 reference's centre, amplitude and frequency are fitted to the recorded reference (its
 frequency from its own acceleration), not taken from code defaults. ``--offline`` adds
 the offline study (``study``: seeds, sensitivity, model error), ``--calibration`` the
-calibration record. Errors are one line on stderr and exit code 1.
+calibration record. Without ``--out`` everything goes into a new folder
+``<results root>/<YYYYmmdd-HHMMSS>`` (the naming of run.sh's results), printed at the end.
+Errors are one line on stderr and exit code 1.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import argparse
 import json
 import multiprocessing
 import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -60,11 +63,31 @@ def case_of(run: Run, runs: list[Run], period: float | None) -> dict:
     return {"label": run.label, "path": run.path, "namespace": run.namespace,
             "controller": run.controller, "disturbance": run.disturbance,
             "mode": str(run.info.get("disturbance_mode", "multiplicative" if run.disturbance else "none")),
-            "seed": run.info.get("seed") if run.disturbance > 0 else None, "info": run.info, "status": run.status,
+            "seed": _seed(run.info.get("seed")) if run.disturbance > 0 else None,
+            "info": run.info, "status": run.status,
             "complete": run.complete, "span": [float(run.t[0]), float(run.t[-1])],
             "fit": {"center": fit.center.tolist(), "amplitude": fit.amplitude.tolist(),
                     "phase": fit.phase.tolist(), "frequency": fit.frequency, "residual": fit.residual},
             **ev}
+
+
+def _seed(seed):
+    """A seed read as a number (custom_data, run.yaml) back to the integer it was, if it was one."""
+    return int(seed) if isinstance(seed, float) and seed.is_integer() else seed
+
+
+def new_results_folder(root: Path) -> Path:
+    """A new folder ``root/<YYYYmmdd-HHMMSS>`` (``-2``, ``-3``, ... when that second's is taken)."""
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for k in range(1, 1000):
+        folder = root / (stamp if k == 1 else f"{stamp}-{k}")
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        return folder
+    raise OSError(f"{root}: no free results folder for {stamp}")
 
 
 def lockstep_check(cases: list[dict], runs: list[Run], traces_file: Path) -> None:
@@ -137,7 +160,10 @@ def draw(jobs: list[tuple[str, Callable, tuple, dict]], workers: int,
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     parser = argparse.ArgumentParser(prog=prog, description="Compare controllers from recorded bags.")
     parser.add_argument("bags", nargs="+", help="bag folders or .mcap files")
-    parser.add_argument("--out", default="results", help="output folder (default results/)")
+    parser.add_argument("--out", help="output folder (default: a new <results root>/<YYYYmmdd-HHMMSS>/)")
+    parser.add_argument("--results-root", default="results",
+                        help="where the new folder goes without --out (default results/; compare.sh: the "
+                             "workspace's results/, beside run.sh's)")
     parser.add_argument("--period", type=float, help="reference period [s] (default: from the "
                         "recorded reference)")
     parser.add_argument("--params", help="YAML of the parameters used, copied into the report")
@@ -154,8 +180,11 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
             raise BagError(f"--period must be > 0, got {args.period}")
         runs = [run for b in args.bags for run in load_runs(Path(b))]
         cases = [case_of(run, runs, args.period) for run in runs]
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+        if args.out:
+            out = Path(args.out)
+            out.mkdir(parents=True, exist_ok=True)
+        else:
+            out = new_results_folder(Path(args.results_root))
         params = read_yaml(Path(args.params), "--params") if args.params else {}
         offline = json.loads(Path(args.offline).read_text()) if args.offline else None
         if args.offline:
@@ -178,6 +207,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
         print(f"compare: a figure process died ({one_line(exc)}); try --jobs 1", file=sys.stderr)
         return 1
     print(f"compare: {len(runs)} runs -> {out}/report.md, metrics.json, {len(figs)} figures")
+    print(f"compare: results in {out}")
     return 0
 
 

@@ -6,6 +6,33 @@ import yaml
 from .claims import PAPER, claims, spread
 from .metrics import DEFINITIONS
 
+WINDOWS = "start-up overshoot over the whole run, every other figure over the analysed window W"
+
+
+def disturbance_text(case: dict) -> str:
+    """'none' for an undisturbed run, else the level and the mode ('0.4 additive')."""
+    return f"{case['disturbance']:g} {case['mode']}" if case["disturbance"] > 0 else "none"
+
+
+def _level(case: dict) -> str:
+    return f"{case['disturbance']:g}" if case["disturbance"] > 0 else "none"
+
+
+def seed_text(seed) -> str:
+    """A seed as an integer ('1', not '1.0'); '-' for none (an undisturbed run)."""
+    if seed is None:
+        return "-"
+    return f"{int(seed)}" if float(seed).is_integer() else f"{seed}"
+
+
+def window_text(cases: list[dict]) -> str:
+    """What a table's figures cover: the runs' length and the analysed window W."""
+    spans = sorted({(round(c["summary"]["window"][0], 2), round(c["summary"]["window"][1], 1))
+                    for c in cases if not c["summary"]["diverged"]})
+    if not spans:
+        return "every run diverged"
+    return "; ".join(f"{end:g} s runs, W = [{start:g}, {end:g}] s" for start, end in spans)
+
 
 def _status(case: dict) -> str:
     s = case.get("status") or {}
@@ -29,8 +56,8 @@ def runs_section(cases: list[dict]) -> list[str]:
         elif expected and c["span"][1] < float(expected) - 0.01:
             span += f" (the run was to last {float(expected):g} s)"
         w = c["summary"]["window"]
-        lines.append(f"| {c['label']} | {c['controller']} | {c['disturbance']:g} {c['mode']} | "
-                     f"{c['seed'] if c['seed'] is not None else '-'} | {span} | {w[0]:.3f} to {w[1]:.3f} | "
+        lines.append(f"| {c['label']} | {c['controller']} | {disturbance_text(c)} | "
+                     f"{seed_text(c['seed'])} | {span} | {w[0]:.3f} to {w[1]:.3f} | "
                      f"{c['fit']['frequency']:.4g} Hz, {c['fit']['residual']:.1e} | "
                      + (f"{c['offline_max_dq']:.1e} over {c['offline_samples']} states"
                         if "offline_max_dq" in c else "-") + f" | {_status(c)} |")
@@ -38,7 +65,11 @@ def runs_section(cases: list[dict]) -> list[str]:
 
 
 def headline(cases: list[dict]) -> list[str]:
+    seeds = sorted({int(c["seed"]) for c in cases if c["seed"] is not None})
     lines = ["## The recorded runs, mean over the six coordinates (percentages of each amplitude)", "",
+             "One run per case" + (f" (seed {', '.join(map(str, seeds))} of the disturbed ones; the claims and "
+                                   "the seeds table give every seed)" if seeds else "")
+             + f"; {window_text(cases)}: {WINDOWS}.", "",
              "| controller | disturbance | paper overshoot % | start-up overshoot % (worst coordinate) | "
              "steady overshoot % | RMS error % | peak reach | phase lag ms | HF force N | force TV N/s | "
              "effort N |", "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -46,7 +77,7 @@ def headline(cases: list[dict]) -> list[str]:
         s = c["summary"]
         paper = PAPER.get((c["controller"], c["disturbance"] > 0))
         flag = " **diverged**" if s["diverged"] else ""
-        lines.append(f"| {c['controller']}{flag} | {c['disturbance']:g} {c['mode']} | "
+        lines.append(f"| {c['controller']}{flag} | {disturbance_text(c)} | "
                      f"{'' if paper is None else f'{paper:g}'} | {s['overshoot_startup_pct']:.2f} "
                      f"({s['overshoot_startup_worst_pct']:.2f}) | {s['overshoot_steady_pct']:.2f} | "
                      f"{s['rms_error_pct']:.2f} | {s['peak_reach']:.3f} | {1e3 * s['phase_lag_s']:.1f} | "
@@ -60,7 +91,7 @@ def seeds_section(all_cases: list[dict], level: float) -> list[str]:
              f"Seeds {', '.join(str(int(s)) for s in seeds)}: the recorded (graph) run for the first, the "
              "offline loop (the same code as the lockstep graph: the runs table below gives the largest "
              "difference from each bag) for the others. smc_sign: SMC with the sign function (phi = K T / 10), "
-             "offline only.", "",
+             f"offline only. {window_text([c for c in all_cases if c['disturbance'] == level])}: {WINDOWS}.", "",
              "| controller | start-up overshoot % | steady overshoot % | RMS error % | noise-induced error % | "
              "HF force N | diverged |", "|---|---|---|---|---|---|---|"]
     for law in ("pd", "smc", "smc_sign", "pd_fsmc"):
@@ -81,7 +112,7 @@ def details(cases: list[dict]) -> list[str]:
              "max abs | IAE | settling s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in cases:
         for r in c["joints"]:
-            lines.append(f"| {c['controller']} | {c['disturbance']:g} | {r['joint']} | "
+            lines.append(f"| {c['controller']} | {_level(c)} | {r['joint']} | "
                          f"{r['overshoot_startup_pct']:.2f} | {r['overshoot_steady_pct']:.2f} | "
                          f"{r['peak_reach']:.3f} | {1e3 * r['phase_lag_s']:.1f} | {r['rms_error_pct']:.2f} | "
                          f"{r['rms_error']:.3g} | {r['max_abs_error']:.3g} | {r['iae']:.3g} | "
@@ -91,15 +122,33 @@ def details(cases: list[dict]) -> list[str]:
               "|---|---|---|---|---|---|"]
     for c in cases:
         for r in c["actuators"]:
-            lines.append(f"| {c['controller']} | {c['disturbance']:g} | {r['actuator']} | {r['effort']:.3g} | "
+            lines.append(f"| {c['controller']} | {_level(c)} | {r['actuator']} | {r['effort']:.3g} | "
                          f"{r['chattering_hf']:.3g} | {r['chattering_tv']:.4g} |")
     return lines
 
 
-def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] | None) -> list[str]:
+def _robustness_runs(model_cases: list[dict] | None, sweep: list[dict] | None) -> str:
+    """Which runs the robustness claim's figures come from."""
+    parts = [f"the offline model-error runs ({window_text(model_cases)})"] if model_cases else []
+    durations = sorted({sw["duration"] for sw in sweep or [] if "duration" in sw})
+    if sweep:
+        runs = f" ({', '.join(f'{d:g}' for d in durations)} s runs)" if durations else ""
+        parts.append(f"the sweep's plants{runs}")
+    return f" Robustness: {' and '.join(parts)}." if parts else ""
+
+
+def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] | None,
+                   sweep: list[dict] | None = None) -> list[str]:
+    seeds = sorted({int(c["seed"]) for c in all_cases if c["seed"] is not None and c["disturbance"] == level})
     lines = ["## Claims of the paper", "",
+             "Every figure by the definitions at the end (a mean over the six coordinates, in % of each "
+             "amplitude, or over the six actuators): without disturbance the one run of each controller, at "
+             f"level {level:g} mean [min, max] over seeds {', '.join(map(str, seeds)) or '-'}"
+             + (" (the recorded run and the offline loop)" if len(seeds) > 1 else "")
+             + f"; {window_text(all_cases)}; {WINDOWS}."
+             + _robustness_runs(model_cases, sweep), "",
              "| claim | our figure | verdict | reason |", "|---|---|---|---|"]
-    for c in claims(all_cases, level, model_cases):
+    for c in claims(all_cases, level, model_cases, sweep):
         lines.append(f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.reason} |")
     return lines
 
@@ -119,7 +168,7 @@ def report(cases: list[dict], figs: list[str], params: dict, offline: dict | Non
                                if not any(c["controller"] == g["controller"] and c["disturbance"] == g["disturbance"]
                                           and c["seed"] == g["seed"] for g in cases)]
     model_cases = (offline or {}).get("model_error")
-    lines += claims_section(all_cases, level, model_cases) + [""]
+    lines += claims_section(all_cases, level, model_cases, (offline or {}).get("sweep")) + [""]
     lines += headline(cases) + [""]
     if offline:
         lines += seeds_section(all_cases, level) + [""]

@@ -55,6 +55,7 @@ MODEL_CASES += [(f"all {100 * x:+.0f} %", {"mass_error": x, "spring_error": x, "
 MODEL_DURATION = 4.0      # model-error and sensitivity runs [s]: two reference periods
 LAMBDAS = (5.0, 10.0, 14.14, 20.0, 28.28, 40.0, 56.57)
 LEVEL_FACTORS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
+SWEEP_SPREAD = 0.2        # the sweep's plants: masses and springs within +/- 20 % of the nominal
 
 
 def gains(params: dict, law: str) -> dict:
@@ -131,10 +132,10 @@ def lambda_job(values: dict, level: float, seeds: list[int], mode: str, sigma: l
 
 
 def sweep_job(law: str, values: dict, plants: int, level: float, mode: str, duration: float) -> dict:
-    params = draw_params(plants, 0.2, seed=1)
+    params = draw_params(plants, SWEEP_SPREAD, seed=1)
     seeds = [100000 + i for i in range(plants)]
     rows = chunk_metrics(law, params, duration, level, seeds, mode, values)
-    return {"law": law, "level": level, "rows": rows}
+    return {"law": law, "level": level, "spread": SWEEP_SPREAD, "duration": duration, "rows": rows}
 
 
 def run_study(params: dict, level: float, seeds: list[int], duration: float, workers: int,

@@ -140,23 +140,33 @@ def sweep_lines(study: dict) -> tuple[list[str], str | None]:
     return lines, panels
 
 
+def _seeds(rows: list[dict]) -> str:
+    return ", ".join(str(s) for s in sorted({r["seed"] for r in rows if r["seed"] is not None})) or "-"
+
+
 def write_report(study: dict, out: Path) -> None:
     """Figures into out/, report lines and figure names into the study."""
-    figs, lines = [], [f"## Offline study ({study['duration']:g} s runs unless marked)", ""]
+    figs = []
+    lines = [f"## Offline study ({study['duration']:g} s runs unless marked)", "",
+             "Start-up overshoot over the whole run, every other figure over the analysed window W "
+             "(from one reference period after the start to the end of the run).", ""]
     name, table = level_figure(study, out)
     figs.append(name)
-    lines += ["### Sensitivity to the noise level (start-up overshoot % / RMS error %, mean over seeds; "
-              "4 s runs)", "", *table, ""]
+    level_seeds = _seeds([r for lv in study["levels"] for r in lv["rows"]])
+    lines += ["### Sensitivity to the noise level (start-up overshoot % / RMS error %, mean over seeds "
+              f"{level_seeds}; 4 s runs)", "", *table, ""]
     name, table = lambda_figure(study, out)
     figs.append(name)
-    lines += ["### PD+FSMC against lambda (mean over seeds; 4 s runs)", "", *table, ""]
+    lines += [f"### PD+FSMC against lambda (mean over seeds {_seeds(study['lambda']['rows'])}; 4 s runs)", "",
+              *table, ""]
     lines += ["### Model error: the controllers' model off, the plant nominal (4 s runs)", "",
               *model_error_lines(study), ""]
     table, panel = sweep_lines(study)
     if table:
         figures.curves([panel], out / "sweep.png", "Robustness sweep with the calibrated gains (offline, 4 s runs)")
         figs.append("sweep.png")
-        lines += ["### Robustness sweep: plants within +/-20 % (masses and springs), calibrated gains, 4 s runs",
-                  "", *table, ""]
+        sw = study["sweep"][0]
+        lines += [f"### Robustness sweep: plants within +/-{100 * sw.get('spread', 0.2):.0f} % (masses and springs), "
+                  f"calibrated gains, {sw.get('duration', 4.0):g} s runs", "", *table, ""]
     study["figures"] = figs
     study["report_lines"] = lines

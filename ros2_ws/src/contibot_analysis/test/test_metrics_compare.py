@@ -160,3 +160,20 @@ def test_figures_drawn_side_by_side_are_the_same_files(tmp_path):
     assert (outs[1] / "report.md").read_text() == (outs[2] / "report.md").read_text().replace("out2", "out1")
     with pytest.raises(SystemExit):
         compare_main(["--jobs", "0", "--out", str(tmp_path / "x"), str(tmp_path / "a")])
+
+
+def test_tables_read_none_for_an_undisturbed_run_and_the_seed_as_an_integer(tmp_path):
+    """As run.sh writes them: every run says its mode and seed, an undisturbed one too."""
+    for name, dist in (("calm", 0.0), ("noisy", 0.4)):
+        write_run(tmp_path / name, "pd", 0.1, disturbance=dist)
+        (tmp_path / name / "run.yaml").write_text(
+            f"controller: pd\ndisturbance: {dist}\ndisturbance_mode: additive\nseed: 1\n")
+    out = tmp_path / "out"
+    assert compare_main(["--out", str(out), str(tmp_path / "calm"), str(tmp_path / "noisy")]) == 0
+    rows = [line.split(" | ") for line in (out / "report.md").read_text().splitlines()]
+    runs = {r[0].lstrip("| "): r for r in rows if r[0] in ("| calm", "| noisy")}
+    assert runs["calm"][2:4] == ["none", "-"]
+    assert runs["noisy"][2:4] == ["0.4 additive", "1"]
+    headline = [r for r in rows if r[0] == "| pd" and len(r) == 11]
+    assert [r[1] for r in headline] == ["none", "0.4 additive"]
+    assert json.loads((out / "metrics.json").read_text())[1]["seed"] == 1
