@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import sys
 import tempfile
 import time
@@ -147,16 +148,22 @@ def bench_lockstep(out: dict) -> None:
             graph.close()
 
 
+SCRATCH_BAG = "<scratch bag>"      # an argument of _launch: a bag in the launch's own folder
+
+
 def _launch(args: list[str], env: dict | None = None):
     import subprocess
     log = Path(tempfile.mkdtemp(prefix="contibot-bench-launch-"))
+    args = [str(log / "bag") if a == SCRATCH_BAG else a for a in args]
     proc = subprocess.Popen([str(ROOT / "scripts" / "launch.sh"), "--logs", str(log / "logs"), *args],
                             stdout=open(log / "out.txt", "w"), stderr=subprocess.STDOUT,
                             start_new_session=True, env={**os.environ, **(env or {})})
     return proc, log / "out.txt"
 
 
-def _stop_launch(proc) -> None:
+def _stop_launch(proc, out_txt: Path, keep: bool) -> None:
+    """Stops a launch of :func:`_launch`; its temporary folder (output and node logs) is
+    removed after a measurement that went well, kept and named after one that did not."""
     import signal
     import subprocess
     if proc.poll() is None:
@@ -166,6 +173,10 @@ def _stop_launch(proc) -> None:
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(10)
+    if keep:
+        print(f"bench: the launch's output and logs are kept in {out_txt.parent}", flush=True)
+    else:
+        shutil.rmtree(out_txt.parent, ignore_errors=True)
 
 
 def _launch_status(args: list[str], warmup: float, window: float, env: dict | None = None):
@@ -175,6 +186,7 @@ def _launch_status(args: list[str], warmup: float, window: float, env: dict | No
     probe = Probe("bench_launch")
     status = probe.collect(PlantStatus, "status")
     proc, log = _launch(args, env)
+    measured = False
     try:
         wait_for(lambda: any(m.steps > 0 for _, m in status) or proc.poll() is not None, 180,
                  "the launched plant to run")
@@ -189,9 +201,10 @@ def _launch_status(args: list[str], warmup: float, window: float, env: dict | No
         wait_for(lambda: len(status) > n, 5, "a fresh status")
         wall = time.monotonic() - t0
         cores = (_cpu_ticks(pids) - c0) / os.sysconf("SC_CLK_TCK") / wall
+        measured = True
         return first, status[-1][1], wall, cores
     finally:
-        _stop_launch(proc)
+        _stop_launch(proc, log, keep=not measured)
         probe.close()
 
 
@@ -204,7 +217,7 @@ def bench_graph(out: dict) -> None:
     for key, extra in (("full_processes", []), ("full_composed", ["--composed"]),
                        ("one_controller_composed", ["--composed", "--controllers", "pd"]),
                        ("one_controller_composed_recorded", ["--composed", "--controllers", "pd", "--record",
-                                                             tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"])):
+                                                             SCRATCH_BAG])):
         first, last, wall, cores = _launch_status(["--mode", "lockstep", "--sim-duration", "100000", *extra], 2.0, 10.0)
         out[f"lockstep_launch_{key}_steps_per_s"] = (last.steps - first.steps) / wall
         out[f"lockstep_launch_{key}_cpu_cores"] = cores
@@ -214,10 +227,9 @@ def bench_graph(out: dict) -> None:
         rows = {}
         for rate in (200, 500):
             for law in LAW_NAMES:
-                bag = tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"
                 try:
                     first, last, wall, cores = _launch_status(
-                        ["--mode", "realtime", "--rate", str(rate), "--controller", law, "--record", bag,
+                        ["--mode", "realtime", "--rate", str(rate), "--controller", law, "--record", SCRATCH_BAG,
                          *layout], 3.0, GRAPH_SECONDS)
                 except AssertionError as exc:
                     rows[f"{rate}Hz_{law}"] = {"error": str(exc)[:300]}
@@ -244,9 +256,9 @@ def bench_startup(out: dict) -> None:
                             ("one_controller_composed", ["--composed", "--controllers", "pd"], None),
                             ("one_controller_composed_numpy", ["--composed", "--controllers", "pd"],
                              {"CONTIBOT_NO_NUMBA": "1"})):
-        bag = tempfile.mkdtemp(prefix="contibot-bench-bag-") + "/b"
         t0 = time.monotonic()
-        proc, log = _launch(["--mode", "lockstep", "--sim-duration", "1", "--record", bag, *extra], env)
+        proc, log = _launch(["--mode", "lockstep", "--sim-duration", "1", "--record", SCRATCH_BAG, *extra], env)
+        measured = False
         try:
             from graph import wait_for
             wait_for(lambda: "launch.sh: ready" in log.read_text() or proc.poll() is not None, 180,
@@ -257,8 +269,9 @@ def bench_startup(out: dict) -> None:
             if proc.wait(120) != 0:
                 raise AssertionError(f"launch.sh ({key}) failed: {log.read_text()[-600:]}")
             out[f"startup_whole_run_1s_s_{key}"] = time.monotonic() - t0
+            measured = True
         finally:
-            _stop_launch(proc)
+            _stop_launch(proc, log, keep=not measured)
 
 
 def bench_runsh(out: dict) -> None:
@@ -400,6 +413,7 @@ def _robots(composed: bool) -> dict:
         boxes = {r: probe.collect(PlantStatus, f"/robot{r}/status") for r in range(1, k + 1)}
         launch, out_txt = _launch(["--robots", str(k), "--rate", str(rate)] + (["--composed"] if composed else []))
         logs = out_txt.parent / "logs"
+        measured = False
         try:
             # Every robot running for a second, or stopped by a fault (an arm that left the
             # range is a result, measured like the others, not a failed bench).
@@ -434,8 +448,9 @@ def _robots(composed: bool) -> dict:
                        "latency_p50_ms_max": max(last[r].latency_p50 for r in boxes) * 1e3,
                        "latency_p99_ms_max": max(last[r].latency_p99 for r in boxes) * 1e3}
             print(f"bench: {k} robot(s){' composed' if composed else ''}: {rows[k]}", flush=True)
+            measured = True
         finally:
-            _stop_launch(launch)
+            _stop_launch(launch, out_txt, keep=not measured)
             probe.close()
     return rows
 

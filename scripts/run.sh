@@ -79,7 +79,7 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( 1 + $$ % 99 ))}"
 
 failed_run() {  # failed_run LOG WHAT
   echo "run.sh: $2 failed:" >&2
-  grep -E '^launch.sh: ' "$1" | grep -v ': summary' | head -n 5 >&2 || true
+  grep -E '^launch.sh: ' "$1" | grep -v -e ': summary' -e '^launch.sh: status ' | head -n 5 >&2 || true
   sed -n '/^  result:/p' "$1" >&2 || true
   echo "run.sh: the whole launch output is in $1" >&2
   exit 1
@@ -95,6 +95,13 @@ wait_launch() {  # wait_launch LOG WHAT [faults-ok]
   wait "$launch_pid" || rc=$?
   launch_pid=""
   [ "$rc" = 0 ] && return 0
+  # 3: finished with warnings (a switch that was not bumpless, clamping, a bag short of
+  # messages of the loop): the run is complete; say the warnings and go on.
+  if [ "$rc" = 3 ]; then
+    echo "run.sh: $2 finished with warnings:"
+    sed -n 's/^  warning: /  /p' "$1"
+    return 0
+  fi
   # A controller that drives the arm out of its physical range is a result, not a broken
   # experiment: the plant stops, the recorder closes the bag up to there, and the report
   # shows the fault. Any other failure stops run.sh.

@@ -226,8 +226,11 @@ def test_readme_realtime_launch_switch_and_trigger(tmp_path):
         for service in ("/plant/pause", "/plant/resume"):
             done = readme_cli("trigger", service)
             assert done.returncode == 0, (service, done.stdout + done.stderr)
-        assert proc.wait(90) == 0, output(tmp_path)
+        # 0, or 3 (finished with warnings) when a machine that does not carry 200 Hz made a
+        # switch's step or the clamping exceed launch.sh's bounds: said in the summary.
+        code = proc.wait(90)
         out = output(tmp_path)
+        assert code == 0 or (code == 3 and "  warning: " in out), out
         assert "switch t=" in out and "smc -> ctc (parameter)" in out and "result: FAILED" not in out, out
         assert not fell_back or "ctc -> smc (fallback)" in out, out
         wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
@@ -245,7 +248,8 @@ def test_launch_sh_robots_records_every_robot(tmp_path):
     proc = launch(tmp_path, marker, "--robots", "2", "--composed", "--controller", "smc", "--rate", "200",
                   "--duration", "8", "--record", str(bag))
     try:
-        assert proc.wait(150) == 0, output(tmp_path)
+        code = proc.wait(150)     # 3: finished, with warnings (clamping on a busy machine)
+        assert code == 0 or (code == 3 and "  warning: " in output(tmp_path)), output(tmp_path)
         topics = {channel.topic for _, channel, _ in iter_records(bag)}
         assert {"/robot1/joint_states", "/robot2/joint_states", "/robot1/actuator_forces",
                 "/robot2/actuator_forces"} <= topics, sorted(topics)

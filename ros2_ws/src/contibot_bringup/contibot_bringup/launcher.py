@@ -9,7 +9,9 @@ with the piece that is stuck and what it waited for. At the end (``--sim-duratio
 reached, ``--duration`` over, Ctrl-C, SIGTERM, SIGHUP, or a failure) it stops every
 process it started (SIGINT to each process group, SIGKILL after a grace period), prints
 a summary (sim time, late cycles, refused/clamped commands, timeouts, faults, switches,
-recorder counts and loss, where the logs are) and exits non-zero if anything failed.
+recorder counts and loss, where the logs are) and exits with the code of
+:func:`contibot_bringup.run_report.exit_code` (0 ok, 1 failed, 3 finished with warnings).
+While the graph runs it prints a status line per plant every ``--status-interval`` s.
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import json
 import math
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -29,6 +32,7 @@ from pathlib import Path
 
 import yaml
 
+from contibot_bringup import run_report
 from contibot_common.service_call import PendingCall
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy before the spawns
@@ -122,7 +126,14 @@ class _Parser(argparse.ArgumentParser):
 def parser() -> argparse.ArgumentParser:
     p = _Parser(prog="launch.sh", description="Start the whole contibot graph: plant, reference, "
                 "the controllers (all four unless --controllers), controller_manager [, recorder], "
-                "supervise it, stop it.")
+                "supervise it, stop it.",
+                epilog=f"Exit code: {run_report.EXIT_OK} ok; {run_report.EXIT_FAILED} failed (a node "
+                "exited, a plant fault or stall, the recorder lost messages, ...); 2 a bad argument "
+                f"(nothing started); {run_report.EXIT_WARNINGS} finished with warnings (the summary's "
+                "'warning:' lines): a switch that was not bumpless (a relayed force stepped by more "
+                f"than {run_report.BUMPLESS_STEP:g} N between two commands), clamped commands in more "
+                f"than {100 * run_report.CLAMPED_FRACTION:g} % of the periods, or a bag that misses "
+                "messages of the loop; 128+N stopped by signal N before the end (Ctrl-C: 130).")
     p.add_argument("--controller", choices=LAWS, default="pd", help="initial controller (default pd)")
     p.add_argument("--controllers", type=_laws, default=LAWS, metavar="LIST",
                    help=f"the controllers to start, comma-separated (default all: {','.join(LAWS)}); "
@@ -137,8 +148,11 @@ def parser() -> argparse.ArgumentParser:
                    help="band-limited noise level relative to the input, e.g. 0.4 (default 0)")
     p.add_argument("--seed", type=_number(int, 0, 2**31 - 1, "a whole number from 0 to 2147483647"),
                    default=1, help="disturbance seed (default 1)")
-    p.add_argument("--rate", type=_number(float, 1, 1000, "a rate from 1 to 1000 Hz"), default=500.0,
-                   help="plant publish (and control) rate [Hz] (default 500)")
+    p.add_argument("--rate", type=_number(float, run_report.RATE_MIN, 1000, "a rate from 1 to 1000 Hz"),
+                   help="plant publish (and control) rate [Hz] (default "
+                   f"{run_report.DEFAULT_RATE['realtime']:g} in realtime, what two cores carry; "
+                   f"{run_report.DEFAULT_RATE['lockstep']:g} in lockstep, the control period the "
+                   "controllers are calibrated for, exact at any speed)")
     p.add_argument("--namespace", type=_namespace, default="", help="namespace of the robot")
     p.add_argument("--robots", type=_number(int, 1, 32, "a whole number from 1 to 32"), default=0,
                    help="K robots robot1..robotK (under --namespace if given), one recorder for all")
@@ -161,12 +175,19 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--custom-data", type=_custom_item, action="append", default=[], metavar="KEY=VALUE",
                    help="with --record: written into the bag's metadata.yaml custom_data (repeatable), "
                    "as ros2 bag record --custom-data does")
-    p.add_argument("--logs", type=Path, metavar="DIR", help="node logs (default: a new temporary folder)")
+    p.add_argument("--logs", type=Path, metavar="DIR",
+                   help="node logs, kept (default: a new temporary folder, removed after a run that "
+                   "ended ok, kept and named in the summary otherwise)")
     p.add_argument("--ready-timeout", type=_number(float, 0, 3600, "seconds > 0", True), default=60.0,
                    help="how long the graph may take to come up (default 60 s)")
     p.add_argument("--stall-timeout", type=_number(float, 0, 3600, "seconds > 0", True), default=15.0,
                    help="stop the run when a running plant's time has not advanced for this long "
                    "(default 15 s)")
+    p.add_argument("--status-interval", type=_number(float, 0, 86400, "a number of seconds >= 0"),
+                   default=5.0, metavar="SECONDS",
+                   help="while the graph runs, a status line per plant every SECONDS (robot time, rate "
+                   "or real-time factor, late cycles, clamped, latency, active controller); 0: none "
+                   "(default 5)")
     p.add_argument("--exit-with-parent", action="store_true",
                    help="stop everything when the calling process dies (used by run.sh)")
     return p
@@ -331,6 +352,28 @@ class PlantWatch:
     fault_reported: str = ""
     rate_checked: bool = False
     first_status: object = None      # realtime: the status the rate check counts from
+    started_wall: float | None = None    # when time started (resume)
+    sim_wall: float | None = None        # when the newest status with advanced sim time came
+    shown: tuple[float, float, int] | None = None   # (wall, sim time, steps) of the last status line
+
+
+@dataclass
+class Switch:
+    """A ControllerSwitch as the summary needs it (times [s], forces [N])."""
+
+    ns: str
+    t: float
+    previous: str
+    active: str
+    reason: str
+    blend_time: float
+    force_gap: float
+    force_jump: float
+
+    def __str__(self) -> str:
+        where = f"{self.ns}: " if self.ns else ""
+        return (f"{where}t={self.t:.3f} s {self.previous} -> {self.active} ({self.reason}), "
+                f"outputs {self.force_gap:.3f} N apart, largest step {self.force_jump:.3f} N")
 
 
 class Supervisor:
@@ -350,7 +393,8 @@ class Supervisor:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.plants = {ns: PlantWatch(ns) for ns in namespaces}
-        self.switches: list[str] = []
+        self.switches: list[Switch] = []
+        self.active: dict[str, str] = {}     # the active controller per robot, from the switches
         self.received = 0
         latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -367,17 +411,18 @@ class Supervisor:
         now = time.monotonic()
         w.status, w.last_status_wall = msg, now
         timeouts = msg.lockstep_timeouts if msg.mode == "lockstep" else 0
+        if msg.sim_time > w.progress_sim:
+            w.sim_wall = now
         if (msg.sim_time != w.progress_sim and timeouts == w.progress_timeouts) or msg.paused or msg.fault:
             w.progress_wall = now
         w.progress_sim, w.progress_timeouts = msg.sim_time, timeouts
 
     def _on_switch(self, ns: str, msg) -> None:
         self.received += 1
+        self.active[ns] = msg.active
         if msg.previous:
-            t = stamp_seconds(msg.header.stamp)
-            where = f"{ns}: " if ns else ""
-            self.switches.append(f"{where}t={t:.3f} s {msg.previous} -> {msg.active} ({msg.reason}), "
-                                 f"outputs {msg.force_gap:.3f} N apart, largest step {msg.force_jump:.3f} N")
+            self.switches.append(Switch(ns, stamp_seconds(msg.header.stamp), msg.previous, msg.active,
+                                        msg.reason, msg.blend_time, msg.force_gap, msg.force_jump))
 
     def settle(self, seconds: float, quiet: float = 0.1) -> None:
         """Take what has arrived: spin until nothing came for ``quiet`` s, ``seconds`` at most."""
@@ -486,7 +531,10 @@ class Launch:
                                for r in range(1, args.robots + 1)]
         else:
             self.namespaces = [args.namespace]
-        self.logs = args.logs or Path(tempfile.mkdtemp(prefix="contibot-logs."))
+        # Logs nobody asked for (no --logs) go to a temporary folder, made when the run
+        # starts, removed when the result is ok and kept (and named) otherwise.
+        self.temporary_logs = args.logs is None
+        self.logs: Path | None = args.logs
 
     def fail(self, line: str) -> None:
         print(f"launch.sh: {line}", file=sys.stderr, flush=True)
@@ -507,6 +555,8 @@ class Launch:
             print(f"launch.sh: package(s) {', '.join(missing)} not found: build with "
                   "./scripts/build.sh and source scripts/env.sh", file=sys.stderr)
             return 1
+        if self.temporary_logs:
+            self.logs = Path(tempfile.mkdtemp(prefix="contibot-logs."))
         self.logs.mkdir(parents=True, exist_ok=True)
         self.graph = Graph(self.args, self.prefixes, self.logs)
         self.sup = None
@@ -531,9 +581,11 @@ class Launch:
             self._summary()
             if self.sup is not None:
                 self.sup.close()
-        if interrupted is not None and not self.stop_reason.startswith("every plant"):
-            return 128 + interrupted
-        return 1 if self.failures else 0
+        if self.temporary_logs and not self.failures and not self.warnings:
+            shutil.rmtree(self.logs, ignore_errors=True)
+        ended = self.stop_reason.startswith("every plant")
+        return run_report.exit_code(bool(self.failures), len(self.warnings),
+                                    None if ended else interrupted)
 
     # -- start ------------------------------------------------------------------------
     def _spawn(self) -> None:
@@ -652,6 +704,8 @@ class Launch:
                                        for ns in self.namespaces], 10.0)
             if reason:
                 return self.fail(f"could not start time: {reason}")
+            for w in self.sup.plants.values():
+                w.started_wall = time.monotonic()
             self.sup.wait_seen(seen, max(0.0, deadline - time.monotonic()),
                                until=lambda: self._stopping() or self._plants_done())
         finally:
@@ -726,6 +780,29 @@ class Launch:
                 return
             if a.mode == "realtime":
                 self._check_rate()
+            if a.status_interval > 0:
+                self._print_status()
+
+    def _print_status(self) -> None:
+        """A line per running plant every --status-interval s: its figures, the pace since
+        the previous line, and the active controller (from the manager's switches)."""
+        a = self.args
+        for ns, w in self.sup.plants.items():
+            s = w.status
+            if s is None or w.started_wall is None:
+                continue
+            if w.shown is None:
+                w.shown = (w.started_wall, 0.0, 0)
+            wall, sim, steps = w.shown
+            if w.last_status_wall - wall < a.status_interval:
+                continue
+            w.shown = (w.last_status_wall, s.sim_time, s.steps)
+            print(run_report.status_line(
+                f"{ns}/plant" if ns else "plant", s.mode, s.sim_time, s.sim_time - sim, s.steps - steps,
+                w.last_status_wall - wall, s.publish_rate_achieved, s.publish_rate_target, s.late_cycles,
+                s.lockstep_timeouts, s.clamped_commands, s.latency_p50, s.latency_p99,
+                self.sup.active.get(ns, a.controller),
+                "stopped by a fault" if s.fault else "paused" if s.paused else ""), flush=True)
 
     def _check_rate(self) -> None:
         """Realtime: say once, early, when this machine does not carry the rate, from what
@@ -746,12 +823,14 @@ class Launch:
             late = 100.0 * (s.late_cycles - w.first_status.late_cycles) / cycles
             if late >= 1.0 or s.latency_p99 > period:
                 name = f"{ns}/plant" if ns else "plant"
-                print(f"launch.sh: warning: this machine does not carry {self.args.rate:g} Hz for "
+                a = self.args
+                advice = run_report.advice_sentence(run_report.rate_advice(
+                    a.mode, a.rate, a.composed, a.robots, a.controllers))
+                print(f"launch.sh: warning: this machine does not carry {a.rate:g} Hz for "
                       f"{name}: {late:.1f} % late cycles, state-to-force latency p99 "
                       f"{s.latency_p99 * 1e3:.1f} ms against a {period * 1e3:.1f} ms period; the "
-                      "controllers act on older states than they assume and an arm may diverge. "
-                      "Try a lower --rate, --composed, or --mode lockstep (exact at any speed).",
-                      file=sys.stderr, flush=True)
+                      "controllers act on older states than they assume and an arm may diverge."
+                      + (f" {advice}" if advice else ""), file=sys.stderr, flush=True)
 
     def _check_plants(self) -> bool:
         now = time.monotonic()
@@ -837,17 +916,29 @@ class Launch:
             if s is None:
                 lines.append(f"  {name}: no status received")
                 continue
+            wall = (w.sim_wall - w.started_wall
+                    if w.sim_wall is not None and w.started_wall is not None else None)
+            pace = run_report.pace(s.mode, s.sim_time, s.steps, wall, s.publish_rate_achieved,
+                                   s.publish_rate_target)
+            if s.mode != "lockstep":
+                pace = f"realtime, sim time {s.sim_time:.3f} s, {pace}"
+            clamped = run_report.clamp_warning(name, s.clamped_commands, s.steps)
+            if clamped:
+                self.warnings.append(clamped)
             lines.append(
-                f"  {name}: sim time {s.sim_time:.3f} s, {s.steps} periods, rate "
-                f"{s.publish_rate_achieved:.1f}/{s.publish_rate_target:.1f} Hz, late cycles "
+                f"  {name}: {pace}, {s.steps} periods, late cycles "
                 f"{s.late_cycles}, refused {s.refused_commands}, clamped {s.clamped_commands}, "
                 f"command timeouts {s.command_timeouts}, lockstep timeouts {s.lockstep_timeouts}, "
                 f"re-sent {s.lockstep_resends}, latency p50/p99 {s.latency_p50 * 1e3:.2f}/"
                 f"{s.latency_p99 * 1e3:.2f} ms, fault {s.fault or 'none'}")
         for name in getattr(self, "killed", []):
             lines.append(f"  {name}: did not stop within {GRACE:.0f} s of SIGINT, killed")
-        for sw in self.sup.switches:
+        for sw in (self.sup.switches if self.sup is not None else ()):
             lines.append(f"  switch {sw}")
+            bump = run_report.switch_warning(f"{sw.ns}: " if sw.ns else "", sw.t, sw.previous, sw.active,
+                                             sw.blend_time, sw.force_gap, sw.force_jump)
+            if bump:
+                self.warnings.append(bump)
         for c in self.graph.children:
             if c.kind == "recorder":
                 closed = [ln for ln in c.log.read_text(errors="replace").splitlines() if "bag closed" in ln]
@@ -861,15 +952,19 @@ class Launch:
                     self._check_bag_complete(closed[-1], plants)
         for w in self.warnings:
             lines.append(f"  warning: {w}")
-        lines.append(f"  logs: {self.logs}")
-        failed = "; ".join(f.splitlines()[0] for f in self.failures)
-        lines.append(f"  result: {'FAILED: ' + failed if self.failures else 'ok'}")
+        if self.temporary_logs and not self.failures and not self.warnings:
+            lines.append("  logs: removed (the run ended ok; --logs DIR keeps them)")
+        else:
+            lines.append(f"  logs: {self.logs}")
+        lines.append(f"  result: {run_report.result_line(self.failures, len(self.warnings))}")
         print("\n".join(lines), flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     check_args(args)
+    if args.rate is None:
+        args.rate = run_report.DEFAULT_RATE[args.mode]
     return Launch(args).run()
 
 
