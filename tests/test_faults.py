@@ -7,6 +7,7 @@ import signal
 import subprocess
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 from graph import alive, run_marked, sigterm_when, started_pids
 
@@ -34,7 +35,21 @@ REQUIRED = [
     ("kills", "plant published only finite states"),
     ("kills", "the last recorder's bag is complete"),
     ("kills", "every process stopped"),
+    ("kills", "every process exited 0 at SIGINT"),
+    ("lockstep", "every process exited 0"),
+    ("realtime", "every process exited 0"),
 ]
+
+
+def test_an_exit_code_other_than_0_is_unclean_but_a_kill_on_purpose_is_not():
+    import faults
+    procs = SimpleNamespace(procs=[
+        SimpleNamespace(label=label, returncode=code, escalated=escalated)
+        for label, code, escalated in (("plant", 0, False), ("pd_controller", -9, False),
+                                       ("recorder", None, False), ("controller_manager", 1, False),
+                                       ("reference", -9, True), ("smc_controller", -6, False))])
+    assert faults.unclean_exits(procs) == ["controller_manager (1)", "reference (SIGKILL after SIGINT)",
+                                           "smc_controller (-6)"]
 
 
 def table_rows(stdout: str) -> list[list[str]]:

@@ -6,6 +6,7 @@ import re
 import signal
 import subprocess
 from pathlib import Path
+from types import SimpleNamespace
 
 from graph import alive, run_marked, sigterm_when, started_pids
 
@@ -27,6 +28,28 @@ def tables(stdout: str) -> tuple[dict[str, list[str]], dict[str, str]]:
             elif len(cells) == 2:
                 figures[cells[0]] = cells[1]
     return nodes, figures
+
+
+def test_a_node_that_does_not_exit_0_at_sigint_fails_the_soak():
+    """summary() of a run whose figures are all fine: a node's exit code other than 0 at
+    the stop (a traceback in its shutdown, a SIGKILL after ignoring SIGINT) is a problem,
+    so the soak exits 1 and does not say "clean"."""
+    import soak as soak_tool
+    figures = {"pid": 1, "rss": 1024, "fds": 10, "cpu": 0.0}
+    sample = {"t": 60.0, "nodes": {k: figures for k in NODES}, "status": {}, "bag_bytes": 0}
+    procs = {k: SimpleNamespace(escalated=False) for k in NODES}
+    run = SimpleNamespace(samples=[{**sample, "t": 0.0}, sample], nodes=procs, died_during=[],
+                          faulted=[], switches=SimpleNamespace(items=[]), args=SimpleNamespace(rate=200),
+                          procs=SimpleNamespace(log=lambda proc: "", left_behind=lambda: []))
+    closing = {"messages": 100, "files": 1, "lost": {}}
+
+    def problems(**codes):
+        stopped = dict(recorder_rc=0, closing=closing, left=[], codes={k: 0 for k in NODES} | codes)
+        return soak_tool.summary(run, stopped)[1]
+    assert problems() == []
+    assert problems(manager=1) == ["not a clean exit on SIGINT: manager (1) (see their logs)"]
+    procs["pd"].escalated = True
+    assert problems(pd=-9) == ["not a clean exit on SIGINT: pd (SIGKILL after SIGINT) (see their logs)"]
 
 
 def test_every_argument_is_checked_with_one_line():

@@ -209,6 +209,13 @@ def msg_types():
                 ControllerSwitch=ControllerSwitch, PlantStatus=PlantStatus, Reference=Reference)
 
 
+def unclean_exits(procs: Processes) -> list[str]:
+    """The processes that did not end with code 0: SIGKILLed after ignoring SIGINT, or any
+    other code but -9 of a kill the campaign made on purpose (none in the other phases)."""
+    return [f"{p.label} ({'SIGKILL after SIGINT' if p.escalated else p.returncode})"
+            for p in procs.procs if p.escalated or p.returncode not in (0, -9, None)]
+
+
 def relay_counts(text: str) -> dict | None:
     """The counts a lossy_relay logs when it exits."""
     found = re.findall(r"counts (\{.*\})", text)
@@ -320,7 +327,7 @@ def lockstep_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
     last_status = decode(status.items[-1][1], T["PlantStatus"]) if status.items else None
     return dict(states=by_stamp, received=len(states.items), status=last_status, wall=wall,
                 relays=counts, plant_rc=plant.returncode, differing_resends=differing_resends,
-                left=left)
+                left=left, unclean=unclean_exits(procs))
 
 
 def phase_lockstep(s, report: Report, probe: Probe) -> None:
@@ -362,6 +369,9 @@ def phase_lockstep(s, report: Report, probe: Probe) -> None:
                    f"forwarded {c['forwarded']}, discarded at exit {c['pending'] + c.get('unsent', 0)}")
     left = clean["left"] + lossy["left"]
     report.add(ph, "both runs", "every process stopped", not left, f"{len(left)} left")
+    unclean = clean["unclean"] + lossy["unclean"]
+    report.add(ph, "both runs", "every process exited 0", not unclean,
+               f"not 0: {unclean or 'none'} (see their logs)")
 
 
 # -- phase: realtime through lossy relays ---------------------------------------------------
@@ -413,7 +423,8 @@ def realtime_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
     total, bad = finite_states(states, T["JointState"])
     counts = {k: relay_counts(procs.log(p)) for k, p in relays.items()}
     return dict(status=last, active=active, fallbacks=len(fallbacks), died=died, states=total,
-                nonfinite=bad, relays=counts, left=left, wall=time.monotonic() - t_start)
+                nonfinite=bad, relays=counts, left=left, unclean=unclean_exits(procs),
+                wall=time.monotonic() - t_start)
 
 
 def phase_realtime(s, report: Report, probe: Probe) -> None:
@@ -463,6 +474,9 @@ def phase_realtime(s, report: Report, probe: Probe) -> None:
                    f"the plant, {st.steps} periods")
     left = [p for _, run in runs for p in run["left"]]
     report.add(ph, "all runs", "every process stopped", not left, f"{len(left)} left")
+    unclean = [p for _, run in runs for p in run["unclean"]]
+    report.add(ph, "all runs", "every process exited 0", not unclean,
+               f"not 0: {unclean or 'none'} (see their logs)")
 
 
 # -- phase: kill and restart every node -----------------------------------------------------
@@ -1118,9 +1132,8 @@ def phase_kills(s, report: Report, probe: Probe) -> None:
             report.say(f"(probe dump failed: {exc!r})")
         gone = [x for x in campaign.procs.left_behind() if x not in left]
         killed = [p.label for p in campaign.procs.procs if p.escalated]
-        unclean = [f"{p.label} ({p.returncode})" for p in campaign.procs.procs
-                   if p.returncode not in (0, -9, None) and not p.escalated]
-        report.add("kills", "end", "exit codes at SIGINT", None,
+        unclean = unclean_exits(campaign.procs)
+        report.add("kills", "end", "every process exited 0 at SIGINT (or -9 when killed)", not unclean,
                    f"not 0: {unclean or 'none'} (see their logs)")
         slow = max((p.stopped_in or 0.0 for p in campaign.procs.procs), default=0.0)
         report.add("kills", "end", "every process stopped", not left and not gone,

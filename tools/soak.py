@@ -14,8 +14,8 @@ its closing line at the end) and bag size; RSS and open file descriptors
 (/proc/<pid>/fd) of every node; and at the end a summary table with the RSS growth per
 node extrapolated to an hour. Every process it started is stopped (SIGINT, then SIGKILL)
 however it ends. Exit code 0 when the run was clean; 1 when a node died, the arm
-faulted, the recorder lost messages or a process was left; 2 for bad arguments; 128+N
-on signal N.
+faulted, the recorder lost messages, a node did not exit with 0 at SIGINT or a process
+was left; 2 for bad arguments; 128+N on signal N.
 """
 from __future__ import annotations
 
@@ -315,9 +315,14 @@ def summary(soak: Soak, stopped: dict) -> tuple[str, list[str]]:
         problems.append(f"the recorder exited with {stopped['recorder_rc']}")
     if stopped["left"] or soak.procs.left_behind():
         problems.append("processes left after the stop")
-    unclean = [f"{k} ({c})" for k, c in stopped["codes"].items() if c != 0]
-    if unclean:      # reported, not failed: the run itself was not affected
-        text += f"\n\nnote: not a clean exit on SIGINT: {', '.join(unclean)} (see their logs)"
+    # Every node ends with 0 at SIGINT; any other code (a traceback at shutdown, a SIGKILL
+    # after ignoring SIGINT) is a failure. The recorder's own code is reported above, and
+    # so is a node that died during the run.
+    dead = {d.rsplit(" (exit", 1)[0] for d in soak.died_during}
+    unclean = [f"{k} ({'SIGKILL after SIGINT' if soak.nodes[k].escalated else c})"
+               for k, c in stopped["codes"].items() if c != 0 and k != "recorder" and k not in dead]
+    if unclean:
+        problems.append(f"not a clean exit on SIGINT: {', '.join(unclean)} (see their logs)")
     return text + "\n\n" + loop, problems
 
 
