@@ -25,7 +25,7 @@ SRC = ROOT / "ros2_ws" / "src"
 PACKAGES = sorted(p.name for p in SRC.iterdir() if (p / "package.xml").exists())
 PYTHON_PACKAGES = [p for p in PACKAGES if (SRC / p / p / "__init__.py").exists()]
 # Modules whose job is to talk to ROS; every other module is core and must not.
-ROS_GLUE = {"contibot_common": {"ros_params", "ros_cli", "conversions", "node_util", "diagnostics"},
+ROS_GLUE = {"contibot_common": {"ros_params", "ros_cli", "ros_cli_graph", "conversions", "node_util", "diagnostics"},
             "contibot_bringup": {"launcher", "robot"},
             "contibot_viz": {"bridge", "bridge_node"}}
 

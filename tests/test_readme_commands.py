@@ -210,6 +210,15 @@ def run_recover(tokens, tmp, probe):
     assert 0 < count < 1000 and (tmp / "recovered" / "metadata.yaml").exists(), done.stdout
 
 
+def run_bag_info(tokens, tmp, probe):
+    """On a bag as the recorder writes it: ros2 bag info's fields, its topic line."""
+    bag = joint_state_bag(tmp / "bag", seconds=0.4)
+    done = run(substitute(tokens, {"BAG": str(bag)}), tmp, 60)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "\nMessages:          200\nTopic information: Topic: /joint_states | Type: sensor_msgs/msg/JointState | " \
+        "Count: 200 | Serialization Format: cdr\n" in done.stdout, done.stdout
+
+
 def run_player(tokens, tmp, probe):
     """As written (paused, looping, remapped, at twice the speed from 1 s on), then
     resumed with ``ros_cli trigger`` (the README's form for any Trigger service): the
@@ -249,6 +258,7 @@ STANDALONE = {
     ("./scripts/launch.sh", "--help"): run_help,
     ("./scripts/animate.sh",): run_animate,
     ("python", "-m", "contibot_bag.bag_cli", "recover"): run_recover,
+    ("python", "-m", "contibot_bag.bag_cli", "info"): run_bag_info,
     ("python", "-m", "contibot_bringup.params_doc", "--check"): run_params_doc,
     ("ros2_ws/install/contibot_bag/lib/contibot_bag/player",): run_player,
 }
@@ -280,6 +290,12 @@ COVERED = {
     (*ROS_CLI, "param-set"): "tests/test_params_graph.py::test_ros_cli_types_what_the_user_typed",
     (*ROS_CLI, "param-get"): "tests/test_params_graph.py::test_ros_cli_types_what_the_user_typed",
     (*ROS_CLI, "trigger"): "tests/test_launch_graph.py::test_readme_realtime_launch_switch_and_trigger",
+    (*ROS_CLI, "topic", "list"): "tests/test_ros_cli_graph.py::test_lists_name_what_the_graph_has",
+    (*ROS_CLI, "node", "list"): "tests/test_ros_cli_graph.py::test_lists_name_what_the_graph_has",
+    (*ROS_CLI, "service", "list"): "tests/test_ros_cli_graph.py::test_lists_name_what_the_graph_has",
+    (*ROS_CLI, "param", "list"): "tests/test_ros_cli_graph.py::test_lists_name_what_the_graph_has",
+    (*ROS_CLI, "topic", "echo"): "tests/test_ros_cli_graph.py::test_topic_echo_once_prints_a_joint_state",
+    (*ROS_CLI, "topic", "hz"): "tests/test_ros_cli_graph.py::test_topic_hz_reports_the_publish_rate_and_ends_by_itself",
     ("./scripts/faults.sh",): "tests/test_faults.py::test_quick_campaign_passes_and_leaves_no_process",
 }
 

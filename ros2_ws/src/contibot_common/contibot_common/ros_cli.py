@@ -1,5 +1,5 @@
 """Small command-line clients for a running graph (what `ros2 param set` and
-`ros2 service call` do, without the ros2 CLI).
+`ros2 service call` do, and the ros2 CLI's first verbs, without the ros2 CLI).
 
     python -m contibot_common.ros_cli param-set /controller_manager active_controller smc
     python -m contibot_common.ros_cli param-set /pd_controller kp "[3000,3000,3000,30,10,3]"
@@ -7,6 +7,17 @@
     python -m contibot_common.ros_cli trigger /plant/resume
     python -m contibot_common.ros_cli --timeout 30 wait-subscribed /joint_states=6 /reference=5
     python -m contibot_common.ros_cli --at-sim-time 3 param-set /controller_manager active_controller pd_fsmc
+    python -m contibot_common.ros_cli topic list -t
+    python -m contibot_common.ros_cli topic echo /joint_states --once
+    python -m contibot_common.ros_cli topic hz /joint_states --window 500 --count 5
+    python -m contibot_common.ros_cli node list
+    python -m contibot_common.ros_cli param list /plant
+    python -m contibot_common.ros_cli service list -t
+
+``topic list|echo|hz``, ``node list``, ``param list`` and ``service list`` print what the
+ros2 verbs of the same names print (contibot_common.ros_cli_graph). ``ros2 bag info`` is
+``python -m contibot_bag.bag_cli info BAG`` (contibot_bag depends on contibot_common, not
+the reverse).
 
 ``--at-sim-time T`` waits until the graph's ``/clock`` reaches T seconds (at most
 ``--timeout`` for the clock to get there), then runs the command: a switch at a given
@@ -21,8 +32,9 @@ Each request is sent again every 0.5 s until answered (contibot_common.service_c
 answer just after discovery can be lost), except a Trigger other than ``.../pause`` and
 ``.../resume`` (a reset, a play_next must not be served twice), which is sent once.
 
-Prints the result; exits 1 with the node's reason when refused or not reachable, 2 on
-bad arguments (text that is not of the parameter's type).
+Prints the result; exits 1 with the node's reason when refused or not reachable (or a
+node, topic or message that is not there in time), 2 on bad arguments (text that is not
+of the parameter's type, a topic name that is not one, a window below 1).
 """
 from __future__ import annotations
 
@@ -31,7 +43,9 @@ import sys
 import time
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
 
+from .ros_cli_graph import add_verbs
 from .service_call import RESEND_S, call, trigger_resend
 
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
@@ -222,7 +236,8 @@ class SimClock:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ros_cli", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="ros_cli", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds to wait (default 10)")
     parser.add_argument("--at-sim-time", type=float, metavar="T",
                         help="first wait until /clock reaches T seconds (at most --timeout)")
@@ -242,13 +257,14 @@ def main(argv: list[str] | None = None) -> int:
     w = sub.add_parser("wait-subscribed", help="wait until each TOPIC has COUNT subscribers")
     w.add_argument("topics", nargs="+", metavar="TOPIC=COUNT")
     w.set_defaults(run=wait_subscribed)
+    add_verbs(sub)
     args = parser.parse_args(argv)
     if args.timeout <= 0:
         parser.error("--timeout must be > 0")
     if args.at_sim_time is not None and not (0 <= args.at_sim_time < 1e7):
         parser.error(f"--at-sim-time must be a number of seconds from 0, got {args.at_sim_time}")
     rclpy.init()
-    node = rclpy.create_node("contibot_ros_cli")
+    node = rclpy.create_node(getattr(args, "cli_node", "contibot_ros_cli"))
     try:
         clock = SimClock(node) if args.at_sim_time is not None else None
         # Each command checks its arguments and finds its service first, and returns what
@@ -257,9 +273,15 @@ def main(argv: list[str] | None = None) -> int:
         if clock is not None:
             clock.wait(args.at_sim_time, args.timeout)
             node.destroy_subscription(clock.sub)     # a lockstep /clock floods the answer's wait
-        print(send())
+        out = send()
+        if out is not None:           # None: it printed as it went, or has nothing to list
+            print(out)
         return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0 if getattr(args, "stream", False) else 130    # Ctrl-C is how a stream ends
     except RuntimeError as exc:
+        if not rclpy.ok():            # rclpy's SIGINT handler shut the context down under a call
+            return 0 if getattr(args, "stream", False) else 130
         print(f"ros_cli: {exc}", file=sys.stderr)
         return 1
     except ValueError as exc:
