@@ -137,7 +137,9 @@ def bad_states(t: float) -> dict[str, JointState]:
 def test_bad_joint_states_and_references_are_refused_counted_and_survived(procs, probe):
     loop = Loop(probe)
     reference = procs.start("contibot_control", "reference")
-    controllers = {law: procs.start("contibot_control", f"{law}_controller") for law in LAWS}
+    # Hot standby: every law answers (and so shows what it refused), not only the active one.
+    controllers = {law: procs.start("contibot_control", f"{law}_controller", {"standby": "hot"})
+                   for law in LAWS}
     manager = procs.start("contibot_control", "controller_manager",
                           {"active_controller": "pd_fsmc", "fallback_controller": "pd_fsmc"})
     probe.wait_discovered()

@@ -1,5 +1,7 @@
 """Controllers and the controller manager closing the loop with the plant over DDS."""
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -35,12 +37,14 @@ def latest_key(box) -> int:
 
 
 def start_graph(procs, probe, active="pd", laws=("pd", "smc", "pd_fsmc"), fallback="pd",
-                plant=None, blend_time=0.05, manager=None):
-    """Lockstep plant, reference, the given controllers and the manager; the plant is
-    resumed once the probe knows the publishers of every topic it collects."""
+                plant=None, blend_time=0.05, manager=None, standby="cold"):
+    """Lockstep plant, reference, the given controllers (``standby`` cold: as ros2_control,
+    a controller not active does no work; hot: it answers every state) and the manager;
+    the plant is resumed once the probe knows the publishers of every topic it collects."""
     procs.start("contibot_sim", "plant", {"mode": "lockstep", "start_paused": True, **(plant or {})})
     procs.start("contibot_control", "reference")
-    controllers = {law: procs.start("contibot_control", f"{law}_controller") for law in laws}
+    controllers = {law: procs.start("contibot_control", f"{law}_controller", {"standby": standby})
+                   for law in laws}
     procs.start("contibot_control", "controller_manager",
                 {"active_controller": active, "fallback_controller": fallback,
                  "blend_time": blend_time, **(manager or {})})
@@ -136,7 +140,8 @@ def test_runtime_switch_through_set_parameters(procs, probe):
     pd = probe.collect(ActuatorForces, "pd_controller/actuator_forces", qos=1000)
     switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
     start_graph(procs, probe, active="pd", laws=("pd", "smc"), blend_time=0.0)   # a hard switch
-    wait_for(lambda: len(relayed) > 200 and len(smc) > 10, 60, "the loop under pd")
+    wait_for(lambda: len(relayed) > 200 and len(pd) > 200, 60, "the loop under pd")
+    assert not smc, "a cold standby published"
     result = set_parameters(probe, "controller_manager", active_controller="smc")[0]
     assert result.successful, result.reason
     wait_for(lambda: any(m.active == "smc" for _, m in switches), 10, "the switch message")
@@ -147,8 +152,16 @@ def test_runtime_switch_through_set_parameters(procs, probe):
     after = [m for _, m in relayed if stamp_key(m.header.stamp) >= t_switch + 2 * PERIOD_NS]
     before = [m for _, m in relayed if stamp_key(m.header.stamp) < t_switch]
     assert after and before, (t_switch, [stamp_key(m.header.stamp) for _, m in relayed][-5:])
-    # Every relayed message two periods after the switch is smc's, before it pd's.
-    assert_from(after, smc)
+    # Every relayed message from the switch on is smc's, before it pd's: the cold standby,
+    # activated, answered the state the switch landed on (lockstep waited for it).
+    assert stamp_key(smc[0][1].header.stamp) == t_switch
+    assert_from([m for _, m in relayed if stamp_key(m.header.stamp) >= t_switch], smc)
+    keys = sorted({stamp_key(m.header.stamp) for _, m in relayed})
+    around = [k for k in keys if t_switch - 20 * PERIOD_NS <= k <= t_switch + 20 * PERIOD_NS]
+    assert around == list(range(around[0], around[-1] + 1, PERIOD_NS)), "a period without a command"
+    # pd, deactivated, stops answering (at most the states it took before it heard).
+    wait_for(lambda: latest_key(relayed) > t_switch + 200 * PERIOD_NS, 30, "the loop under smc")
+    assert latest_key(pd) < t_switch + 20 * PERIOD_NS, (latest_key(pd), t_switch)
     assert_from(before[-50:], pd)
     # One command per state: one controller in charge at a time. (A state the plant sent
     # again gets the same command again: the same forces, never a second controller's.)
@@ -187,10 +200,17 @@ def test_scheduled_switch_lands_on_the_state_of_its_time(procs, probe):
         assert result.successful        # no controller scheduled: a time alone schedules nothing
         result = set_parameters(probe, "controller_manager", scheduled_controller="pd")[0]
         assert not result.successful and "scheduled_time 0.1 s has passed" in result.reason, result.reason
-        # At runtime: the time first, then the controller (two `ros2 param set` calls).
-        at = round(latest_key(relayed) * 1e-9 + 1.0, 2)
-        results = set_parameters(probe, "controller_manager", scheduled_time=at, scheduled_controller="pd")
-        assert all(r.successful for r in results), [r.reason for r in results]
+        # At runtime, as the README shows: the time first, then the controller (ros_cli
+        # param-set, as `ros2 param set` twice), here while the plant is paused.
+        assert call(probe, Trigger, "plant/pause", Trigger.Request()).success
+        at = 3.0
+        assert latest_key(relayed) < 2_000_000_000, latest_key(relayed)
+        cli = [sys.executable, "-m", "contibot_common.ros_cli", "--timeout", "30", "param-set",
+               "/controller_manager"]
+        for name, value in (("scheduled_time", "3.0"), ("scheduled_controller", "pd")):
+            done = subprocess.run([*cli, name, value], capture_output=True, text=True, timeout=60)
+            assert done.returncode == 0, done.stdout + done.stderr
+        assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
         wait_for(lambda: sum(m.reason == "scheduled" for _, m in switches) == 2, 60, "the second switch")
         second = [m for _, m in switches if m.reason == "scheduled"][1]
         assert (second.previous, second.active) == ("smc", "pd")
@@ -253,8 +273,10 @@ def test_fallback_within_its_bound_in_realtime(procs, probe):
     smc = probe.collect(ActuatorForces, "smc_controller/actuator_forces", qos=1000)
     switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
     period, timeout = 0.01, 0.25
+    # Hot standby: what is measured is the manager's decision (relayed at once from the
+    # fallback's latest answer); a cold fallback adds its activation, one hop and one update.
     controllers = start_graph(procs, probe, active="smc", laws=("pd", "smc"), fallback="pd",
-                              plant={"mode": "realtime", "publish_rate": 1 / period})
+                              plant={"mode": "realtime", "publish_rate": 1 / period}, standby="hot")
     wait_for(lambda: len(relayed) > 200, 60, "the loop under smc")
     procs.stop(controllers["smc"], signal.SIGKILL)
     wait_for(lambda: any(m.reason == "fallback" for _, m in switches), 10, "the fallback switch")
@@ -356,29 +378,33 @@ def test_realtime_loop_latency_and_bumpless_switch(procs, probe):
     # two-core machine the state-to-force delay reaches two or three periods, which SMC
     # holds and PD+FSMC with these gains does not; scripts/bench.sh measures 500 Hz and
     # 1 kHz.)
-    # SMC first, which holds realtime's delay here; PD, which may not (its arm can leave the
-    # range within seconds on a busy machine, and a faulted plant sends no more states for
-    # the blend to end on), is active only for the switch there and straight back.
-    start_graph(procs, probe, active="smc", laws=("pd", "smc"), blend_time=0.1,
+    # SMC first, which holds realtime's delay here, then CTC, which holds it too (PD with the
+    # paper's gains does not: its arm can leave the range within seconds, and a faulted plant
+    # sends no more states for the blend to end on), activated cold, and back.
+    start_graph(procs, probe, active="smc", laws=("ctc", "smc"), blend_time=0.1,
                 plant={"mode": "realtime", "publish_rate": 200.0, "status_rate": 1.0})
     wait_for(lambda: any(m.steps > 400 for _, m in status), 60, "2 s of realtime")
-    assert set_parameters(probe, "controller_manager", active_controller="pd")[0].successful
-    wait_for(lambda: any(m.active == "pd" and m.previous == "smc" for _, m in switches), 10, "the switch to pd")
+    assert set_parameters(probe, "controller_manager", active_controller="ctc")[0].successful
+    wait_for(lambda: any(m.active == "ctc" and m.previous == "smc" for _, m in switches), 10, "the switch to ctc")
     assert set_parameters(probe, "controller_manager", active_controller="smc")[0].successful
-    wait_for(lambda: any(m.active == "smc" and m.previous == "pd" for _, m in switches), 10,
+    wait_for(lambda: any(m.active == "smc" and m.previous == "ctc" for _, m in switches), 10,
              "the switch back to smc")
     n = len(status)
     wait_for(lambda: len(status) > n + 2, 10, "fresh status")
     last = status[-1][1]
-    switch = next(m for _, m in switches if m.active == "pd" and m.previous == "smc")
+    switch = next(m for _, m in switches if m.active == "ctc" and m.previous == "smc")
     print(f"realtime 200 Hz: state-to-force latency p50 {last.latency_p50 * 1e3:.2f} ms, "
           f"p99 {last.latency_p99 * 1e3:.2f} ms; late cycles {last.late_cycles}/{last.steps}; "
           f"command timeouts {last.command_timeouts}; "
-          f"switch smc -> pd: outputs {switch.force_gap:.3f} N apart, largest step of the "
+          f"switch smc -> ctc: outputs {switch.force_gap:.3f} N apart, largest step of the "
           f"relayed forces {switch.force_jump:.3f} N over {switch.blend_time} s")
+    print(f"applied command age p50 {last.command_age_p50:.1f}, p99 {last.command_age_p99:.1f}, "
+          f"max {last.command_age_max:.1f} periods")
     # (command_timeouts is not asserted: a busy machine may stall a controller 0.1 s.)
     assert last.running
     assert 0.0 < last.latency_p50 < last.latency_p99 < 0.1
+    # Realtime's step starts at the state it publishes: every command acts a period late at least.
+    assert 1.0 <= last.command_age_p50 <= last.command_age_p99 <= last.command_age_max, last
     # (The size of the gap is not asserted here: it depends on how far the delays of this
     # machine push the arm off the reference; test_bumpless_switch_to_a_standby_pd_fsmc
     # checks the blend where the answer cannot depend on the load.)

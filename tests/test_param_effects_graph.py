@@ -37,9 +37,9 @@ def set_atomically(probe, node: str, **values):
 def test_a_switch_acts_once_and_a_refused_one_not_at_all(procs, probe):
     switches = probe.collect(ControllerSwitch, "controller_switch", qos=LATCHED)
     active = probe.collect(String, "active_controller", qos=LATCHED)
-    smc = probe.collect(ActuatorForces, "smc_controller/actuator_forces", qos=100)
+    relayed = probe.collect(ActuatorForces, "actuator_forces", qos=100)
     manager = start_loop(procs, probe, laws=("pd", "smc"))
-    wait_for(lambda: len(smc) > 20 and switches and active, 60, "the loop under pd, smc answering")
+    wait_for(lambda: len(relayed) > 20 and switches and active, 60, "the loop under pd")
     assert [(m.previous, m.active) for _, m in switches] == [("", "pd")]     # the start-up record
     # Refused by validation: ctc is not running. Refused in one atomic set with a bad
     # value of another parameter: smc is running, but the set as a whole is refused.

@@ -99,7 +99,7 @@ def test_one_minute_soak_figures_are_sane_and_nothing_is_left(tmp_path):
     assert figures["arm faults"] == "none"
     assert "lost during the run 0" in figures["recorder"]
     messages = int(re.search(r"(\d+) messages", figures["recorder"]).group(1))
-    assert messages > 10 * periods          # 13 topics at the loop rate, most of them
+    assert messages > 5 * periods           # the loop's topics at its rate (cold standbys: silent)
     assert figures["nodes died during the run"] == "none"
     assert figures["processes left after the stop"] == "none"
     assert (out / "bag" / "metadata.yaml").exists() and (out / "summary.md").exists()

@@ -525,8 +525,12 @@ class KillCampaign:
             mode="realtime", publish_rate=float(self.s.rate), start_paused=True, status_rate=10.0,
             command_timeout=COMMAND_TIMEOUT))
         self.nodes["reference"] = self.procs.start("contibot_control", "reference")
+        # Hot standbys: the fallback's bound (fallback_timeout + 2 periods) is the manager's,
+        # with the fallback's answer already there, and a restarted standby shows it is back
+        # by answering (a cold one adds its activation and stays silent until then).
         for law in LAWS:
-            self.nodes[law] = self.procs.start("contibot_control", f"{law}_controller")
+            self.nodes[law] = self.procs.start("contibot_control", f"{law}_controller",
+                                               params=dict(standby="hot"))
         self.nodes["manager"] = self.procs.start("contibot_control", "controller_manager", params=dict(
             active_controller=ACTIVE, fallback_controller=FALLBACK, fallback_timeout=FALLBACK_TIMEOUT))
         wait_subscribed(p, {"/joint_states": ["reference", "controller_manager"] + [f"{x}_controller" for x in LAWS],

@@ -9,8 +9,8 @@
     # taken over when the active one falls silent (one of ['pd', 'smc', 'pd_fsmc', 'ctc'];
     #   runtime)
     fallback_controller: pd
-    # bumpless transfer: after a switch the forces move linearly from the old controller's
-    #   output to the new one's over this time (0: hard switch) [s] (>= 0.0 and <= 5.0; runtime)
+    # bumpless transfer: after a switch the forces move linearly from the forces last relayed to
+    #   the new controller's over this time (0: hard switch) [s] (>= 0.0 and <= 5.0; runtime)
     blend_time: 0.05
     # silence of the active controller before fallback [s] (> 0.0 and <= 10.0; runtime)
     fallback_timeout: 0.25

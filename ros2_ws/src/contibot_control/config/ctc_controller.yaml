@@ -14,3 +14,8 @@
     spring_error: 0.0
     # nominal model: dampers off by this fraction (>= -0.9 and <= 10.0; runtime)
     damping_error: 0.0
+    # what the controller does while the manager relays another: cold: nothing (no computation,
+    #   no publishing; as an inactive ros2_control controller), activated from a reset law on
+    #   the newest state; hot: computes and publishes every answer, adaptation frozen, for tools
+    #   that compare outputs (one of ['cold', 'hot']; runtime)
+    standby: cold

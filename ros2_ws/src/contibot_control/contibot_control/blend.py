@@ -1,5 +1,6 @@
 """The manager's bumpless transfer, ROS-free: a switch moves the relayed forces linearly
-from the old controller's output to the new one over ``blend_time``.
+from the forces last relayed (what the plant applies) to the new controller's output over
+``blend_time``.
 
 For the command answering the state at time ``t`` (s), with the blend started at the
 first blended command ``t0`` and the previous relayed command at ``t_prev``::
@@ -23,8 +24,8 @@ from typing import Sequence
 @dataclass
 class Blend:
     """A switch in progress. ``held``: the forces last relayed, held as the old output
-    (after a fallback, or when switching again mid-blend); None: the old controller's
-    own latest output."""
+    (the manager passes them at every switch); None: the old controller's own latest
+    output (a caller that has it)."""
 
     previous: str
     reason: str

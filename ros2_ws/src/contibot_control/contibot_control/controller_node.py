@@ -15,6 +15,16 @@ the one before: a reset whose state at 0 was not seen): the law is reset and fol
 the new time. A state with the stamp of the newest answered one is a re-send and gets
 the same answer again. Nothing non-finite is published: a law output that is not finite
 is refused (and the law reset, its internal state being no longer trustworthy).
+
+While the manager relays another controller (the latched ``activation`` topic,
+std_msgs/Header: ``frame_id`` the active controller, ``stamp`` the state it takes over
+at), a controller with ``standby`` cold does no work: it keeps the newest state and
+reference it received, computes nothing and publishes nothing. Activated, it starts as
+ros2_control's on_activate does: the law reset, and an answer to the newest state it
+holds stamped at or after the activation's stamp, or to the next one (so that a lockstep
+switch answers exactly the state it lands on; the manager blends from the forces it last
+relayed, so the forces stay continuous). ``standby`` hot keeps today's tracking standby for tools that compare the
+outputs of several controllers: every state answered, adaptation frozen.
 """
 from __future__ import annotations
 
@@ -25,15 +35,17 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header
 
 from contibot_common.conversions import forces_msg, joint_state_arrays, reference_arrays, stamp_key, time_from_msg
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
+from contibot_sim.dynamics import ContinuumParams, rest_state
 
 from . import registry
 from .law_base import ReferenceSample
+from .parameters import CONTROLLERS
 from .smc import boundary_layer_ratio
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -46,8 +58,9 @@ class ControllerNode(Node):
     def __init__(self, law_name: str) -> None:
         super().__init__(f"{law_name}_controller")
         self.law_name = law_name
-        self.params = ParameterSet(self, registry.SPECS[law_name], self._validate, self._apply)
+        self.params = ParameterSet(self, CONTROLLERS[law_name], self._validate, self._apply)
         self.law = registry.build(law_name, self.params.values)
+        self._warm_up()
         # stamp key -> (state message, q, q_dot) / (reference message, [q_ref, q_ref_dot, q_ref_ddot])
         self._states: OrderedDict[int, tuple] = OrderedDict()
         self._refs: OrderedDict[int, tuple] = OrderedDict()
@@ -62,27 +75,61 @@ class ControllerNode(Node):
         self.pub_state = self.create_publisher(ControllerState, "~/state", LOOP_WRITE_QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
         self.create_subscription(Reference, "reference", self._on_reference, LOOP_READ_QOS)
-        # Which controller the manager relays (latched). A standby law keeps computing
-        # from every state but freezes its adaptation (anti-windup, see pd_fsmc); with
-        # no manager in the graph a controller counts as active.
+        # Which controller the manager relays, and from which state (latched). A cold standby
+        # computes nothing; a hot one keeps computing from every state but freezes its
+        # adaptation (anti-windup, see pd_fsmc). With no manager in the graph a controller
+        # counts as active.
         self.active = True
+        self._from_key = -1       # answer no state older than this (stamp key, activation)
         self._first_active_msg = True
         self._period = 0.0        # the control period seen (dt between states) [s]
-        self.create_subscription(String, "active_controller", self._on_active, LATCHED)
+        self._newest_pair: tuple[tuple, tuple] | None = None    # cold: the newest state and reference
+        self.create_subscription(Header, "activation", self._on_active, LATCHED)
         self.get_logger().info(f"{law_name} controller ready")
 
-    def _on_active(self, msg: String) -> None:
-        active = msg.data == self.law_name
+    def _warm_up(self) -> None:
+        """One update of a copy of the law at the rest state, before the node answers: it
+        loads the compiled kernels (tens of ms), which would otherwise delay the first
+        answer of a cold standby when it is activated."""
+        q = rest_state(ContinuumParams())
+        zero = np.zeros(6)
+        try:
+            registry.build(self.law_name, self.params.values).update(
+                0.0, 0.0, q, zero, ReferenceSample(q, zero, zero))
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+            pass        # the real law reports it when it runs
+
+    @property
+    def _cold(self) -> bool:
+        return not self.active and self.params["standby"] == "cold"
+
+    def _on_active(self, msg: Header) -> None:
+        active = msg.frame_id == self.law_name
         if self._first_active_msg and not active:
             # What it adapted before it heard from the manager came from another law's
             # errors (or from none): start the standby clean.
             self.law.reset()
         self._first_active_msg = False
         if active != self.active:
+            cold = self.params["standby"] == "cold"
             self.get_logger().info("active: forces reach the plant" if active else
-                                   "standby: tracking, adaptation frozen")
+                                   "standby (cold): computing nothing" if cold else
+                                   "standby (hot): tracking, adaptation frozen")
+            if active and cold:
+                self._activate(stamp_key(msg.stamp))
         self.active = active
         self.law.adapting = active
+        pair, self._newest_pair = self._newest_pair, None
+        if active and pair is not None and stamp_key(pair[0][0].header.stamp) >= self._from_key:
+            self._compute(*pair)
+
+    def _activate(self, from_key: int = -1) -> None:
+        """From cold standby: a reset law whose first update has no previous state, and
+        that answers no state older than ``from_key`` [ns]."""
+        self.law.reset()
+        self._last_t = None
+        self._last_answer = None
+        self._from_key = from_key
 
     def _validate(self, changes: dict) -> str:
         """On-set: would these values make a law? (Nothing changes.)"""
@@ -98,6 +145,9 @@ class ControllerNode(Node):
         registry.carry_state(self.law, new)
         new.adapting = self.active
         self.law = new
+        if "standby" in changes and not self.active:
+            self._activate()       # hot from now on, or cold: from a clean law either way
+            self._newest_pair = None
         self._check_layer()
 
     def _check_layer(self) -> None:
@@ -131,9 +181,12 @@ class ControllerNode(Node):
         self.law.reset()
         self._last_t = None
         self._last_answer = None
+        self._newest_pair = None
+        self._from_key = -1
         self._stale.clear()
-        for old in [k for k in self._states if k > key]:
-            del self._states[old]
+        for box in (self._states, self._refs):
+            for old in [k for k in box if k > key]:
+                del box[old]
 
     def _on_state(self, msg: JointState) -> None:
         try:
@@ -142,7 +195,7 @@ class ControllerNode(Node):
             self._refuse("joint_states", str(exc))
             return
         key = stamp_key(msg.header.stamp)
-        if self._last_answer is not None and key == self._last_answer[0]:
+        if self._last_answer is not None and key == self._last_answer[0] and not self._cold:
             self.pub_forces.publish(self._last_answer[1])
             self.pub_state.publish(self._last_answer[2])
             return
@@ -162,7 +215,7 @@ class ControllerNode(Node):
         if ref is None:
             self._remember(self._states, key, (msg, q, q_dot))
         else:
-            self._compute((msg, q, q_dot), ref)
+            self._answer((msg, q, q_dot), ref)
 
     def _on_reference(self, msg: Reference) -> None:
         r = list(np.array(reference_arrays(msg)))   # float64[6] each: the type fixes lengths
@@ -174,7 +227,20 @@ class ControllerNode(Node):
         if state is None:
             self._remember(self._refs, key, (msg, r))
         else:
-            self._compute(state, (msg, r))
+            self._answer(state, (msg, r))
+
+    def _answer(self, state_item: tuple, ref_item: tuple) -> None:
+        """A state and its reference are both here: compute, or (cold) keep them only."""
+        key = stamp_key(state_item[0].header.stamp)
+        if self._cold:
+            self._newest_pair = (state_item, ref_item)
+            for box in (self._states, self._refs):
+                for old in [k for k in box if k <= key]:
+                    del box[old]
+            return
+        if key < self._from_key:
+            return                 # older than the state this activation takes over at
+        self._compute(state_item, ref_item)
 
     def _compute(self, state_item: tuple, ref_item: tuple) -> None:
         state, q, q_dot = state_item

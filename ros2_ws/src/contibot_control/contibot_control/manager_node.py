@@ -6,14 +6,16 @@ drive the plant at once). ``active_controller`` is a parameter, set at runtime t
 the standard SetParameters service (``ros2 param set /controller_manager
 active_controller smc``). A switch takes effect with the next message of the new
 controller (or with the answer it already sent to the newest state). The transfer is
-bumpless: over ``blend_time`` the relayed forces move linearly from the old controller's
-output (which keeps tracking as a standby) to the new one's, the way a bumpless transfer
+bumpless: over ``blend_time`` the relayed forces move linearly from the forces last
+relayed (what the plant applies) to the new controller's, the way a bumpless transfer
 between two regulators is done in process control; ``blend_time = 0`` switches hard.
+Standby controllers do no work by default (``standby`` cold, see controller_node): the
+manager activates one by naming it on ``active_controller``.
 Every switch is published on ``controller_switch`` when its blend ends, stamped with the
 state at which it began, with the gap between the two outputs and the largest step of
 the relayed forces. The name of the relayed controller is also on the latched topic
-``active_controller`` (std_msgs/String), published at once, so that standby
-controllers freeze their adaptation.
+``active_controller`` (std_msgs/String), published at once: the controllers activate and
+deactivate from it.
 If the active controller leaves the plant's states unanswered for ``fallback_timeout``,
 the manager switches to ``fallback_controller`` and sets its own ``active_controller``
 parameter to it. The timeout counts on two clocks, whichever passes it first: the wall
@@ -31,8 +33,8 @@ make the manager switch at the first state stamped at or after that time, whiche
 that state and an answer to it reaches the manager first. In lockstep the plant waits for
 that state's answer, so the switch lands on exactly that state whatever the load; in
 realtime on the first state the manager sees from that time on. A time the robot has
-already passed is refused. Like a fallback, a scheduled switch blends from the forces
-last relayed (what the plant applies), so that it is the same in every lockstep run.
+already passed is refused. Every switch blends from the forces last relayed (what the
+plant applies), so that a scheduled one is the same in every lockstep run.
 """
 from __future__ import annotations
 
@@ -46,7 +48,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 
 from contibot_common.conversions import forces_from_msg, forces_msg, stamp_key, time_to_msg
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
@@ -73,6 +75,9 @@ ACTIVE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 class ControllerManager(Node):
     def __init__(self) -> None:
         super().__init__("controller_manager")
+        # Controllers that fell silent while active: not selectable until they publish again
+        # or their process leaves the graph (a restarted one is new).
+        self._failed: set[str] = set()
         self._last_seen: dict[str, float] = {}
         self._state_key = -1                    # newest joint state seen (stamp key)
         # States the active controller has not answered yet: stamp key -> arrival (wall).
@@ -91,6 +96,11 @@ class ControllerManager(Node):
         self.pub_switch = self.create_publisher(ControllerSwitch, "controller_switch", LATCHED)
         self.pub_active = self.create_publisher(String, "active_controller", ACTIVE_QOS)
         self.pub_active.publish(String(data=self.active))
+        # What the controllers activate and deactivate from: the active one's name and the
+        # state it takes over at (a cold standby answers nothing older).
+        self.pub_activation = self.create_publisher(Header, "activation", ACTIVE_QOS)
+        self._switch_from = -1          # stamp key the active controller took over at
+        self.pub_activation.publish(Header(frame_id=self.active))
         for name in LAW_NAMES:
             self.create_subscription(ActuatorForces, f"{name}_controller/actuator_forces",
                                      lambda msg, n=name: self._on_forces(n, msg), LOOP_READ_QOS)
@@ -110,11 +120,17 @@ class ControllerManager(Node):
         Diagnostics(self, self._diagnose)
         self._announce(0.0, "", self.active, "startup", math.nan, math.nan)
 
-    def _alive(self, name: str) -> bool:
-        """Running: its publisher is in the graph and it answered recently or answered the
-        newest state (so a controller stays selectable while the plant is paused)."""
+    def _alive(self, name: str, operator: bool = False) -> bool:
+        """Running. A standby: its publisher is in the graph (a cold standby computes and
+        publishes nothing until activated, as an inactive ros2_control controller). The
+        active one: also, it answered recently or answered the newest state (so that it
+        stays selectable while the plant is paused)."""
         if self.count_publishers(f"{name}_controller/actuator_forces") == 0:
             return False
+        if name in self._failed and not operator:
+            return False      # not for a fallback or a schedule; a user may try it again
+        if name != self.active:
+            return True
         seen = self._last_seen.get(name)
         if seen is None:
             return False
@@ -174,6 +190,7 @@ class ControllerManager(Node):
         if self._blend is not None:
             self._finish_blend()
         self._relayed_key, self._relayed_msg = -1, None
+        self._last_relayed, self._switch_from = None, -1
         self._answered_key, self._state_key = -1, -1
         self._pending.clear()
         self._latest.clear()
@@ -200,16 +217,17 @@ class ControllerManager(Node):
         """On-set: a switch only to a running controller, a schedule only for a time still
         to come (nothing changes here)."""
         name = changes.get("active_controller")
-        if name is not None and name != self.active and not self._alive(name):
+        if name is not None and name != self.active and not self._alive(name, operator=True):
             return (f"controller {name!r} is not running (no forces from "
                     f"{name}_controller/actuator_forces); active stays {self.active!r}")
         merged = {**self.params.values, **changes}
         scheduled = merged["scheduled_controller"]
         if scheduled and ({"scheduled_controller", "scheduled_time"} & changes.keys()):
             at = merged["scheduled_time"]
-            if round(at * 1e9) <= self._state_key:
+            now = max(self._state_key, self._relayed_key)
+            if round(at * 1e9) <= now:
                 return (f"scheduled_time {at} s has passed: the robot is at t = "
-                        f"{self._state_key * 1e-9:.3f} s (ask for a later time, or set "
+                        f"{now * 1e-9:.3f} s (ask for a later time, or set "
                         f"active_controller to switch now); nothing scheduled")
         return ""
 
@@ -246,7 +264,7 @@ class ControllerManager(Node):
                     f"running (no forces from {name}_controller/actuator_forces); active stays "
                     f"{self.active!r}")
             else:
-                self._switch(name, "scheduled")
+                self._switch(name, "scheduled", key)
                 switched = True
         updates = [Parameter("scheduled_controller", value="")]
         if self.active == name:
@@ -256,26 +274,32 @@ class ControllerManager(Node):
                 self.get_logger().error(f"after the scheduled switch: {result.reason}")
         return switched
 
-    def _switch(self, name: str, reason: str) -> None:
+    def _switch(self, name: str, reason: str, from_key: int | None = None) -> None:
+        """Make ``name`` active from the state ``from_key`` [ns] on (default: the newest
+        state seen); its answers to older states are not relayed."""
         mid_blend = self._blend is not None
         if mid_blend:                     # switching again mid-blend: finish that one
             self._finish_blend()
         previous, self.active = self.active, name
-        # From what the plant gets now: the old controller's output, or, after a fallback
-        # or in the middle of another blend, the forces last relayed (held).
-        held = self._last_relayed if reason in ("fallback", "scheduled") or mid_blend else None
-        self._blend = Blend(previous, reason, held)
+        # From what the plant gets now, the forces last relayed (held): a cold standby's
+        # old output stops with the switch, and held forces make every lockstep run blend
+        # the same way.
+        self._blend = Blend(previous, reason, self._last_relayed)
         # What the new one has answered already no longer waits.
         self._pending.clear()
         self._answered_key = -1
         latest = self._latest.get(name)
         if latest is not None:
             self._answered(stamp_key(latest.header.stamp))
+        self._switch_from = self._state_key if from_key is None else from_key
+        self.pub_activation.publish(Header(stamp=time_to_msg(max(self._switch_from, 0) * 1e-9),
+                                           frame_id=name))
         self.pub_active.publish(String(data=name))
         self.get_logger().info(f"active controller: {previous} -> {name} ({reason})")
-        # The new controller may already have answered the newest state (a standby
-        # tracks every state): relay that answer now instead of waiting for the next one.
-        if latest is not None and stamp_key(latest.header.stamp) > self._relayed_key:
+        # The new controller may already have answered the newest state (a hot standby
+        # answers every state): relay that answer now instead of waiting for the next one.
+        if latest is not None and stamp_key(latest.header.stamp) > self._relayed_key \
+                and stamp_key(latest.header.stamp) >= self._switch_from:
             self._relay(latest)
 
     def _diagnose(self):
@@ -322,10 +346,11 @@ class ControllerManager(Node):
             return
         self._last_seen[name] = time.monotonic()
         self._latest[name] = msg
-        switched = self._scheduled_switch(stamp_key(msg.header.stamp))
-        if name != self.active:
-            return
+        self._failed.discard(name)
         key = stamp_key(msg.header.stamp)
+        switched = key >= self._relayed_key and self._scheduled_switch(key)
+        if name != self.active or key < self._switch_from:
+            return
         if key < self._relayed_key:
             if key != 0:
                 return            # older than what the plant has: never relayed again
@@ -362,6 +387,8 @@ class ControllerManager(Node):
     def _watchdog(self) -> None:
         """Fall back once the oldest unanswered state has waited ``fallback_timeout``, of
         wall time or of plant time (its stamp to the newest state's), whichever is first."""
+        for name in [n for n in self._failed if self.count_publishers(f"{n}_controller/actuator_forces") == 0]:
+            self._failed.discard(name)
         since = self._unanswered_since()
         if since is None:
             return
@@ -383,6 +410,7 @@ class ControllerManager(Node):
             return
         self.get_logger().warn(f"{self.active!r} left the plant's states unanswered for {waited} "
                                f"(fallback_timeout {timeout} s): falling back to {fallback!r}")
+        self._failed.add(self.active)
         self._switch(fallback, "fallback")
         # The parameter itself, so that `ros2 param get` (GetParameters) tells the truth;
         # validation and apply see the new value already active: accepted, no second switch.

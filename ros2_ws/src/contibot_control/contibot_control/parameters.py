@@ -34,7 +34,7 @@ MANAGER = [
     Spec("fallback_controller", "pd", "taken over when the active one falls silent",
          choices=LAW_NAMES),
     Spec("blend_time", 0.05, "bumpless transfer: after a switch the forces move linearly from "
-         "the old controller's output to the new one's over this time (0: hard switch) [s]",
+         "the forces last relayed to the new controller's over this time (0: hard switch) [s]",
          0.0, 5.0),
     Spec("fallback_timeout", 0.25, "silence of the active controller before fallback [s]",
          0.0, 10.0, open_lo=True),
@@ -46,5 +46,13 @@ MANAGER = [
          "has passed it [s]", 0.0, 1e7),
 ]
 
+# Every controller node's own parameter beside its law's gains.
+STANDBY = Spec("standby", "cold", "what the controller does while the manager relays another: "
+               "cold: nothing (no computation, no publishing; as an inactive ros2_control "
+               "controller), activated from a reset law on the newest state; hot: computes and "
+               "publishes every answer, adaptation frozen, for tools that compare outputs",
+               choices=("cold", "hot"))
+CONTROLLERS: dict[str, list[Spec]] = {law: LAW_SPECS[law] + [STANDBY] for law in LAW_NAMES}
+
 NODES: dict[str, list[Spec]] = {"reference": REFERENCE, "controller_manager": MANAGER,
-                                **{f"{law}_controller": LAW_SPECS[law] for law in LAW_NAMES}}
+                                **{f"{law}_controller": CONTROLLERS[law] for law in LAW_NAMES}}

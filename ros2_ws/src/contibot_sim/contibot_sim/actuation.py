@@ -40,20 +40,23 @@ class ActuationDelay:
         """Zero forces answering no state, ``periods`` of them, as at t = 0."""
         self._line.clear()
         self._line.extend((-1, [0.0] * 6) for _ in range(self.periods))
+        self._applied: tuple[int, list[float]] = (-1, [0.0] * 6)     # what push returned last
 
     def resize(self, periods: int) -> None:
-        """A new delay from the next period on: a longer one repeats the oldest entry, a
-        shorter one drops the oldest entries (no force is invented)."""
+        """A new delay from the next period on: a longer one holds what is applied now for
+        the extra periods (the oldest waiting entry, or the one applied last when none
+        waits), a shorter one drops the oldest entries (no force is invented)."""
         periods = check_delay(periods)
         while len(self._line) > periods:
             self._line.popleft()
         while len(self._line) < periods:
-            self._line.appendleft(self._line[0] if self._line else (-1, [0.0] * 6))
+            self._line.appendleft(self._line[0] if self._line else self._applied)
         self.periods = periods
 
     def push(self, key: int, forces: Sequence[float]) -> tuple[int, list[float]]:
         self._line.append((key, list(forces)))
-        return self._line.popleft()
+        self._applied = self._line.popleft()
+        return self._applied
 
 
 def check_delay(periods) -> int:

@@ -33,6 +33,13 @@ def test_reset_and_resize_never_invent_a_force():
     assert line.push(6, f(6)) == (5, f(5))
 
 
+def test_growing_an_empty_line_holds_the_applied_forces():
+    line = ActuationDelay(0)
+    assert line.push(0, f(4.0)) == (0, f(4.0))
+    line.resize(2)            # no zero-force kick: the forces applied now are held
+    assert [line.push(k, f(k)) for k in (1, 2, 3)] == [(0, f(4.0)), (0, f(4.0)), (1, f(1))]
+
+
 @pytest.mark.parametrize("bad", [-1, 1.5, MAX_DELAY + 1, True, "1"])
 def test_a_delay_that_is_not_whole_or_out_of_range_is_refused(bad):
     with pytest.raises(ValueError, match="actuation_delay must be a whole number of periods from 0"):
