@@ -29,8 +29,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "tools"))   # the process supervisor (harness) the graph helpers use
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # graph helpers shared with the graph tests
 
-SECTIONS = ("dynamics", "offline", "batched", "sweep", "realtime", "lockstep", "startup", "graph", "recorder",
-            "player", "robots", "runsh")
+SECTIONS = ("dynamics", "offline", "batched", "sweep", "realtime", "lockstep", "startup", "standby", "graph",
+            "recorder", "player", "robots", "runsh")
 GRAPH_SECONDS = 60.0
 ROBOT_COUNTS = (1, 2, 4, 8)
 RECORDER_SECONDS = 60.0
@@ -52,6 +52,9 @@ TARGETS = {
     # rows (200 and 500 Hz x the four controllers) that hold: p99 <= period, < 1 % late
     "realtime_full_graph_recorded_holding": (">=", 8.0),
     "realtime_full_graph_recorded_composed_holding": (">=", 8.0),
+    # the full graph with the recorder at 200 Hz (four controllers, three of them standbys)
+    "standby_cold_200Hz_cpu_cores": ("<=", 0.6),
+    "standby_cold_200Hz_latency_p99_ms": ("<=", 2.5),
 }
 
 
@@ -206,6 +209,33 @@ def _launch_status(args: list[str], warmup: float, window: float, env: dict | No
     finally:
         _stop_launch(proc, log, keep=not measured)
         probe.close()
+
+
+def bench_standby(out: dict) -> None:
+    """The full graph with the recorder, realtime 200 Hz, SMC active, as separate
+    processes: the standby controllers cold (the default: no work) against hot (the
+    baseline: every controller answers every state), ``--graph-seconds`` each: CPU cores
+    of the graph's processes, state-to-force latency, late cycles."""
+    import tempfile
+
+    from contibot_control.registry import LAW_NAMES as LAWS
+    for mode in ("hot", "cold"):
+        with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+            f.write("".join(f"/**/{law}_controller:\n  ros__parameters:\n    standby: {mode}\n"
+                            for law in LAWS))
+        try:
+            first, last, wall, cores = _launch_status(
+                ["--mode", "realtime", "--rate", "200", "--controller", "smc", "--record", SCRATCH_BAG,
+                 "--params-file", f.name], 3.0, GRAPH_SECONDS)
+        finally:
+            os.unlink(f.name)
+        cycles = max(1, last.steps - first.steps)
+        out[f"standby_{mode}_200Hz_cpu_cores"] = cores
+        out[f"standby_{mode}_200Hz_latency_p50_ms"] = last.latency_p50 * 1e3
+        out[f"standby_{mode}_200Hz_latency_p99_ms"] = last.latency_p99 * 1e3
+        out[f"standby_{mode}_200Hz_late_pct"] = 100.0 * (last.late_cycles - first.late_cycles) / cycles
+        print(f"bench: standby {mode}: {cores:.2f} cores, latency p50/p99 {last.latency_p50 * 1e3:.2f}/"
+              f"{last.latency_p99 * 1e3:.2f} ms", flush=True)
 
 
 def bench_graph(out: dict) -> None:
@@ -497,8 +527,8 @@ def main(argv=None) -> int:
         return 2
     out: dict = {}
     errors: dict = {}
-    needs_ros = any(s in chosen for s in ("realtime", "lockstep", "startup", "graph", "recorder", "player",
-                                          "robots"))
+    needs_ros = any(s in chosen for s in ("realtime", "lockstep", "startup", "standby", "graph", "recorder",
+                                          "player", "robots"))
     if needs_ros:
         import rclpy
         rclpy.init()

@@ -177,38 +177,27 @@ for dist in 0.0 0.4; do
     paper_run "$n" "$law" "$dist"
   done
 done
-# Runtime switching while the arm moves: PD, switched to PD+FSMC through the standard
-# SetParameters service when the robot's clock reaches half the run, recorded. Lockstep like
-# the runs above: in realtime on two cores the state-to-force delay reaches 2-3 periods at
-# p99, and PD+FSMC with these gains does not tolerate 3 (see the README).
+# Runtime switching while the arm moves: PD, switched to PD+FSMC when the robot's clock
+# reaches half the run, recorded. The switch is scheduled in the graph (the manager's
+# scheduled_controller / scheduled_time, from the run's parameters file), so that it lands
+# on the state of that time whatever the load; a client racing a lockstep clock cannot.
 at="$(awk -v s="$sim" 'BEGIN { printf "%g", s / 2 }')"
 echo "run.sh: [7/7] switch run: lockstep, pd, switched to pd_fsmc at robot time $at s, $sim s"
 demo="$out/bags/switch_demo"
 switch_log="$out/logs-switch.txt"
-launch "$switch_log" --mode lockstep --composed --controllers pd,pd_fsmc --controller pd --params-file "$ros_params" \
+switch_params="$out/ros_params_switch.yaml"
+python - "$ros_params" "$switch_params" "$at" <<'PY'
+import sys, yaml
+params = yaml.safe_load(open(sys.argv[1]))
+manager = params.setdefault("/**/controller_manager", {}).setdefault("ros__parameters", {})
+manager.update(scheduled_controller="pd_fsmc", scheduled_time=float(sys.argv[3]))
+open(sys.argv[2], "w").write(yaml.safe_dump(params, sort_keys=False, default_flow_style=None))
+PY
+launch "$switch_log" --mode lockstep --composed --controllers pd,pd_fsmc --controller pd --params-file "$switch_params" \
   --sim-duration "$sim" --record "$demo" --logs "$out/logs/switch_demo"
-# The client listens to /clock from before the graph is up; each of its waits (the
-# manager's services, the clock) is bounded by --timeout. It is stopped if the run ends
-# first. Its output goes to a log of its own (the launch writes the run's log).
-client_log="$out/logs-switch-client.txt"
-setsid python -m contibot_common.ros_cli --timeout 180 --at-sim-time "$at" \
-  param-set /controller_manager active_controller pd_fsmc > "$client_log" 2>&1 &
-child=$!
-while kill -0 "$child" 2>/dev/null && kill -0 "$launch_pid" 2>/dev/null; do sleep 0.1; done
-rc=0
-if kill -0 "$child" 2>/dev/null; then   # the run ended first: its failure is the one to report
-  stop_group "$child"; child=""
-  wait_launch "$switch_log" "the switch run"
-  failed_run "$switch_log" "the switch run (it ended before robot time $at s; the switch client: $client_log)"
-fi
-wait "$child" || rc=$?
-child=""
-if [ "$rc" != 0 ]; then
-  stop_all
-  echo "run.sh: the switch client said:" >&2; cat "$client_log" >&2
-  failed_run "$switch_log" "the switch (refused or not answered)"
-fi
 wait_launch "$switch_log" "the switch run"
+grep -q 'pd -> pd_fsmc (scheduled)' "$switch_log" ||
+  failed_run "$switch_log" "the switch run (no scheduled switch to pd_fsmc in its summary)"
 progress 7
 # The runs are over: the study's session back to the normal priority (see --background).
 if [ -w "/proc/$study_pid/autogroup" ]; then echo 0 > "/proc/$study_pid/autogroup" 2>/dev/null || true; fi

@@ -143,9 +143,9 @@ def test_launch_sh_reports_a_killed_node_and_fails(tmp_path):
         wait_for(lambda: "launch.sh: ready" in output(tmp_path) or proc.poll() is not None, 90,
                  "launch.sh: ready")
         assert proc.poll() is None, output(tmp_path)
-        # A switch right after ready is accepted (every controller answers by then).
+        # A switch right after ready is accepted (every controller is up by then).
         done = subprocess.run([sys.executable, "-m", "contibot_common.ros_cli", "param-set",
-                               "/controller_manager", "active_controller", "smc"],
+                               "/controller_manager", "active_controller", "pd"],
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 0, done.stdout + done.stderr
         time.sleep(1.0)          # the 0.05 s blend of the switch ends and is announced
@@ -259,9 +259,11 @@ def test_launch_sh_robots_records_every_robot(tmp_path):
 
 
 def test_switch_at_a_robot_time_in_a_fast_lockstep_run(tmp_path):
-    """ros_cli --at-sim-time T param-set ... (how run.sh switches): started before the graph
-    is up, it switches when the robot's clock reaches T, however fast lockstep runs."""
+    """ros_cli --at-sim-time T param-set /controller_manager active_controller X, started
+    beside the launch with every core busy: the manager keeps the time, and the switch
+    lands on the state of T exactly, however fast or loaded lockstep runs."""
     marker = new_marker()
+    hogs = Hogs(seconds=180)
     proc = launch(tmp_path, marker, "--mode", "lockstep", "--composed", "--controllers", "pd,smc",
                   "--controller", "pd", "--sim-duration", "8")
     try:
@@ -269,16 +271,15 @@ def test_switch_at_a_robot_time_in_a_fast_lockstep_run(tmp_path):
                                "--at-sim-time", "2", "param-set", "/controller_manager",
                                "active_controller", "smc"], capture_output=True, text=True, timeout=150)
         assert done.returncode == 0, done.stdout + done.stderr
-        assert proc.wait(120) == 0, output(tmp_path)
+        assert "Scheduled: /controller_manager switches to smc" in done.stdout, done.stdout
+        assert proc.wait(120) in (0, 3), output(tmp_path)      # 3: a hard switch's step, said
         out = output(tmp_path)
         switch = [line for line in out.splitlines() if "switch t=" in line]
-        assert len(switch) == 1 and "pd -> smc (parameter)" in switch[0], out
-        t = float(switch[0].split("switch t=")[1].split(" s")[0])
-        # not before T; after it by the client's latency in robot time (a busy machine's
-        # scheduling delay, at lockstep's speed), within the run
-        assert 2.0 <= t < 8.0, switch
+        assert len(switch) == 1 and "pd -> smc (scheduled)" in switch[0], out
+        assert "switch t=2.000 s" in switch[0], switch
         wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
     finally:
+        hogs.stop()
         kill_marked(marker)
 
 

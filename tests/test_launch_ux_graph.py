@@ -91,7 +91,7 @@ def test_a_switch_that_is_not_bumpless_ends_with_exit_3(tmp_path):
     params.write_text("controller_manager:\n  ros__parameters:\n    blend_time: 0.0\n"
                       "    scheduled_controller: smc\n    scheduled_time: 0.3\n")
     code, out, tmp = run_launch(tmp_path, "--mode", "lockstep", "--composed", "--controllers", "pd,smc",
-                                "--params-file", str(params), "--sim-duration", "1")
+                                "--controller", "pd", "--params-file", str(params), "--sim-duration", "1")
     switch = re.search(r"switch t=[\d.]+ s pd -> smc \(\w+\), outputs ([\d.]+) N apart, "
                        r"largest step ([\d.]+) N", out)
     assert switch and float(switch.group(2)) > 20.0, out      # what this test needs of the run

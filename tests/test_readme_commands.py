@@ -288,6 +288,10 @@ COVERED = {
         "tests/test_launch_graph.py::test_readme_realtime_launch_switch_and_trigger",
     ("./scripts/compare.sh",): "tests/test_custom_data_graph.py::test_launch_records_custom_data_and_compare_reads_it",
     (*ROS_CLI, "param-set"): "tests/test_params_graph.py::test_ros_cli_types_what_the_user_typed",
+    (*ROS_CLI, "param-set", "/controller_manager", "scheduled_time"):
+        "tests/test_control_graph.py::test_scheduled_switch_lands_on_the_state_of_its_time",
+    (*ROS_CLI, "param-set", "/controller_manager", "scheduled_controller"):
+        "tests/test_control_graph.py::test_scheduled_switch_lands_on_the_state_of_its_time",
     (*ROS_CLI, "param-get"): "tests/test_params_graph.py::test_ros_cli_types_what_the_user_typed",
     (*ROS_CLI, "trigger"): "tests/test_launch_graph.py::test_readme_realtime_launch_switch_and_trigger",
     (*ROS_CLI, "topic", "list"): "tests/test_ros_cli_graph.py::test_lists_name_what_the_graph_has",

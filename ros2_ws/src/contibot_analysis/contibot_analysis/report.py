@@ -177,8 +177,9 @@ def report(cases: list[dict], figs: list[str], params: dict, offline: dict | Non
     if calibration:
         lines += ["## Calibration (scripts/calibrate.sh)", ""] + calibration.get("report_lines", []) + [""]
     if switch_notes:
-        lines += ["## Runtime switching", "", "Switched through the SetParameters service while the arm "
-                  "moved (figure `switch_demo.png`):", *switch_notes, ""]
+        lines += ["## Runtime switching", "", "Switched by the controller manager while the arm moved "
+                  "(a parameter switch, or one scheduled at a robot time; the reason is in brackets; "
+                  "figure `switch_demo.png`):", *switch_notes, ""]
     lines += details(cases) + [""]
     lines += ["## Definitions", "", *[f"- {d}" for d in DEFINITIONS], ""]
     lines += ["## Figures", ""] + [f"![{f}]({f})" for f in figs]

@@ -134,7 +134,10 @@ def parser() -> argparse.ArgumentParser:
                 f"than {run_report.BUMPLESS_STEP:g} N between two commands), clamped commands in more "
                 f"than {100 * run_report.CLAMPED_FRACTION:g} % of the periods, or a bag that misses "
                 "messages of the loop; 128+N stopped by signal N before the end (Ctrl-C: 130).")
-    p.add_argument("--controller", choices=LAWS, default="pd", help="initial controller (default pd)")
+    p.add_argument("--controller", choices=LAWS, default=None,
+                   help="initial controller (default smc, or the first of --controllers without "
+                        "it: SMC holds a realtime loop's delay at the default rate; PD and PD+FSMC "
+                        "with their idealised-loop gains do not, README)")
     p.add_argument("--controllers", type=_laws, default=LAWS, metavar="LIST",
                    help=f"the controllers to start, comma-separated (default all: {','.join(LAWS)}); "
                    "only these can be switched to, as ros2_control switches only loaded controllers")
@@ -199,6 +202,8 @@ def check_args(args: argparse.Namespace) -> None:
         p.error(f"--params-file {str(args.params_file)!r} is not a readable file")
     if args.record is not None and args.record.exists() and (not args.record.is_dir() or any(args.record.iterdir())):
         p.error(f"--record {str(args.record)!r} exists and is not an empty folder")
+    if args.controller is None:
+        args.controller = "smc" if "smc" in args.controllers else args.controllers[0]
     if args.controller not in args.controllers:
         p.error(f"--controller {args.controller} is not among --controllers {','.join(args.controllers)}")
     if args.custom_data and args.record is None:
@@ -560,6 +565,7 @@ class Launch:
         self.logs.mkdir(parents=True, exist_ok=True)
         self.graph = Graph(self.args, self.prefixes, self.logs)
         self.sup = None
+        self._ready = False
         try:
             self._spawn()           # before rclpy starts its threads in this process
             self.sup = Supervisor(self.namespaces)
@@ -574,7 +580,10 @@ class Launch:
             interrupted = self._signal
             # A node that needed SIGKILL is reported (stderr and summary), not a failed run:
             # its work was done, and nothing of it is left.
+            if self.sup is not None:
+                self._check_children()      # what ended by itself is not the stop's doing
             self.killed = self.graph.stop()
+            self._check_stopped()
             if self.sup is not None:
                 self.sup.settle(0.5)    # the plants' final status, late switch messages
             self._check_lockstep()
@@ -691,13 +700,14 @@ class Launch:
             # /actuator_forces were lost once). A bounded grace; the bag check below finds
             # what would still slip through.
             self.sup.spin(0.5)
-        # 3. time starts; every controller answers a state (a switch is accepted from then
-        # on). What this process subscribes to for that is subscribed before time starts:
+        # 3. time starts; the active controller answers a state (the others, up since 1,
+        # are cold standbys that answer nothing until activated; a switch is accepted from
+        # then on). What this process subscribes to for that is subscribed before time starts:
         # discovery costs every process of the graph some CPU, and in realtime that delay
         # at the start was enough for arms to leave the range.
         from contibot_msgs.msg import ControllerState
         topics = {f"/{ns}/{law}_controller/state" if ns else f"/{law}_controller/state": ControllerState
-                  for ns in self.namespaces for law in a.controllers}
+                  for ns in self.namespaces for law in [a.controller]}   # standbys: cold
         seen, subs = self.sup.watch(topics)
         try:
             reason = self.sup.trigger([f"/{ns}/plant/resume" if ns else "/plant/resume"
@@ -716,6 +726,7 @@ class Launch:
         if pending:
             return self.fail(f"not ready after {a.ready_timeout:.0f} s: no answer to the "
                              f"plant's states from {', '.join(pending)}")
+        self._ready = True
         print(f"launch.sh: ready: {sum(len(c.node_names) for c in self.graph.children)} nodes answer, time runs "
               f"(mode {a.mode}, {a.rate:g} Hz, controller {a.controller})", flush=True)
         if a.foxglove:
@@ -741,6 +752,19 @@ class Launch:
                 name = f"{ns}/plant" if ns else "plant"
                 self.failures.append(f"{name} advanced {w.status.lockstep_timeouts} period(s) "
                                      "without an answer (lockstep timeouts): the run is not exact")
+
+    def _check_stopped(self) -> None:
+        """Every node stopped by SIGINT exits 0: a non-zero code (a crash on the way out)
+        fails the run, naming the node and the end of its log. (One killed after GRACE is
+        reported as such, and a node that ended while the graph ran already was.)"""
+        if not self._ready:
+            return        # stopped while starting: a node still importing ends as signalled
+        for c in self.graph.children:
+            if c.ended or c.name in self.killed or c.proc.returncode in (0, None):
+                continue
+            c.ended = True
+            self.fail(f"node {c.name} exited with code {c.proc.returncode} when stopped; "
+                      f"the end of its log ({c.log}):\n{tail(c.log)}")
 
     def _check_children(self) -> bool:
         """Report a node that ended; True when the run must stop."""

@@ -19,9 +19,11 @@ ros2 verbs of the same names print (contibot_common.ros_cli_graph). ``ros2 bag i
 ``python -m contibot_bag.bag_cli info BAG`` (contibot_bag depends on contibot_common, not
 the reverse).
 
-``--at-sim-time T`` waits until the graph's ``/clock`` reaches T seconds (at most
-``--timeout`` for the clock to get there), then runs the command: a switch at a given
-robot time, whatever the speed of the run (lockstep runs as fast as the machine allows).
+``--at-sim-time T`` with ``param-set MANAGER active_controller X`` schedules the switch in
+the controller manager (its scheduled_time and scheduled_controller, set atomically): it
+lands on the first state stamped at or after T, however fast lockstep runs, and is
+refused when the robot has passed T. With any other command it waits until the graph's
+``/clock`` reaches T seconds (at most ``--timeout``), then runs the command.
 
 param-set asks the node for the parameter's declared type (DescribeParameters) and reads
 the text as that type, as a user types it: ``50`` for a double is 50.0, ``[1, 2]`` is a
@@ -146,10 +148,48 @@ def _describe(node, args):
     return found[0]
 
 
+SCHEDULE = ("scheduled_time", "scheduled_controller")   # the controller manager's switch at a time
+
+
+def _schedule(node, args):
+    """``--at-sim-time T param-set MANAGER active_controller X`` on a node that declares
+    SCHEDULE: the switch is kept by the manager (scheduled_time T, scheduled_controller X
+    in one SetParametersAtomically), so that it lands on the state of time T instead of
+    whenever this client hears the clock. None for any other node or parameter."""
+    from rcl_interfaces.srv import DescribeParameters, SetParametersAtomically
+    from rclpy.parameter import Parameter
+    if args.at_sim_time is None or args.name != "active_controller":
+        return None
+    request = DescribeParameters.Request(names=list(SCHEDULE))
+    try:
+        found = _call(node, DescribeParameters, f"{args.node}/describe_parameters", request,
+                      args.timeout).descriptors
+    except RuntimeError:
+        return None               # the plain set reports the missing service
+    if len(found) != 2 or any(d.type == 0 for d in found):
+        return None
+    atomic = SetParametersAtomically.Request(parameters=[
+        Parameter("scheduled_time", value=float(args.at_sim_time)).to_parameter_msg(),
+        Parameter("scheduled_controller", value=_unquote(args.value)).to_parameter_msg()])
+    client = _client(node, SetParametersAtomically, f"{args.node}/set_parameters_atomically", args.timeout)
+
+    def send() -> str:
+        result = _send(node, client, atomic, args.timeout).result
+        if not result.successful:
+            raise RuntimeError(f"refused: {result.reason}")
+        return (f"Scheduled: {args.node} switches to {_unquote(args.value)} at the first state "
+                f"stamped at or after robot time {args.at_sim_time:g} s")
+    return send
+
+
 def param_set(node, args):
     """Resolves the parameter's type and the service first; returns the call itself."""
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
+    scheduled = _schedule(node, args)
+    if scheduled is not None:
+        args.scheduled = True     # the graph keeps the time: no wait for the clock here
+        return scheduled
     descriptor = _describe(node, args)
     value = coerce(args.name, descriptor.type, args.value)
     msg = Parameter(args.name, Parameter.Type(descriptor.type), value).to_parameter_msg()
@@ -270,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         # Each command checks its arguments and finds its service first, and returns what
         # is left to do, so that --at-sim-time sends it at once when the time comes.
         send = args.run(node, args)
-        if clock is not None:
+        if clock is not None and not getattr(args, "scheduled", False):
             clock.wait(args.at_sim_time, args.timeout)
             node.destroy_subscription(clock.sub)     # a lockstep /clock floods the answer's wait
         out = send()
