@@ -529,9 +529,14 @@ def main(argv=None) -> int:
     errors: dict = {}
     needs_ros = any(s in chosen for s in ("realtime", "lockstep", "startup", "standby", "graph", "recorder",
                                           "player", "robots"))
+    from harness import Interrupted, install_signal_handlers
     if needs_ros:
         import rclpy
-        rclpy.init()
+        from rclpy.signals import SignalHandlerOptions
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    # A stop signal ends the bench, with every section's cleanup (Interrupted is a
+    # BaseException: a section's `except Exception` does not keep it going).
+    install_signal_handlers()
     try:
         for section in SECTIONS:
             if section in chosen:
@@ -546,6 +551,10 @@ def main(argv=None) -> int:
                     print(f"bench: {section} FAILED: {errors[section]}", flush=True)
                     continue
                 print(f"bench: {section} done in {time.perf_counter() - t0:.1f} s", flush=True)
+    except Interrupted as exc:
+        print(f"bench: stopped by {exc} in a section; its processes are stopped, no figures written",
+              file=sys.stderr, flush=True)
+        return exc.code
     finally:
         if needs_ros:
             import rclpy

@@ -43,8 +43,10 @@ INSTALL = ROOT / "ros2_ws" / "install"
 MARK = "CONTIBOT_MARK_"     # + marker: the environment variable that marks a process tree
 
 
-class Interrupted(Exception):
-    """The harness got SIGINT, SIGTERM or SIGHUP; ``code`` is the exit code to use."""
+class Interrupted(BaseException):
+    """The harness got SIGINT, SIGTERM or SIGHUP; ``code`` is the exit code to use. A
+    BaseException, as KeyboardInterrupt is, so that a tool's ``except Exception`` around
+    one of its steps (the bench's sections) cannot swallow a stop."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
