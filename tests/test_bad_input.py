@@ -294,8 +294,13 @@ def test_manager_never_relays_non_finite_forces(procs, probe):
     def relayed_at(k: int):
         return [m for _, m in relayed if stamp_key(m.header.stamp) == k * 2_000_000]
 
-    answer(1, good)
-    wait_for(lambda: relayed_at(1), 10, "the manager relaying a good command")
+    # The first good answer is sent again until relayed: the probe's writers may match the
+    # manager's readers a moment after the manager's subscriptions show in the graph.
+    deadline = time.monotonic() + 10.0
+    while not relayed_at(1) and time.monotonic() < deadline:
+        answer(1, good)
+        time.sleep(0.3)
+    wait_for(lambda: relayed_at(1), 1, "the manager relaying a good command")
     bad = [[math.nan] + good[1:], good[:3] + [math.inf] + good[4:], good[:5] + [-math.inf]]
     k = 1
     for u in bad:

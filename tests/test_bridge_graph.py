@@ -272,7 +272,16 @@ def test_launch_sh_foxglove_serves_the_graph_and_the_panel(tmp_path):
 
         async def look() -> int:
             client = Client()
-            await client.connect(f"ws://127.0.0.1:{ws_port}", topics=("/arm_scene", "/joint_states"))
+            # (bounded: the server listens once its node is up; a refused connection is
+            # tried again for 10 s, then the error stands)
+            for attempt in range(20):
+                try:
+                    await client.connect(f"ws://127.0.0.1:{ws_port}", topics=("/arm_scene", "/joint_states"))
+                    break
+                except ConnectionRefusedError:
+                    if attempt == 19:
+                        raise
+                    await asyncio.sleep(0.5)
             sub = await client.subscribe("/arm_scene")
             await client.until(lambda: len(client.messages.get(sub, [])) >= 5, 20, "arm scenes")
             await client.close()

@@ -275,8 +275,9 @@ class ControllerManager(Node):
         return switched
 
     def _switch(self, name: str, reason: str, from_key: int | None = None) -> None:
-        """Make ``name`` active from the state ``from_key`` [ns] on (default: the newest
-        state seen); its answers to older states are not relayed."""
+        """Make ``name`` active: from the state ``from_key`` [ns] on (a scheduled switch: its
+        answers to older states are not relayed), or from its newest answer (None; a cold
+        standby answers from the newest state the manager has seen)."""
         mid_blend = self._blend is not None
         if mid_blend:                     # switching again mid-blend: finish that one
             self._finish_blend()
@@ -291,9 +292,12 @@ class ControllerManager(Node):
         latest = self._latest.get(name)
         if latest is not None:
             self._answered(stamp_key(latest.header.stamp))
-        self._switch_from = self._state_key if from_key is None else from_key
-        self.pub_activation.publish(Header(stamp=time_to_msg(max(self._switch_from, 0) * 1e-9),
-                                           frame_id=name))
+        # A scheduled switch relays nothing of the new controller older than its state (the
+        # same run every time); any other relays its newest answer at once (a hot standby's
+        # answer to the state before is better than one more period without commands).
+        self._switch_from = -1 if from_key is None else from_key
+        activation = self._state_key if from_key is None else from_key
+        self.pub_activation.publish(Header(stamp=time_to_msg(max(activation, 0) * 1e-9), frame_id=name))
         self.pub_active.publish(String(data=name))
         self.get_logger().info(f"active controller: {previous} -> {name} ({reason})")
         # The new controller may already have answered the newest state (a hot standby
