@@ -153,8 +153,10 @@ def test_runtime_switch_through_set_parameters(procs, probe):
     before = [m for _, m in relayed if stamp_key(m.header.stamp) < t_switch]
     assert after and before, (t_switch, [stamp_key(m.header.stamp) for _, m in relayed][-5:])
     # Every relayed message from the switch on is smc's, before it pd's: the cold standby,
-    # activated, answered the state the switch landed on (lockstep waited for it).
-    assert stamp_key(smc[0][1].header.stamp) == t_switch
+    # activated, answered from the newest state the manager had seen (lockstep waited for
+    # it; an answer to a state pd had answered already is not relayed).
+    first = stamp_key(smc[0][1].header.stamp)
+    assert t_switch - 2 * PERIOD_NS <= first <= t_switch, (first, t_switch)
     assert_from([m for _, m in relayed if stamp_key(m.header.stamp) >= t_switch], smc)
     keys = sorted({stamp_key(m.header.stamp) for _, m in relayed})
     around = [k for k in keys if t_switch - 20 * PERIOD_NS <= k <= t_switch + 20 * PERIOD_NS]
