@@ -150,3 +150,19 @@ def sigterm_when(argv: list[str], ready: str, within: float, then: float,
         finally:
             stray = kill_marked(marker)
     return proc.returncode, "".join(lines), rest, stray
+
+
+def joint_state_bag(path, topic: str, count: int):
+    """A bag of ``count`` JointStates on ``topic``, 10 ms apart from t = 1 s (at rest
+    lengths 0.3 m), for tests that need a player something to play; returns ``path``."""
+    from rclpy.serialization import serialize_message
+
+    from contibot_bag.bag import BagWriter
+    from contibot_common.conversions import joint_state_msg
+    writer = BagWriter(path)
+    writer.add_topic(topic, "sensor_msgs/msg/JointState", "")
+    for k in range(count):
+        data = serialize_message(joint_state_msg(k * 0.01, [0.3] * 6, [0.0] * 6, [0.0] * 6))
+        writer.write(topic, data, int(1e9 + k * 1e7), int(1e9 + k * 1e7))
+    writer.close()
+    return path

@@ -20,12 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
-from rclpy.serialization import serialize_message
 
 from bridge_graph import free_port
-from contibot_bag.bag import BagWriter
-from contibot_common.conversions import joint_state_msg
-from graph import Proc, Processes
+from graph import Proc, Processes, joint_state_bag
 
 SEED = 20260612
 ROUND_BOUND = 60.0            # s for one round's processes to take their signals and exit
@@ -116,18 +113,8 @@ def signal_all(procs: Processes, plans: list[Plan]) -> list[str]:
     return problems
 
 
-def played_bag(path: Path) -> Path:
-    writer = BagWriter(path)
-    writer.add_topic("/joint_states", "sensor_msgs/msg/JointState", "")
-    for k in range(100):
-        data = serialize_message(joint_state_msg(k * 0.01, [0.3] * 6, [0.0] * 6, [0.0] * 6))
-        writer.write("/joint_states", data, int(1e9 + k * 1e7), int(1e9 + k * 1e7))
-    writer.close()
-    return path
-
-
 def separate_processes(procs: Processes, tmp: Path, round_: int) -> list[Proc]:
-    bag = played_bag(tmp / f"played{round_}")
+    bag = joint_state_bag(tmp / f"played{round_}", "/joint_states", 100)
     started = [procs.start("contibot_sim", "plant", {"mode": "lockstep", "realtime_priority": 0}),
                procs.start("contibot_control", "reference")]
     started += [procs.start("contibot_control", f"{law}_controller") for law in ("pd", "smc", "pd_fsmc", "ctc")]

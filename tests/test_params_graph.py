@@ -19,12 +19,9 @@ import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
-from rclpy.serialization import serialize_message
 
-from contibot_bag.bag import BagWriter
-from contibot_common.conversions import joint_state_msg
 from contibot_control import registry
-from graph import ROOT, Probe, Processes, wait_for
+from graph import ROOT, Probe, Processes, joint_state_bag, wait_for
 from harness import ros_value
 
 T = ParameterType
@@ -117,20 +114,11 @@ def names_it(name: str, reason: str) -> bool:
     return re.search(rf"(?<![\w.]){re.escape(name)}(?!\w)", reason) is not None
 
 
-def synthetic_bag(path) -> None:
-    writer = BagWriter(path)
-    writer.add_topic("/played", "sensor_msgs/msg/JointState", "")
-    for k in range(10):
-        data = serialize_message(joint_state_msg(k * 0.01, [0.3] * 6, [0.0] * 6, [0.0] * 6))
-        writer.write("/played", data, int(1e9 + k * 1e7), int(1e9 + k * 1e7))
-    writer.close()
-
-
 @pytest.fixture(scope="module")
 def graph(tmp_path_factory):
     """The nine nodes (stopped at the end, pass or fail) and one probe."""
     tmp = tmp_path_factory.mktemp("params")
-    synthetic_bag(tmp / "bag")
+    joint_state_bag(tmp / "bag", "/played", 10)
     procs = Processes(tmp)
     probe = Probe("param_probe")
     try:
