@@ -259,27 +259,35 @@ def test_launch_sh_robots_records_every_robot(tmp_path):
 
 
 def test_switch_at_a_robot_time_in_a_fast_lockstep_run(tmp_path):
-    """ros_cli --at-sim-time T param-set /controller_manager active_controller X, started
-    beside the launch with every core busy: the manager keeps the time, and the switch
-    lands on the state of T exactly, however fast or loaded lockstep runs."""
+    """ros_cli --at-sim-time T param-set /controller_manager active_controller X, with every
+    core busy: the manager keeps the time, and the switch lands on the state of T exactly,
+    however fast or loaded lockstep runs. A lockstep robot can pass T before a command
+    started after it is up gets there (it then says the robot's time and schedules
+    nothing): started first, the command waits for the manager, which is up before time
+    starts."""
     marker = new_marker()
     hogs = Hogs(seconds=180)
+    cli = subprocess.Popen([sys.executable, "-m", "contibot_common.ros_cli", "--timeout", "120",
+                            "--at-sim-time", "4", "param-set", "/controller_manager",
+                            "active_controller", "smc"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                           text=True)
     proc = launch(tmp_path, marker, "--mode", "lockstep", "--composed", "--controllers", "pd,smc",
                   "--controller", "pd", "--sim-duration", "8")
     try:
-        done = subprocess.run([sys.executable, "-m", "contibot_common.ros_cli", "--timeout", "120",
-                               "--at-sim-time", "2", "param-set", "/controller_manager",
-                               "active_controller", "smc"], capture_output=True, text=True, timeout=150)
-        assert done.returncode == 0, done.stdout + done.stderr
-        assert "Scheduled: /controller_manager switches to smc" in done.stdout, done.stdout
+        said = cli.communicate(timeout=150)[0]
+        assert cli.returncode == 0, said
+        assert "Scheduled: /controller_manager switches to smc" in said, said
         assert proc.wait(120) in (0, 3), output(tmp_path)      # 3: a hard switch's step, said
         out = output(tmp_path)
         switch = [line for line in out.splitlines() if "switch t=" in line]
         assert len(switch) == 1 and "pd -> smc (scheduled)" in switch[0], out
-        assert "switch t=2.000 s" in switch[0], switch
+        assert "switch t=4.000 s" in switch[0], switch
         wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
     finally:
         hogs.stop()
+        if cli.poll() is None:
+            cli.kill()
+            cli.wait(10)
         kill_marked(marker)
 
 

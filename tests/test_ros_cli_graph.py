@@ -136,7 +136,8 @@ def test_topic_hz_reports_the_publish_rate_and_ends_by_itself(graph):
     assert len(reports) == 3 and len(done.stdout.splitlines()) == 6, done.stdout
     for rate, low, high, std_dev, window in reports:
         assert 0.7 * RATE < float(rate) < 1.3 * RATE, done.stdout
-        assert float(low) <= 1 / float(rate) <= float(high), done.stdout
+        # (min and max are printed to the millisecond, as ros2 topic hz prints them)
+        assert float(low) - 5e-4 <= 1 / float(rate) <= float(high) + 5e-4, done.stdout
         assert 0 < int(window) <= 40
     assert int(reports[-1][4]) == 40, done.stdout     # a full window after three seconds at 50 Hz
     print(done.stdout)

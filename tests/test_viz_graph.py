@@ -54,7 +54,7 @@ def test_markers_follow_the_joint_states_at_the_rate(procs, probe):
 
     state_by_key = {stamp_key(m.header.stamp): m for _, m in states}
     ref_backbones = [arm_shape(list(m.position)).backbone for _, m in refs]
-    matched, bodies, ghost_seen = 0, [], False
+    matched, bodies, ghost_seen, ghosts_matched = 0, [], False, 0
     arm = {"backbone", "module_ends", "actuators", "discs"}
     ghost_ns = {"reference/backbone", "reference/module_ends", "reference/actuators"}
     for _, array in arrays:
@@ -75,11 +75,12 @@ def test_markers_follow_the_joint_states_at_the_rate(procs, probe):
         np.testing.assert_allclose(xyz(parts["actuators"]).reshape(3, 2, 2, 3), shape.actuators,
                                    rtol=0, atol=1e-12)
         if "reference/backbone" in parts:
+            # (the probe may have missed the reference the ghost drew, as it misses states)
             ghost = xyz(parts["reference/backbone"])
-            assert any(np.allclose(ghost, b, rtol=0, atol=1e-12) for b in ref_backbones)
+            ghosts_matched += any(np.allclose(ghost, b, rtol=0, atol=1e-12) for b in ref_backbones)
         bodies.append(xyz(parts["backbone"]))
     assert matched >= 5, (matched, len(arrays))     # the probe may miss states on a busy machine
-    assert ghost_seen
+    assert ghost_seen and ghosts_matched >= 3, (ghost_seen, ghosts_matched, matched)
     assert np.ptp(np.array(bodies)[:, -1, 0]) > 0.01      # the tip moved sideways: the arm swings
 
     # a runtime change of the rate is taken; a bad one is refused with a reason naming it

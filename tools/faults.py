@@ -70,8 +70,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.manager_node import FALLBACK_LINE
+from contibot_sim.dynamics import ContinuumParams, force_coefficients
 from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
     Processes,
@@ -487,6 +490,7 @@ class KillCampaign:
         self.T = msg_types()
         self.period = 1.0 / s.rate
         self.period_ns = round(1e9 / s.rate)
+        self.model = ContinuumParams()       # the plant's (started with its defaults)
         self.procs = Processes(s.out / "logs" / "kills", echo=report.say)
         self.bags: list[Path] = []
         self.active = ACTIVE
@@ -594,6 +598,19 @@ class KillCampaign:
             out.append((cdr_stamp(data), list(m.effort)))
         return out
 
+    def applied(self, t0: float, t1: float) -> list[tuple[int, np.ndarray]]:
+        """The actuator forces the plant applied in the period before each state (its effort
+        is Fcoeff(q) @ those forces), by stamp."""
+        out = []
+        for _, data, _, _ in self.states.between(t0, t1):
+            m = decode(data, self.T["JointState"])
+            try:
+                u = np.linalg.solve(force_coefficients(list(m.position), self.model), list(m.effort))
+            except np.linalg.LinAlgError:
+                continue
+            out.append((cdr_stamp(data), u))
+        return sorted(out, key=lambda item: item[0])
+
     @staticmethod
     def recv_of(stream, stamp: int, since: float) -> float | None:
         """When the probe first received the message of ``stream`` with this stamp."""
@@ -617,7 +634,9 @@ class KillCampaign:
         When it arrived, in the plant's sim time, is taken as the stamp of the newest state
         the probe had received when it received that command, or its stamp plus the plant's
         p99 latency before the fault (``p99``) when later (on a lagging machine a command
-        can arrive many periods after the state it answers); the zero force shows
+        can arrive many periods after the state it answers), or when the plant's own states
+        say it took effect (the forces it applied, solved from each state's effort, last
+        changed in the period after it arrived), whichever is later; the zero force shows
         in the state published two periods after the timeout expires (the gate counts
         strictly more than command_timeout, the zeroed period is then integrated): so every
         state stamped command_timeout + 3 periods (+ 1 of margin) after the arrival or later
@@ -634,6 +653,17 @@ class KillCampaign:
         seen = [cdr_stamp(d) for r, d, _, _ in self.states.between(t_kill - 2.0, w_cmd or t_kill)]
         # (the probe lags too: not earlier than the plant's own p99 latency says)
         arrival = max([before_stamp + math.ceil(p99 / self.period) * self.period_ns] + seen)
+        # Better, from the plant's own states: the last period whose applied forces changed
+        # (to non-zero) is the one the last command took effect in; it arrived during the
+        # period before (a loaded plant may take it well after the probe saw it).
+        zeros = [k for k, e in self.efforts(t_kill - 1.0, t_until)
+                 if k > before_stamp and all(x == 0.0 for x in e)]
+        applied = [(k, u) for k, u in self.applied(t_kill - 1.0, t_until)
+                   if (after_stamp is None or k < after_stamp) and (not zeros or k < zeros[0])]
+        changes = [k for (_, a), (k, b) in zip(applied, applied[1:])
+                   if np.any(b != 0.0) and not np.allclose(a, b, rtol=1e-9, atol=1e-9)]
+        if changes:
+            arrival = max(arrival, changes[-1] - self.period_ns)
         lag = arrival - before_stamp
         bound = COMMAND_TIMEOUT + 4 * self.period
         limit = arrival + round(bound * 1e9)
@@ -694,7 +724,10 @@ class KillCampaign:
     def answers_again(self, law: str, t_spawn: float) -> bool:
         s = self.probe.stream(self.T["ActuatorForces"], f"/{law}_controller/actuator_forces", depth=100)
         try:
-            wait_for(lambda: s.since(t_spawn), 30, f"{law}_controller's forces after its restart")
+            # (A restarted participant has taken 11-22 s to be matched by the plant, the
+            # reference and the probe on a 2-core machine with both cores busy, and over 30 s
+            # in CI: the bound is for a controller that never comes back.)
+            wait_for(lambda: s.since(t_spawn), 60, f"{law}_controller's forces after its restart")
             return self.add(f"kill {law} ({'active' if law == self.active else 'standby'})",
                             "answers again when restarted", True,
                             f"forces {s.items[0][0] - t_spawn:.2f} s after the restart")

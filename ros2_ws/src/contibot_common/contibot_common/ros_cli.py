@@ -41,13 +41,15 @@ of the parameter's type, a topic name that is not one, a window below 1).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
-from .ros_cli_graph import add_verbs
+from .ros_cli_graph import STOP, add_verbs, pause
 from .service_call import RESEND_S, call, trigger_resend
 
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
@@ -128,7 +130,7 @@ def _client(node, srv_type, name: str, timeout: float):
 
 
 def _send(node, client, request, timeout: float, resend: float | None = RESEND_S):
-    answer = call(client, request, timeout, lambda s: rclpy.spin_once(node, timeout_sec=s), resend)
+    answer = call(client, request, timeout, lambda s: pause(node, s), resend)
     if answer is None:
         raise RuntimeError(f"{client.srv_name} did not answer within {timeout} s")
     return answer
@@ -246,7 +248,7 @@ def wait_subscribed(node, args):
             if time.monotonic() > deadline:
                 raise RuntimeError(f"after {args.timeout} s still too few subscribers: "
                                    + ", ".join(f"{t} has {have} of {wanted[t]}" for t, have in short.items()))
-            time.sleep(0.05)
+            pause(None)
     return send
 
 
@@ -272,7 +274,7 @@ class SimClock:
             if time.monotonic() > deadline:
                 seen = "no /clock message" if self.now is None else f"/clock at {self.now:.3f} s"
                 raise RuntimeError(f"waited {timeout} s for /clock to reach {target} s: {seen}")
-            rclpy.spin_once(self.node, timeout_sec=0.05)
+            pause(self.node)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -303,8 +305,13 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--timeout must be > 0")
     if args.at_sim_time is not None and not (0 <= args.at_sim_time < 1e7):
         parser.error(f"--at-sim-time must be a number of seconds from 0, got {args.at_sim_time}")
-    rclpy.init()
-    node = rclpy.create_node(getattr(args, "cli_node", "contibot_ros_cli"))
+    with STOP:        # Ctrl-C / SIGTERM: a flag the waits check, never an exception in rclpy
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node(getattr(args, "cli_node", "contibot_ros_cli"))
+        return _run(node, args)
+
+
+def _run(node, args) -> int:
     try:
         clock = SimClock(node) if args.at_sim_time is not None else None
         # Each command checks its arguments and finds its service first, and returns what
@@ -319,9 +326,11 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0 if getattr(args, "stream", False) else 130    # Ctrl-C is how a stream ends
+    except BrokenPipeError:
+        # The reader of a stream stopped (`| head`): no more output, no traceback.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0 if getattr(args, "stream", False) else 1
     except RuntimeError as exc:
-        if not rclpy.ok():            # rclpy's SIGINT handler shut the context down under a call
-            return 0 if getattr(args, "stream", False) else 130
         print(f"ros_cli: {exc}", file=sys.stderr)
         return 1
     except ValueError as exc:

@@ -25,7 +25,25 @@ import numpy
 import rclpy
 import yaml
 
+from .node_util import StopSignals
 from .service_call import RESEND_S, call
+
+# Ctrl-C and SIGTERM set a flag that every wait of a command checks (pause below): a
+# signal never raises inside rclpy, where a KeyboardInterrupt in the middle of a call
+# turns into a RuntimeError (pybind11: "Unable to convert call argument").
+STOP = StopSignals()
+
+
+def pause(node, seconds: float = 0.05) -> None:
+    """Spin ``node`` (None: sleep) for at most ``seconds`` (at most 0.05, so that a stop
+    is seen at once), then end the command with KeyboardInterrupt if a stop was asked."""
+    seconds = min(seconds, 0.05)
+    if node is None:
+        time.sleep(seconds)
+    else:
+        rclpy.spin_once(node, timeout_sec=seconds)
+    if STOP.requested:
+        raise KeyboardInterrupt
 
 ANNOUNCE_S = 3.5               # every participant has announced itself by then [s] (3 s period)
 SETTLE_S = 1.0                 # and the graph's answer has not changed for this long [s]
@@ -86,7 +104,7 @@ def settled(ask, timeout: float):
     while (now := time.monotonic()) < start + timeout:
         if now - start >= ANNOUNCE_S and now - since >= SETTLE_S:
             break
-        time.sleep(0.05)
+        pause(None)
         again = ask()
         if again != answer:
             answer, since = again, time.monotonic()
@@ -138,7 +156,7 @@ def _list_parameters(node, name: str, deadline: float) -> list[str] | None:
         if not client.wait_for_service(timeout_sec=max(0.0, deadline - time.monotonic())):
             return None
         answer = call(client, ListParameters.Request(depth=ListParameters.Request.DEPTH_RECURSIVE),
-                      max(0.1, deadline - time.monotonic()), lambda s: rclpy.spin_once(node, timeout_sec=s),
+                      max(0.1, deadline - time.monotonic()), lambda s: pause(node, s),
                       RESEND_S)
         return None if answer is None else sorted(answer.result.names)
     finally:
@@ -206,7 +224,7 @@ def publishers_of(node, topic: str, timeout: float):
             known = [n for n, _ in node.get_topic_names_and_types() if not is_hidden(n)]
             raise RuntimeError(f"topic {topic} did not appear within {timeout} s (topics: "
                                f"{', '.join(sorted(known)) or 'none'})")
-        time.sleep(0.05)
+        pause(None)
     return infos
 
 
@@ -238,10 +256,12 @@ def subscribe(node, args, qos=None) -> tuple[str, list]:
 def next_message(node, topic: str, got: list, timeout: float) -> tuple[int, object]:
     """The oldest (reception time, message) not yet taken, spinning at most ``timeout`` for it."""
     deadline = time.monotonic() + timeout
+    if STOP.requested:            # (a flood of messages never waits)
+        raise KeyboardInterrupt
     while not got:
         if time.monotonic() > deadline:
             raise RuntimeError(f"no message on {topic} within {timeout} s")
-        rclpy.spin_once(node, timeout_sec=0.05)
+        pause(node)
     return got.pop(0)
 
 

@@ -112,6 +112,7 @@ class ControllerManager(Node):
         # Plant time [s] from the state before the plant-time deadline to the one that
         # crossed it (see _on_state): more than a period when the manager ran late.
         self._crossing = math.nan
+        self._heard = -math.inf         # when the newest state (or a state again) arrived
         self.create_timer(0.1, self._watchdog)
         self._last_switch = "none"
         self._fallbacks = 0
@@ -141,6 +142,7 @@ class ControllerManager(Node):
     def _on_state(self, msg: JointState) -> None:
         key = stamp_key(msg.header.stamp)
         now = time.monotonic()
+        self._heard = now
         if key < self._state_key:
             # Time went back: the plant was reset (its t = 0 state, or three older states in
             # a row when a depth-1 reader missed that one); else an old state arriving late.
@@ -400,6 +402,11 @@ class ControllerManager(Node):
         wall = time.monotonic() - since
         plant_ns = self._plant_waited_ns()
         if wall < timeout - 2e-4 and plant_ns < self._timeout_ns():
+            return
+        if plant_ns < self._timeout_ns() and self._heard <= since:
+            # Nothing from the plant since that state (it stopped or died): nothing is left
+            # unanswered that a controller could answer, so no controller is at fault (a
+            # running plant sends a new state each period, a lockstep one the same again).
             return
         waited = f"{wall:.3f} s of wall time, {plant_ns * 1e-9:.3f} s of plant time"
         if plant_ns >= self._timeout_ns() and math.isfinite(self._crossing):
