@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from contibot_common import procfs
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES
 
@@ -412,11 +413,7 @@ def _descendants(pid: int) -> list[int]:
 def _cpu_ticks(pids: list[int]) -> int:
     total = 0
     for p in pids:
-        try:
-            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-            total += int(fields[11]) + int(fields[12])
-        except (OSError, IndexError, ValueError):
-            pass
+        total += procfs.cpu_ticks(p) or 0        # (a process gone counts nothing)
     return total
 
 

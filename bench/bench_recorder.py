@@ -13,12 +13,15 @@ and peak queue, and a 60 s run at 20000 msg/s over 4 topics with the threaded re
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from contibot_common import procfs
 
 HERE = Path(__file__).resolve().parent
 VARIANTS = {"threaded": {"writer_thread": True, "take_batch": 1000, "depth": 10000},
@@ -28,15 +31,13 @@ SEARCH_SECONDS = 5.0
 
 
 def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / 100.0
+    seconds = procfs.cpu_seconds(pid)
+    return math.nan if seconds is None else seconds
 
 
 def _peak_rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) / 1024.0
-    return float("nan")
+    kib = procfs.status_kib(pid, "VmHWM")
+    return math.nan if kib is None else kib / 1024.0
 
 
 def one_run(variant: str, topics: int, rate: int, seconds: float) -> dict:

@@ -27,14 +27,19 @@ from pathlib import Path
 
 import numpy as np
 
+from contibot_common import procfs
+from contibot_control.registry import LAW_NAMES
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))   # graph helpers shared with the graph tests
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
 def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    seconds = procfs.cpu_seconds(pid)
+    if seconds is None:
+        raise RuntimeError(f"process {pid} is gone: no CPU time to measure")
+    return seconds
 
 
 def cpu_percent(pid: int, seconds: float) -> float:
@@ -93,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     if not (1.0 <= args.rate <= 2000.0 and 1.0 <= args.seconds <= 120.0):
         p.error("--rate must be 1..2000 Hz and --seconds 1..120")
     laws = () if args.laws == "none" else tuple(args.laws.split(","))
-    if not set(laws) <= {"pd", "smc", "pd_fsmc", "ctc"}:
+    if not set(laws) <= set(LAW_NAMES):
         p.error(f"--laws must name pd, smc, pd_fsmc or ctc (or be none), got {args.laws!r}")
 
     import rclpy

@@ -301,6 +301,8 @@ COVERED = {
     (*ROS_CLI, "topic", "echo"): "tests/test_ros_cli_graph.py::test_topic_echo_once_prints_a_joint_state",
     (*ROS_CLI, "topic", "hz"): "tests/test_ros_cli_graph.py::test_topic_hz_reports_the_publish_rate_and_ends_by_itself",
     ("./scripts/faults.sh",): "tests/test_faults.py::test_quick_campaign_passes_and_leaves_no_process",
+    ("python", "-m", "contibot_analysis.frontier"):
+        "ros2_ws/src/contibot_analysis/test/test_frontier.py::test_json_output_and_an_unwritable_file",
 }
 
 # -- class 3: the main job, the suite, long runs ----------------------------------------

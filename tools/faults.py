@@ -74,6 +74,7 @@ import numpy as np
 
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.manager_node import FALLBACK_LINE
+from contibot_control.registry import LAW_NAMES
 from contibot_sim.dynamics import ContinuumParams, force_coefficients
 from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
@@ -88,7 +89,7 @@ from harness import (  # tools/ is on sys.path: the script's own folder
 )
 from probe import Probe, cdr_stamp, decode
 
-LAWS = ("pd", "smc", "pd_fsmc", "ctc")
+LAWS = LAW_NAMES
 # Realtime at 200 Hz answers one period late (two at p99): SMC and CTC hold with that
 # delay, PD+FSMC (default gains) does not at 200 Hz (closed_loop.simulate(period=0.005,
 # delay_periods=1) drives it into the force limit), PD not with two periods.

@@ -38,6 +38,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
+from contibot_common import procfs
+
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "ros2_ws" / "install"
 MARK = "CONTIBOT_MARK_"     # + marker: the environment variable that marks a process tree
@@ -152,11 +154,7 @@ def marked_env(marker: str, env: dict[str, str] | None = None) -> dict[str, str]
 
 def alive(pid: int) -> bool:
     """A live (not zombie) process with this pid."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state != "Z"
+    return procfs.state(pid) not in (None, "Z")
 
 
 def marked(marker: str) -> list[int]:
@@ -365,29 +363,10 @@ class Processes:
 # -- /proc ----------------------------------------------------------------------------
 
 def rss_kib(pid: int) -> int | None:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
+    return procfs.status_kib(pid, "VmRSS")
 
 
-def open_fds(pid: int) -> int | None:
-    try:
-        return len(os.listdir(f"/proc/{pid}/fd"))
-    except OSError:
-        return None
-
-
-def cpu_seconds(pid: int) -> float | None:
-    """utime + stime of a process [s]."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        return None
+open_fds, cpu_seconds = procfs.open_fds, procfs.cpu_seconds
 
 
 def table(rows: list[list[str]], header: list[str]) -> str:

@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 from contibot_common.stamps import seconds as stamp_seconds
+from contibot_control.registry import LAW_NAMES
 from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
     Processes,
@@ -46,7 +47,7 @@ from harness import (  # tools/ is on sys.path: the script's own folder
 )
 from probe import Probe, decode
 
-LAWS = ("pd", "smc", "pd_fsmc", "ctc")
+LAWS = LAW_NAMES
 WARM_UP = 10.0   # s after the resume before the start figures
 
 

@@ -95,51 +95,80 @@ def _overshoots(trace, ref: Reference) -> np.ndarray:
     return np.array([startup_overshoot_pct(trace.q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)])
 
 
-def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict]:
-    """PD gains with every coordinate's start-up overshoot at the target (module docstring)."""
-    ref = Reference()
-    runs = 0
+class Overshoots:
+    """Start-up overshoot per coordinate [%] of a PD loop at a period and delay, by offline
+    runs (counted); inf on every coordinate where the run left the physical range."""
 
-    def ov(kp, kv, duration=s.search_duration):
-        nonlocal runs
-        runs += 1
-        return _overshoots(simulate(PDLaw(kp, kv), ref, duration=duration, period=s.period), ref)
+    def __init__(self, period: float, delay: int = 0) -> None:
+        self.period, self.delay, self.runs = period, delay, 0
+        self.ref = Reference()
 
-    kp, target = np.array(KP0), s.target_overshoot_pct
-    for _ in range(30):
-        o = ov(kp, np.zeros(6))
-        low = o <= target + 2.0
-        if not low.any():
-            break
-        kp[low] *= 1.25
-    else:
-        raise RuntimeError(f"PD search: no stiffness up to {kp.tolist()} shows {target} % overshoot with kv = 0")
-    lo, hi = np.zeros(6), 8.0 * np.array(KV0)
+    def __call__(self, kp, kv, duration: float) -> np.ndarray:
+        self.runs += 1
+        trace = simulate(PDLaw(kp, kv), self.ref, duration=duration, period=self.period,
+                         delay_periods=self.delay, stop_on_fault=True)
+        return np.full(6, np.inf) if trace.fault else _overshoots(trace, self.ref)
+
+
+def pd_damping(ov: Overshoots, kp: np.ndarray, target: float, duration: float,
+               kv_hi: np.ndarray, unstable_above: bool = True) -> tuple[np.ndarray, int]:
+    """kv with every coordinate's start-up overshoot at ``target`` for this kp: a joint
+    bisection in [0, kv_hi], then Newton steps on the six overshoots (finite-difference
+    Jacobian) until each is within 0.05 % of it. A coordinate that cannot reach the target
+    ends at a bound (0: the springs hold it short even undamped; kv_hi: no damping in
+    range brings it down). An unstable run counts as overshooting (more damping), or with
+    ``unstable_above`` False as too much damping (with delay, derivative gain can be what
+    destabilises). Returns (kv, Newton steps)."""
+    lo, hi = np.zeros(6), np.array(kv_hi, dtype=float)
     for _ in range(12):
         kv = 0.5 * (lo + hi)
-        above = ov(kp, kv) > target
+        o = ov(kp, kv, duration)
+        above = (o > target) if unstable_above else (o > target) & np.isfinite(o)
         lo, hi = np.where(above, kv, lo), np.where(above, hi, kv)
     kv = 0.5 * (lo + hi)
-    o = ov(kp, kv)
+    o = ov(kp, kv, duration)
+    newton = 0
     for newton in range(8):
-        if np.all(np.abs(o - target) < 0.05):
+        if np.all(np.abs(o - target) < 0.05) or not np.all(np.isfinite(o)):
             break
         jac = np.zeros((6, 6))
         for j in range(6):
             h = 0.05 * kv[j] if kv[j] > 0 else 1e-4 * KV0[j]
             k = kv.copy()
             k[j] += h
-            jac[:, j] = (ov(kp, k) - o) / h
-        kv = np.clip(kv + np.linalg.solve(jac, target - o), 0.5 * kv, 2.0 * kv)
-        o = ov(kp, kv)
+            jac[:, j] = (ov(kp, k, duration) - o) / h
+        try:
+            step = np.linalg.solve(jac, target - o)
+        except np.linalg.LinAlgError:
+            break                # a coordinate the gains do not move: stay where bisection left it
+        if not np.all(np.isfinite(step)):
+            break
+        kv = np.clip(kv + step, 0.5 * kv, 2.0 * kv)
+        o = ov(kp, kv, duration)
+    return kv, newton
+
+
+def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict]:
+    """PD gains with every coordinate's start-up overshoot at the target (module docstring)."""
+    ov = Overshoots(s.period)
+    kp, target = np.array(KP0), s.target_overshoot_pct
+    for _ in range(30):
+        o = ov(kp, np.zeros(6), s.search_duration)
+        low = o <= target + 2.0
+        if not low.any():
+            break
+        kp[low] *= 1.25
+    else:
+        raise RuntimeError(f"PD search: no stiffness up to {kp.tolist()} shows {target} % overshoot with kv = 0")
+    kv, newton = pd_damping(ov, kp, target, s.search_duration, 8.0 * np.array(KV0))
     kp, kv = _round(kp), _round(kv)
     final = ov(kp, kv, s.duration)
     if np.any(np.abs(final - target) > s.tolerance_pct):
         raise RuntimeError(f"PD search: start-up overshoots {final.round(2).tolist()} % miss {target} +/- "
                            f"{s.tolerance_pct} % over the full {s.duration} s run")
-    log.append(f"PD: {runs} offline runs; kp {kp.tolist()}, kv {kv.tolist()}; start-up overshoot per "
+    log.append(f"PD: {ov.runs} offline runs; kp {kp.tolist()}, kv {kv.tolist()}; start-up overshoot per "
                f"coordinate {final.round(2).tolist()} % (mean {final.mean():.2f} %)")
-    return kp, kv, {"runs": runs, "newton_steps": newton, "overshoot_pct": final.tolist()}
+    return kp, kv, {"runs": ov.runs, "newton_steps": newton, "overshoot_pct": final.tolist()}
 
 
 def _round(x: np.ndarray, digits: int = 6) -> np.ndarray:

@@ -33,6 +33,7 @@ from pathlib import Path
 import yaml
 
 from contibot_bringup import run_report
+from contibot_common.procfs import cpu_ticks
 from contibot_common.service_call import PendingCall
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy before the spawns
@@ -313,22 +314,14 @@ class Graph:
         return killed
 
 
-def _cpu_ticks(pid: int) -> int | None:
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return int(fields[11]) + int(fields[12])      # utime + stime
-    except (OSError, IndexError, ValueError):
-        return None
-
-
 def _drained(pid: int, timeout: float = 30.0) -> None:
     """Wait (bounded) until a recorder that is still writing what it received has caught
     up: its CPU use falls to almost nothing once the nodes have stopped publishing."""
     end = time.monotonic() + timeout
-    last, quiet = _cpu_ticks(pid), 0
+    last, quiet = cpu_ticks(pid), 0
     while last is not None and time.monotonic() < end and quiet < 2:
         time.sleep(0.25)
-        now = _cpu_ticks(pid)
+        now = cpu_ticks(pid)
         if now is None:
             return
         quiet = quiet + 1 if now - last <= 2 else 0      # <= 20 ms of CPU in 250 ms

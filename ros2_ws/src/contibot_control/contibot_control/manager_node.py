@@ -171,6 +171,9 @@ class ControllerManager(Node):
                 self._arm(0.0)
 
     def _timeout_ns(self) -> int:
+        """fallback_timeout in plant time [ns], 1 us short: a state stamped exactly the
+        timeout after the oldest unanswered one crosses it, although its stamp went through
+        float seconds (period sums) and so may come out a few ns short of the exact sum."""
         return round(self.params["fallback_timeout"] * 1e9) - 1000
 
     def _plant_waited_ns(self) -> int:

@@ -1,0 +1,60 @@
+"""The PD frontier: the paper's overshoot against margins, on the loop a robot runs."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from contibot_analysis.frontier import main, point, table, verdict
+from contibot_control.pd import DEFAULT_KV
+
+
+def test_the_idealised_loop_finds_the_calibrated_pd_again():
+    """500 Hz without delay is the loop the gains were calibrated on: the search finds the
+    paper's 7.8 % on every coordinate again, with the calibrated damping, and margins."""
+    p = point(1.0, 0.002, 0)
+    assert p.reached and p.stable and p.meets, p
+    np.testing.assert_allclose(p.overshoot_pct, 7.8, atol=0.5)
+    np.testing.assert_allclose(p.kv, DEFAULT_KV, rtol=0.3)
+    assert p.gain_margin > 2.0 and p.extra_periods >= 1, p
+    assert "kp x1 keeps the paper's 7.8 %" in verdict([p], 500, 0, 7.8)
+
+
+def test_one_period_at_200_hz_loses_the_papers_stiffness():
+    """The calibrated stiffness on a 200 Hz loop with one period of delay: no damping in
+    range makes it stable (the realtime failure the issue measured), and the report says
+    so rather than bending the baseline."""
+    p = point(1.0, 0.005, 1)
+    assert not p.stable and not p.meets and not p.reached, p
+    assert "no PD keeps the paper's 7.8 %" in verdict([p], 200, 1, 7.8)
+    assert "| x1 |" in table([p], 7.8) and "unstable" in table([p], 7.8)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--rate", "300"], "--rate must be a rate whose period is a whole number"),
+    (["--rate", "abc"], "--rate must be"),
+    (["--rate", "0"], "--rate must be"),
+    (["--rate", "2000"], "--rate must be"),
+    (["--delay", "-1"], "--delay must be a whole number of periods from 0 to 50"),
+    (["--delay", "1.5"], "--delay must be"),
+    (["--delay", "51"], "--delay must be"),
+    (["--scales", "1,0"], "--scales must be comma-separated stiffness scales"),
+    (["--scales", "x"], "--scales must be"),
+])
+def test_bad_arguments_get_one_line_and_exit_2(args, says):
+    done = subprocess.run([sys.executable, "-m", "contibot_analysis.frontier", *args],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and says in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_json_output_and_an_unwritable_file(tmp_path, capsys):
+    out = tmp_path / "frontier.json"
+    assert main(["--rate", "500", "--delay", "0", "--scales", "1", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["rate"] == 500 and data["delay"] == 0 and len(data["points"]) == 1
+    assert data["points"][0]["reached"] is True
+    assert main(["--rate", "500", "--delay", "0", "--scales", "1",
+                 "--json", str(tmp_path / "no" / "such" / "f.json")]) == 1
+    assert "cannot write" in capsys.readouterr().err
