@@ -16,7 +16,10 @@ the single loop by a test), with the gains of the parameters file:
 - model error (4 s runs): the controllers' model off by +/-20 % in masses, springs,
   dampers (one at a time and all together), and all three together from -50 % to
   +100 %, to see where each model-based controller breaks (PD uses no model);
-- the robustness sweep (``sweep``): plants drawn within +/-20 % with the calibrated gains.
+- the robustness sweep (``sweep``): plants drawn within +/-20 % with the calibrated gains;
+- timing: every controller with 0, 1 and 2 periods of actuation delay (the idealised
+  loop, a real stack's read-update-write, one period more), undisturbed and at
+  ``--level`` with seed 1.
 
 Writes ``study.json`` (cases, curves, report lines, figure names), ``study_traces.npz``
 (seed-1 and undisturbed trajectories for the lockstep check) and the figures.
@@ -56,6 +59,7 @@ MODEL_DURATION = 4.0      # model-error and sensitivity runs [s]: two reference 
 LAMBDAS = (5.0, 10.0, 14.14, 20.0, 28.28, 40.0, 56.57)
 LEVEL_FACTORS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 SWEEP_SPREAD = 0.2        # the sweep's plants: masses and springs within +/- 20 % of the nominal
+DELAYS = (0, 1, 2)        # actuation delays of the timing runs [periods]: idealised, a real loop, +1
 
 
 def gains(params: dict, law: str) -> dict:
@@ -131,6 +135,22 @@ def lambda_job(values: dict, level: float, seeds: list[int], mode: str, sigma: l
     return {"lambdas": list(LAMBDAS), "rows": [{"lambda": LAMBDAS[i], "seed": s, **r} for (i, s), r in zip(plan, rows)]}
 
 
+def timing_job(law: str, values: dict, level: float, seed: int, mode: str, sigma: list[float],
+               duration: float) -> dict:
+    """One controller on each actuation delay of DELAYS (the plant's actuation_delay, the
+    offline loop equal to lockstep), undisturbed and at ``level`` with ``seed``."""
+    ref = Reference()
+    keys = ("overshoot_startup_pct", "rms_error_pct", "diverged", "fault")
+    rows = []
+    for delay in DELAYS:
+        for lv in (0.0, level):
+            trace = simulate(registry.build(law, values), ref, duration=duration, delay_periods=delay,
+                             disturbance=lv, seed=seed, disturbance_mode=mode, sigma=sigma, stop_on_fault=True)
+            summary = _summary(trace)
+            rows.append({"delay": delay, "disturbance": lv, **{k: summary[k] for k in keys}})
+    return {"law": law, "seed": seed, "rows": rows}
+
+
 def sweep_job(law: str, values: dict, plants: int, level: float, mode: str, duration: float) -> dict:
     params = draw_params(plants, SWEEP_SPREAD, seed=1)
     seeds = [100000 + i for i in range(plants)]
@@ -159,6 +179,7 @@ def run_study(params: dict, level: float, seeds: list[int], duration: float, wor
     jobs.append((lambda_job, (values["pd_fsmc"], level, seeds[:3], mode, sigma, MODEL_DURATION), {}))
     jobs += [(sweep_job, (law, values[law], sweep_plants, lv, mode, MODEL_DURATION), {})
              for law in LAWS for lv in (0.0, level) if sweep_plants > 0]
+    jobs += [(timing_job, (law, values[law], level, seeds[0], mode, sigma, duration), {}) for law in LAWS]
     # One compiled thread per worker: the workers share the cores (numba's parallel
     # kernels with a thread per core in each worker oversubscribe them several times).
     with ProcessPoolExecutor(max_workers=workers, initializer=one_compiled_thread) as pool:
@@ -169,7 +190,7 @@ def run_study(params: dict, level: float, seeds: list[int], duration: float, wor
                                   f"{sigma} N ({SIGMA_REFERENCE}), held 0.01 s, one seeded sequence for "
                                   "every controller" if mode == "additive" else
                                   "band-limited white noise, level x |u_j| on each actuator force"),
-             "cases": [], "model_error": [], "levels": [], "lambda": None, "sweep": []}
+             "cases": [], "model_error": [], "levels": [], "lambda": None, "sweep": [], "timing": []}
     traces: dict = {}
     for name, r in results:
         if name == "seeds_job":
@@ -180,6 +201,8 @@ def run_study(params: dict, level: float, seeds: list[int], duration: float, wor
             study["levels"].append(r)
         elif name == "lambda_job":
             study["lambda"] = r
+        elif name == "timing_job":
+            study["timing"].append(r)
         else:
             study["sweep"].append(r)
     return study, traces

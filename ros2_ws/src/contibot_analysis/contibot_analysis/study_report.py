@@ -140,6 +140,55 @@ def sweep_lines(study: dict) -> tuple[list[str], str | None]:
     return lines, panels
 
 
+NAMES = {"pd": "PD", "smc": "SMC", "pd_fsmc": "PD+FSMC"}
+
+
+def _timing_cell(row: dict | None) -> str:
+    if row is None:
+        return "-"
+    if row["diverged"]:
+        return "diverged" + (" (plant fault)" if row.get("fault") else "")
+    return f"{row['overshoot_startup_pct']:.2f} / {row['rms_error_pct']:.2f}"
+
+
+def timing_lines(study: dict) -> list[str]:
+    """The controllers on 0, 1, 2 periods of actuation delay, and what that does to the
+    paper's tracking claim (PD+FSMC better than PD)."""
+    timing = study.get("timing") or []
+    if not timing:
+        return []
+    delays = sorted({r["delay"] for t in timing for r in t["rows"]})
+    level = study["level"]
+    head = []
+    for d in delays:
+        what = "idealised" if d == 0 else "a real loop" if d == 1 else f"{d} periods"
+        head += [f"delay {d} ({what}), undisturbed", f"delay {d}, level {level:g}"]
+    lines = ["| controller | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
+    cell = {}
+    for t in timing:
+        for r in t["rows"]:
+            cell[(t["law"], r["delay"], r["disturbance"] > 0)] = r
+        lines.append(f"| {NAMES.get(t['law'], t['law'])} | " + " | ".join(
+            _timing_cell(cell.get((t["law"], d, noisy))) for d in delays for noisy in (False, True)) + " |")
+    said = []
+    for d in delays:
+        pd, fsmc = cell.get(("pd", d, False)), cell.get(("pd_fsmc", d, False))
+        if pd is None or fsmc is None:
+            continue
+        if fsmc["diverged"]:
+            verdict = "does not hold (PD+FSMC diverges)"
+        elif pd["diverged"]:
+            verdict = f"PD diverges, PD+FSMC does not (RMS error {fsmc['rms_error_pct']:.2f} %)"
+        else:
+            better = fsmc["rms_error_pct"] < 0.5 * pd["rms_error_pct"]
+            verdict = (f"{'holds' if better else 'does not hold'} (RMS error {fsmc['rms_error_pct']:.2f} % "
+                       f"against {pd['rms_error_pct']:.2f} %)")
+        said.append(f"delay {d}: {verdict}")
+    lines += ["", "The paper's claim that PD+FSMC tracks better than PD (below half PD's RMS error, "
+              "undisturbed), per delay: " + "; ".join(said) + "."]
+    return lines
+
+
 def _seeds(rows: list[dict]) -> str:
     return ", ".join(str(s) for s in sorted({r["seed"] for r in rows if r["seed"] is not None})) or "-"
 
@@ -168,5 +217,15 @@ def write_report(study: dict, out: Path) -> None:
         sw = study["sweep"][0]
         lines += [f"### Robustness sweep: plants within +/-{100 * sw.get('spread', 0.2):.0f} % (masses and springs), "
                   f"calibrated gains, {sw.get('duration', 4.0):g} s runs", "", *table, ""]
+    timing = timing_lines(study)
+    if timing:
+        lines += [f"### On a real stack's timing: actuation delay (start-up overshoot % / RMS error %; "
+                  f"seed {study['timing'][0]['seed']} at level {study['level']:g}; {study['duration']:g} s runs)",
+                  "",
+                  "The plant's actuation_delay: a command computed from the state of period k acts from "
+                  "period k + d (0: the paper's idealised loop; 1: a ros2_control loop's read-update-write). "
+                  "The offline loop equals lockstep at every delay. The gains are the calibrated ones, "
+                  "chosen on the idealised loop (`python -m contibot_analysis.frontier` for PD's).", "",
+                  *timing, ""]
     study["figures"] = figs
     study["report_lines"] = lines
