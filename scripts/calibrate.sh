@@ -4,22 +4,38 @@
 # that PD part, SMC's switching gain from the disturbance bound, the disturbance's
 # reference force (contibot_analysis.calibrate says how). Writes calibrated.yaml (used by
 # run.sh and the nodes' defaults) and calibration.yaml (the search) into
-# ros2_ws/src/contibot_control/config, or --out DIR.
-#   ./scripts/calibrate.sh [--out DIR] [--check]
+# ros2_ws/src/contibot_control/config, or --out DIR. --rate and --delay calibrate for
+# another loop (default 500 Hz, actuation delay 0: the paper's idealised loop); a loop the
+# paper's PD cannot be calibrated on ends with one line and exit 2.
+#   ./scripts/calibrate.sh [--out DIR] [--check] [--rate HZ] [--delay PERIODS]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 out="$root/ros2_ws/src/contibot_control/config"
 check=()
+timing=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --out)
       [ $# -ge 2 ] || { echo "calibrate.sh: --out needs a folder (see --help)" >&2; exit 2; }
       out="$2"; shift 2;;
     --check) check=(--check); shift;;
+    --rate)
+      [ $# -ge 2 ] || { echo "calibrate.sh: --rate needs a rate in Hz (see --help)" >&2; exit 2; }
+      awk -v r="$2" 'BEGIN { if (r !~ /^[0-9]+([.][0-9]+)?$/ || r + 0 <= 0) exit 1; n = 1000 / r; exit !(n >= 1 && n == int(n)) }' || {
+        echo "calibrate.sh: --rate must be a rate whose period is a whole number of the plant's 1 ms step (1000, 500, 250, 200, 125, 100 ... Hz), got '$2'" >&2; exit 2; }
+      timing+=(--rate "$2"); shift 2;;
+    --delay)
+      [ $# -ge 2 ] || { echo "calibrate.sh: --delay needs a number of periods (see --help)" >&2; exit 2; }
+      case "$2" in ''|*[!0-9]*) echo "calibrate.sh: --delay must be a whole number of periods from 0 to 50, got '$2'" >&2; exit 2;; esac
+      [ "$2" -le 50 ] || { echo "calibrate.sh: --delay must be a whole number of periods from 0 to 50, got '$2'" >&2; exit 2; }
+      timing+=(--delay "$2"); shift 2;;
     -h|--help)
-      printf '%s\n' "usage: calibrate.sh [--out DIR] [--check]" \
+      printf '%s\n' "usage: calibrate.sh [--out DIR] [--check] [--rate HZ] [--delay PERIODS]" \
         "  --out DIR  where calibrated.yaml and calibration.yaml go (default: ros2_ws/src/contibot_control/config)" \
-        "  --check    recompute and compare with the files there (exit 1 when they differ)"
+        "  --check    recompute and compare with the files there (exit 1 when they differ)" \
+        "  --rate HZ  the control rate calibrated for (default 500; its period a whole number of ms)" \
+        "  --delay D  the plant's actuation_delay calibrated for, periods (default 0, the idealised loop;" \
+        "             1: a ros2_control loop). A loop the paper's PD cannot hold: one line, exit 2"
       exit 0;;
     *) echo "calibrate.sh: unknown argument '$1' (see --help)" >&2; exit 2;;
   esac
@@ -28,4 +44,4 @@ done
 "$root/scripts/build.sh"
 # shellcheck disable=SC1091
 . "$root/scripts/env.sh"
-exec python -m contibot_analysis.calibrate --out "$out" "${check[@]}"
+exec python -m contibot_analysis.calibrate --out "$out" "${check[@]}" "${timing[@]}"

@@ -320,6 +320,13 @@ MAIN_JOBS = {
         "about a minute of CPU: the test recomputes the calibration and compares it with the "
         "committed file (what --check does)",
         ["ros2_ws/src/contibot_analysis/test/test_calibrate.py::test_calibration_reproduces_the_committed_file"]),
+    ("./scripts/calibrate.sh", "--rate"): (
+        "a calibration for another loop (half a minute of CPU): the test runs the same calibration "
+        "for 500 Hz with one period of delay, and the script's refusals of a bad loop",
+        ["ros2_ws/src/contibot_analysis/test/test_calibrate.py::"
+         "test_calibration_for_a_real_loop_keeps_the_papers_overshoot_and_says_its_margin",
+         "ros2_ws/src/contibot_analysis/test/test_calibrate.py::"
+         "test_calibrate_sh_refuses_a_bad_loop_before_it_sets_up"]),
     ("./scripts/bench.sh",): ("speed figures are measured by the bench, by hand, not by timed tests; "
                               "a quick section of it runs in the suite",
                               ["bench/bench.py",

@@ -10,12 +10,14 @@ marked at that time and left alone; the others go on.
 """
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
 
 from contibot_control.law_base import ControlLaw
 from contibot_control.reference import Reference
+from contibot_sim.actuation import check_delay
 from contibot_sim.batch import BatchPlant
 from contibot_sim.disturbance import BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state
@@ -25,8 +27,11 @@ PERIOD = 0.002
 
 def simulate_batch(law: ControlLaw, params: Sequence[ContinuumParams], reference: Reference,
                    duration: float, noises: Sequence[BandLimitedNoise | None] | None = None,
-                   max_force: float = 200.0, period: float = PERIOD) -> dict:
+                   max_force: float = 200.0, period: float = PERIOD, delay_periods: int = 0) -> dict:
     """One batched closed loop of len(params) plants under ``law`` (built with batch=N).
+
+    delay_periods: the plant's actuation_delay (the clamped command of period k acts over
+    period k + d, its noise drawn when it acts, as in the plant node and ``closed_loop``).
 
     Returns t (K,), q (K, N, 6), ref (K, 6), u (K, N, 6) (commanded, before the clamp)
     and fault_time (N,): when each plant left the physical range (inf: never).
@@ -40,6 +45,7 @@ def simulate_batch(law: ControlLaw, params: Sequence[ContinuumParams], reference
             noise.reset()
     steps = int(round(duration / period))
     fault_time = np.full(n, np.inf)
+    line = deque(np.zeros((n, 6)) for _ in range(check_delay(delay_periods)))
     ts, qs, refs, us = [], [], [], []
     with np.errstate(all="ignore"):
         for k in range(steps):
@@ -54,6 +60,9 @@ def simulate_batch(law: ControlLaw, params: Sequence[ContinuumParams], reference
             refs.append(ref.q_ref)
             us.append(out.u)
             u = np.clip(out.u, -max_force, max_force)
+            if line:
+                line.append(u)
+                u = line.popleft()
             u = np.stack([u[i] if noises[i] is None else noises[i].apply_array(t, u[i]) for i in range(n)])
             u[bad] = 0.0
             plant.advance(u, period)

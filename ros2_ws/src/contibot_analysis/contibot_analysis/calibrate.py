@@ -46,9 +46,11 @@ from __future__ import annotations
 import argparse
 import hashlib
 import itertools
+import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from collections import deque
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -58,11 +60,13 @@ from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
+from contibot_sim.actuation import MAX_DELAY
 from contibot_sim.batch import BatchPlant
 from contibot_sim.dynamics import ContinuumParams, bias_forces, force_coefficients, mass_matrix, rest_state
 from contibot_sim.plant import Plant
 
 from .batch_loop import simulate_batch
+from .margins import law_margins
 from .metrics import high_frequency_rms, startup_overshoot_pct
 
 KP0 = (3000.0, 3000.0, 3000.0, 30.0, 10.0, 3.0)       # inertia-scaled start (N/m, N m/rad)
@@ -79,6 +83,7 @@ class Settings:
     duration: float = 6.0                 # the experiment's run [s]
     search_duration: float = 2.5          # PD search runs: the start-up peak is in the first 0.5 s
     period: float = 0.002                 # control period T [s]
+    delay: int = 0                        # the plant's actuation_delay calibrated for [periods]
     level: float = 0.4                    # the paper's disturbance level (for SMC's bound)
     model_error: float = 0.2              # SMC's model-error bound: +/- 20 %
     smc_margin: float = 1.2
@@ -89,6 +94,13 @@ class Settings:
     max_switch_step: float = 20.0         # largest relayed force step in the blend [N] (10 % of 200 N)
     lambdas: tuple[float, ...] = (2.0, 5.0, 10.0, 20.0, 40.0)
     gamma_scales: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0, 100.0)
+    # With delay the adaptation, an integrator on S, is what loses stability first: the
+    # grid reaches lower gains.
+    delay_gamma_scales: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+
+
+class CannotServe(RuntimeError):
+    """The loop asked for (rate, delay) has no PD with the paper's overshoot."""
 
 
 def _overshoots(trace, ref: Reference) -> np.ndarray:
@@ -148,24 +160,52 @@ def pd_damping(ov: Overshoots, kp: np.ndarray, target: float, duration: float,
     return kv, newton
 
 
-def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict]:
-    """PD gains with every coordinate's start-up overshoot at the target (module docstring)."""
-    ov = Overshoots(s.period)
-    kp, target = np.array(KP0), s.target_overshoot_pct
-    for _ in range(30):
-        o = ov(kp, np.zeros(6), s.search_duration)
-        low = o <= target + 2.0
-        if not low.any():
+def pd_damping_either(ov: Overshoots, kp: np.ndarray, target: float, duration: float, kv_hi: np.ndarray,
+                      tolerance: float) -> tuple[np.ndarray, int]:
+    """``pd_damping`` with an unstable run counted as overshooting; when that misses the
+    target by more than ``tolerance`` on a coordinate, also counted as too much damping,
+    keeping the search that ends closer on its worst coordinate."""
+    tried = []
+    for unstable_above in (True, False):
+        kv, newton = pd_damping(ov, kp, target, duration, kv_hi, unstable_above)
+        miss = float(np.max(np.abs(ov(kp, kv, duration) - target)))      # inf: unstable
+        tried.append((miss, kv, newton))
+        if miss <= tolerance:
             break
-        kp[low] *= 1.25
+    _, kv, newton = min(tried, key=lambda item: item[0])
+    return kv, newton
+
+
+def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict]:
+    """PD gains with every coordinate's start-up overshoot at the target (module docstring).
+    With delay: the stiffness of the idealised loop at the same rate (what the paper's PD
+    is), and the damping searched again for the target on the delayed loop, in [0, 8 x the
+    idealised damping]."""
+    target = s.target_overshoot_pct
+    if s.delay > 0:
+        kp, kv_ideal, _ = pd_search(replace(s, delay=0), [])
+        ov = Overshoots(s.period, s.delay)
+        kv, newton = pd_damping_either(ov, kp, target, s.search_duration, 8.0 * kv_ideal, s.tolerance_pct)
     else:
-        raise RuntimeError(f"PD search: no stiffness up to {kp.tolist()} shows {target} % overshoot with kv = 0")
-    kv, newton = pd_damping(ov, kp, target, s.search_duration, 8.0 * np.array(KV0))
+        ov = Overshoots(s.period)
+        kp = np.array(KP0)
+        for _ in range(30):
+            o = ov(kp, np.zeros(6), s.search_duration)
+            low = o <= target + 2.0
+            if not low.any():
+                break
+            kp[low] *= 1.25
+        else:
+            raise RuntimeError(f"PD search: no stiffness up to {kp.tolist()} shows {target} % overshoot with kv = 0")
+        kv, newton = pd_damping(ov, kp, target, s.search_duration, 8.0 * np.array(KV0))
     kp, kv = _round(kp), _round(kv)
     final = ov(kp, kv, s.duration)
     if np.any(np.abs(final - target) > s.tolerance_pct):
-        raise RuntimeError(f"PD search: start-up overshoots {final.round(2).tolist()} % miss {target} +/- "
-                           f"{s.tolerance_pct} % over the full {s.duration} s run")
+        other = s.delay > 0 or s.period != Settings.period       # not the idealised 500 Hz loop
+        raise (CannotServe if other else RuntimeError)(
+            f"PD search: start-up overshoots {final.round(2).tolist()} % miss {target} +/- "
+            f"{s.tolerance_pct} % over the full {s.duration} s run with {s.delay} period(s) of delay at "
+            f"{1 / s.period:g} Hz" + (" (python -m contibot_analysis.frontier shows why)" if other else ""))
     log.append(f"PD: {ov.runs} offline runs; kp {kp.tolist()}, kv {kv.tolist()}; start-up overshoot per "
                f"coordinate {final.round(2).tolist()} % (mean {final.mean():.2f} %)")
     return kp, kv, {"runs": ov.runs, "newton_steps": newton, "overshoot_pct": final.tolist()}
@@ -218,7 +258,7 @@ def pd_margins(kp, kv, period: float = 0.002) -> dict:
 def sigma_reference(kp, kv, s: Settings) -> list[float]:
     """RMS of the calibrated PD's undisturbed force per actuator over the analysed window [N]."""
     ref = Reference()
-    trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=s.period)
+    trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=s.period, delay_periods=s.delay)
     w = trace.t >= trace.t[0] + 1.0 / ref.frequency - 1e-9
     return [round(float(x), 4) for x in np.sqrt(np.mean(trace.u[w] ** 2, axis=0))]
 
@@ -255,12 +295,14 @@ def _fsmc_grid(kp, kv, lams, gammas, s: Settings) -> list[dict]:
     gam = np.array([g * np.array(GAMMA0) for _, g in grid])
     plants = [ContinuumParams()] * n
     bare = simulate_batch(registry.build("pd_fsmc", {**base, "lambda": lam, "gamma": 0 * gam,
-                                                 "span": np.ones((n, 6))}, batch=n), plants, ref, s.duration)
+                                                 "span": np.ones((n, 6))}, batch=n), plants, ref, s.duration,
+                          period=s.period, delay_periods=s.delay)
     e0 = bare["ref"][:, None, :] - bare["q"]
     span = np.max(np.abs(np.gradient(e0, bare["t"], axis=0) + lam[None] * e0), axis=0)
     span = np.array([_round(row, 4) for row in span])
     values = {**base, "lambda": lam, "gamma": gam, "span": span}
-    run = simulate_batch(registry.build("pd_fsmc", values, batch=n), plants, ref, s.duration)
+    run = simulate_batch(registry.build("pd_fsmc", values, batch=n), plants, ref, s.duration,
+                         period=s.period, delay_periods=s.delay)
     jumps = switch_steps(kp, kv, values, n, s)
     t = run["t"]
     w = t >= t[0] + 1.0 / ref.frequency - 1e-9        # the analysed window
@@ -300,6 +342,7 @@ def _switch_steps(kp, kv, values: dict, n: int, s: Settings, switch_time: float)
     fsmc.adapting = False
     jump = np.zeros(n)
     last = None
+    line = deque(np.zeros((n, 6)) for _ in range(s.delay))     # the plant's actuation delay
     with np.errstate(all="ignore"):
         for k in range(int(round((switch_time + 2 * s.blend_time) / s.period))):
             t = k * s.period
@@ -314,7 +357,11 @@ def _switch_steps(kp, kv, values: dict, n: int, s: Settings, switch_time: float)
             if last is not None and switch_time - 1e-12 <= t <= switch_time + s.blend_time + 1e-12:
                 jump = np.maximum(jump, np.max(np.abs(u - last), axis=1))
             last = u
-            plant.advance(np.clip(u, -200.0, 200.0), s.period)
+            applied = np.clip(u, -200.0, 200.0)
+            if line:
+                line.append(applied)
+                applied = line.popleft()
+            plant.advance(applied, s.period)
     return np.where(np.isfinite(jump), jump, np.inf)
 
 
@@ -323,7 +370,7 @@ def fsmc_search(kp, kv, pd_overshoot: float, s: Settings, log: list[str]) -> tup
     def admissible(c: dict) -> bool:
         return c["stable"] and c["hf_force"] <= s.chatter_fraction * c["effort"] and \
             c["overshoot_startup_pct"] <= pd_overshoot and c["switch_step"] <= s.max_switch_step
-    coarse = _fsmc_grid(kp, kv, s.lambdas, s.gamma_scales, s)
+    coarse = _fsmc_grid(kp, kv, s.lambdas, s.gamma_scales if s.delay == 0 else s.delay_gamma_scales, s)
     ok = [c for c in coarse if admissible(c)]
     if not ok:
         raise RuntimeError("PD+FSMC search: no candidate of the coarse grid is stable without chattering")
@@ -347,8 +394,16 @@ def calibrate(s: Settings) -> tuple[dict, dict]:
     log: list[str] = []
     kp, kv, pd_record = pd_search(s, log)
     margins = pd_margins(kp, kv, s.period)
-    if margins["gain_margin"] < 2.0 or margins["radius_delayed"] >= 1.0:
+    if s.delay == 0 and (margins["gain_margin"] < 2.0 or margins["radius_delayed"] >= 1.0):
         raise RuntimeError(f"PD gains without the required margins: {margins}")
+    if s.delay > 0:
+        # The paper's overshoot is the baseline's definition: kept, and what it costs said.
+        at = law_margins(PDLaw(kp, kv), s.period, s.delay)
+        margins["at_delay"] = at.as_dict()
+        if not at.meets():
+            log.append(f"PD keeps the paper's {s.target_overshoot_pct} % at gain margin {at.gain_margin:.2f}, "
+                       f"phase margin {at.phase_margin_deg:.1f} deg with {s.delay} period(s) of delay: short of "
+                       "2 and 30 deg (python -m contibot_analysis.frontier shows what lower stiffness costs)")
     sigma = sigma_reference(kp, kv, s)
     fsmc, candidates = fsmc_search(kp, kv, float(np.mean(pd_record["overshoot_pct"])), s, log)
     k, phi, smc_record = smc_gains(sigma, fsmc["lambda"], s)
@@ -418,14 +473,47 @@ def write(out: Path, params: dict, record: dict) -> None:
                                                                 default_flow_style=None))
 
 
+PLANT_STEP_MS = 1               # the offline plant integrates in 1 ms steps
+
+
+def rate_arg(text: str) -> float:
+    """--rate: a control rate whose period is a whole number of the plant's 1 ms step."""
+    try:
+        rate = float(text)
+    except ValueError:
+        rate = math.nan
+    steps = 1000.0 / rate if rate > 0 else math.nan
+    if not (math.isfinite(steps) and steps >= 1 and abs(steps - round(steps)) < 1e-9):
+        raise argparse.ArgumentTypeError(
+            f"--rate must be a rate whose period is a whole number of the plant's {PLANT_STEP_MS} ms "
+            f"step (1000, 500, 250, 200, 125, 100 ... Hz), got {text!r}")
+    return rate
+
+
+def delay_arg(text: str) -> int:
+    """--delay: the plant's actuation_delay, whole periods within its bound."""
+    if not text.strip().isdigit() or int(text) > MAX_DELAY:
+        raise argparse.ArgumentTypeError(
+            f"--delay must be a whole number of periods from 0 to {MAX_DELAY}, got {text!r}")
+    return int(text)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Calibrate the gains the paper leaves unspecified (offline).")
     ap.add_argument("--out", type=Path, required=True, help="folder of calibrated.yaml and calibration.yaml "
                     "(scripts/calibrate.sh: the contibot_control package's config)")
     ap.add_argument("--check", action="store_true", help="recompute and compare with the files in --out")
+    ap.add_argument("--rate", type=rate_arg, default=1.0 / Settings.period,
+                    help=f"control rate calibrated for [Hz] (default {1.0 / Settings.period:g})")
+    ap.add_argument("--delay", type=delay_arg, default=Settings.delay,
+                    help=f"actuation delay calibrated for [periods] (default {Settings.delay})")
     args = ap.parse_args(argv)
     try:
-        params, record = calibrate(Settings())
+        params, record = calibrate(Settings(period=round(1.0 / args.rate, 12), delay=args.delay))
+    except CannotServe as exc:
+        print(f"calibrate: cannot calibrate for {args.rate:g} Hz with {args.delay} period(s) of delay: {exc}",
+              file=sys.stderr)
+        return 2
     except RuntimeError as exc:
         print(f"calibrate: {exc}", file=sys.stderr)
         return 1

@@ -45,14 +45,13 @@ from contibot_control.closed_loop import simulate
 from contibot_control.pd import DEFAULT_KP, DEFAULT_KV, PDLaw
 from contibot_control.reference import Reference
 
-from .calibrate import Overshoots, Settings, pd_damping
+from .calibrate import Overshoots, Settings, delay_arg, pd_damping, rate_arg
 from .evaluation import evaluate
 from .margins import law_margins
 from .metrics import reference_fit
 
 SCALES = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
 KV_RANGE = 8.0                  # kv searched in [0, KV_RANGE sqrt(scale) x the calibrated kv]
-PLANT_STEP_MS = 1               # the offline plant integrates in 1 ms steps
 
 
 @dataclass(frozen=True)
@@ -136,19 +135,6 @@ def table(points: list[Point], target: float) -> str:
     return "\n".join(rows)
 
 
-def _rate(text: str) -> float:
-    try:
-        rate = float(text)
-    except ValueError:
-        rate = math.nan
-    steps = 1000.0 / rate if rate > 0 else math.nan
-    if not (math.isfinite(steps) and steps >= 1 and abs(steps - round(steps)) < 1e-9):
-        raise argparse.ArgumentTypeError(
-            f"--rate must be a rate whose period is a whole number of the plant's {PLANT_STEP_MS} ms "
-            f"step (1000, 500, 250, 200, 125, 100 ... Hz), got {text!r}")
-    return rate
-
-
 def _scales(text: str) -> tuple[float, ...]:
     try:
         scales = tuple(float(x) for x in text.split(","))
@@ -160,17 +146,11 @@ def _scales(text: str) -> tuple[float, ...]:
     return scales
 
 
-def _delay(text: str) -> int:
-    if not text.strip().isdigit() or int(text) > 50:
-        raise argparse.ArgumentTypeError(f"--delay must be a whole number of periods from 0 to 50, got {text!r}")
-    return int(text)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m contibot_analysis.frontier", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--rate", type=_rate, default=200.0, help="control rate [Hz] (default 200)")
-    ap.add_argument("--delay", type=_delay, default=1, help="actuation delay [periods] (default 1)")
+    ap.add_argument("--rate", type=rate_arg, default=200.0, help="control rate [Hz] (default 200)")
+    ap.add_argument("--delay", type=delay_arg, default=1, help="actuation delay [periods] (default 1)")
     ap.add_argument("--scales", type=_scales, default=SCALES, metavar="A,B,...",
                     help=f"stiffness scales of the calibrated kp (default {','.join(f'{a:g}' for a in SCALES)})")
     ap.add_argument("--json", type=Path, metavar="FILE", help="also write the points as JSON")

@@ -59,3 +59,49 @@ def test_calibration_reproduces_the_committed_file():
     params, record = calibrate(Settings())
     assert params == yaml.safe_load(CALIBRATED.read_text())
     assert record["result_hash"] in CALIBRATED.read_text()
+
+
+def test_calibration_for_a_real_loop_keeps_the_papers_overshoot_and_says_its_margin():
+    """500 Hz with one period of delay (a ros2_control loop): PD keeps the idealised
+    stiffness and the paper's 7.8 % with re-searched damping, on that loop; the margins it
+    lacks are said, not hidden; PD+FSMC is calibrated on the same loop and still beats PD."""
+    s = Settings(delay=1)
+    params, record = calibrate(s)
+    pd = params["/**/pd_controller"]["ros__parameters"]
+    assert pd["kp"] == stored("pd_controller")["kp"]                  # the paper's stiffness
+    ref = Reference()
+    trace = simulate(PDLaw(pd["kp"], pd["kv"]), ref, duration=s.duration, delay_periods=1)
+    overshoot = [startup_overshoot_pct(trace.q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)]
+    np.testing.assert_allclose(overshoot, s.target_overshoot_pct, atol=s.tolerance_pct)
+    at = record["pd"]["margins"]["at_delay"]
+    assert 1.0 < at["gain_margin"] < 2.0 and at["radius"] < 1.0, at
+    assert any("short of 2 and 30 deg" in line for line in record["log"]), record["log"]
+    fsmc = params["/**/pd_fsmc_controller"]["ros__parameters"]
+    assert fsmc["kp"] == pd["kp"] and fsmc["kv"] == pd["kv"]
+    fs = simulate(registry.build("pd_fsmc", {**registry.defaults("pd_fsmc"), **fsmc}), ref,
+                  duration=s.duration, delay_periods=1)
+    w = trace.t >= 2.0
+    rms = [np.mean(np.sqrt(np.mean((t.q_ref - t.q)[w] ** 2, axis=0)) / ref.amplitude * 100) for t in (trace, fs)]
+    assert rms[1] < 0.5 * rms[0], rms
+
+
+def test_a_loop_the_papers_pd_cannot_hold_ends_with_one_line_and_exit_2(tmp_path, capsys):
+    from contibot_analysis.calibrate import main
+    assert main(["--out", str(tmp_path), "--rate", "200", "--delay", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("calibrate: cannot calibrate for 200 Hz with 1 period(s) of delay"), err
+    assert "frontier" in err[0] and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--rate", "300"], "--rate must be a rate whose period is a whole number"),
+    (["--rate", "0"], "--rate must be"),
+    (["--delay", "-1"], "--delay must be a whole number of periods from 0 to 50"),
+    (["--delay", "51"], "--delay must be"),
+    (["--rate"], "--rate needs a rate"),
+])
+def test_calibrate_sh_refuses_a_bad_loop_before_it_sets_up(args, says):
+    import subprocess
+    script = SRC.parents[1] / "scripts" / "calibrate.sh"
+    done = subprocess.run([str(script), *args], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 2 and says in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr

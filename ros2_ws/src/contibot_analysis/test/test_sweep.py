@@ -24,6 +24,26 @@ def test_sweep_chunk_equals_single_runs():
         np.testing.assert_allclose(run["q"][:, i, :], trace.q, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("delay", [1, 3])
+def test_delayed_batch_equals_single_delayed_runs(delay):
+    """With the plant's actuation_delay the batched loop is still each plant's single run
+    (clamp, delay, then each plant's noise where the command acts)."""
+    params = draw_params(3, 0.2, seed=5)
+    noises = [BandLimitedNoise(0.4, seed=11), None, BandLimitedNoise(0.4, seed=13)]
+    run = simulate_batch(build("pd_fsmc", defaults("pd_fsmc"), batch=3), params, Reference(), 0.3, noises,
+                         max_force=20.0, delay_periods=delay)
+    for i, p in enumerate(params):
+        trace = simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=0.3, plant_params=p,
+                         disturbance=0.4 if noises[i] else 0.0, seed=11 + i, max_force=20.0,
+                         delay_periods=delay)
+        np.testing.assert_allclose(run["q"][:, i, :], trace.q, rtol=0, atol=1e-12)
+    undelayed = simulate_batch(build("pd_fsmc", defaults("pd_fsmc"), batch=3), params, Reference(), 0.3, noises,
+                               max_force=20.0)
+    assert not np.allclose(undelayed["q"], run["q"])
+    with pytest.raises(ValueError, match="actuation_delay must be a whole number"):
+        simulate_batch(build("pd", defaults("pd"), batch=1), params[:1], Reference(), 0.1, delay_periods=-1)
+
+
 def test_per_plant_gains_equal_single_runs_with_those_gains():
     """A batch whose plants run PD+FSMC with different lambda, gamma and span, one of them
     disturbed (multiplicative), a force limit that clamps: each plant is its single run."""

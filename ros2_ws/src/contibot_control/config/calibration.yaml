@@ -6,6 +6,7 @@ settings:
   duration: 6.0
   search_duration: 2.5
   period: 0.002
+  delay: 0
   level: 0.4
   model_error: 0.2
   smc_margin: 1.2
@@ -16,358 +17,359 @@ settings:
   max_switch_step: 20.0
   lambdas: [2.0, 5.0, 10.0, 20.0, 40.0]
   gamma_scales: [1.0, 3.0, 10.0, 30.0, 100.0]
+  delay_gamma_scales: [0.01, 0.03, 0.1, 0.3, 1.0, 3.0]
 pd:
   runs: 29
   newton_steps: 1
   overshoot_pct: [7.796758081176913, 7.800613525416888, 7.799798192551499, 7.816089841062954, 7.824602001543266, 7.800087706930525]
-  margins: {radius: 0.9891247384525721, radius_delayed: 0.9895465887791793, gain_margin: 5.775114677846432, gain_margin_delayed: 1.4008546797558665}
+  margins: {radius: 0.9891247384525721, radius_delayed: 0.9895465887791811, gain_margin: 5.775114677846432, gain_margin_delayed: 1.4008546797558665}
 pd_fsmc_candidates:
 - lambda: 2.0
   gamma_scale: 1.0
   span: [0.6801, 1.231, 2.455, 1.591, 1.837, 30.61]
-  objective_iae_pct: 7.52962498241809
-  rms_error_pct: 5.417435038997188
-  overshoot_startup_pct: 4.434572184364028
-  hf_force: 0.2954884012111169
+  objective_iae_pct: 7.529624982418108
+  rms_error_pct: 5.4174350389972
+  overshoot_startup_pct: 4.434572184364122
+  hf_force: 0.295488401211117
   effort: 5.219185577910116
-  switch_step: 0.18205767224829128
+  switch_step: 0.18205767224829061
   stable: true
 - lambda: 2.0
   gamma_scale: 3.0
   span: [0.6801, 1.231, 2.455, 1.591, 1.837, 30.61]
-  objective_iae_pct: 7.720779086033532
-  rms_error_pct: 3.461428053052217
-  overshoot_startup_pct: 8.175427442815758
-  hf_force: 0.047593533965661294
-  effort: 5.417741293552963
-  switch_step: 0.1994985876591312
+  objective_iae_pct: 7.720779086033537
+  rms_error_pct: 3.461428053052213
+  overshoot_startup_pct: 8.175427442815804
+  hf_force: 0.04759353396566097
+  effort: 5.417741293552962
+  switch_step: 0.19949858765913053
   stable: true
 - lambda: 2.0
   gamma_scale: 10.0
   span: [0.6801, 1.231, 2.455, 1.591, 1.837, 30.61]
-  objective_iae_pct: 7.16433693769095
-  rms_error_pct: 1.583955221582795
-  overshoot_startup_pct: 10.128522110577036
-  hf_force: 0.016431447009220838
-  effort: 5.6369391693667374
-  switch_step: 0.6581999178233303
+  objective_iae_pct: 7.164336937690963
+  rms_error_pct: 1.5839552215827943
+  overshoot_startup_pct: 10.128522110577082
+  hf_force: 0.01643144700921775
+  effort: 5.636939169366739
+  switch_step: 0.658199917823329
   stable: true
 - lambda: 2.0
   gamma_scale: 30.0
   span: [0.6801, 1.231, 2.455, 1.591, 1.837, 30.61]
-  objective_iae_pct: 10.05947270070079
-  rms_error_pct: 7.583658573169114
-  overshoot_startup_pct: 4.26925279937334
-  hf_force: 64.61530489150334
-  effort: 73.78420455988245
-  switch_step: 112.22390148987127
+  objective_iae_pct: 10.059472700700821
+  rms_error_pct: 7.583658573169115
+  overshoot_startup_pct: 4.269252799373349
+  hf_force: 64.61530489150337
+  effort: 73.78420455988247
+  switch_step: 112.22390148987132
   stable: true
 - lambda: 2.0
   gamma_scale: 100.0
   span: [0.6801, 1.231, 2.455, 1.591, 1.837, 30.61]
-  objective_iae_pct: 15.841088598193503
-  rms_error_pct: 16.636299126571974
-  overshoot_startup_pct: 2.3002583221366364
+  objective_iae_pct: 15.841088598193508
+  rms_error_pct: 16.636299126571984
+  overshoot_startup_pct: 2.3002583221366386
   hf_force: 82.23050175217874
   effort: 87.19604040346167
-  switch_step: 209.64250873277786
+  switch_step: 209.64250873277803
   stable: true
 - lambda: 5.0
   gamma_scale: 1.0
   span: [0.6429, 1.194, 2.429, 1.394, 1.68, 30.27]
-  objective_iae_pct: 5.474959947473435
-  rms_error_pct: 4.69184666689738
-  overshoot_startup_pct: 0.15021609758543905
-  hf_force: 0.048451651846693866
-  effort: 5.28817481048134
+  objective_iae_pct: 5.474959947473431
+  rms_error_pct: 4.691846666897384
+  overshoot_startup_pct: 0.15021609758543672
+  hf_force: 0.048451651846693755
+  effort: 5.288174810481341
   switch_step: 0.23109576405987653
   stable: true
 - lambda: 5.0
   gamma_scale: 3.0
   span: [0.6429, 1.194, 2.429, 1.394, 1.68, 30.27]
-  objective_iae_pct: 4.330220471325152
-  rms_error_pct: 2.5481736395495367
+  objective_iae_pct: 4.33022047132516
+  rms_error_pct: 2.548173639549542
   overshoot_startup_pct: 0.2393007741287867
-  hf_force: 0.054654767343377174
-  effort: 5.557634716149064
-  switch_step: 0.23386390015515524
+  hf_force: 0.054654767343377035
+  effort: 5.557634716149061
+  switch_step: 0.2338639001550984
   stable: true
 - lambda: 5.0
   gamma_scale: 10.0
   span: [0.6429, 1.194, 2.429, 1.394, 1.68, 30.27]
-  objective_iae_pct: 3.3127841465758
-  rms_error_pct: 0.9805137458279338
+  objective_iae_pct: 3.312784146575809
+  rms_error_pct: 0.9805137458279457
   overshoot_startup_pct: 0.38136341661078554
-  hf_force: 0.015602527828277576
-  effort: 5.725686290165422
-  switch_step: 0.7553628095599029
+  hf_force: 0.01560252782827784
+  effort: 5.725686290165421
+  switch_step: 0.7553628095599023
   stable: true
 - lambda: 5.0
   gamma_scale: 30.0
   span: [0.6429, 1.194, 2.429, 1.394, 1.68, 30.27]
-  objective_iae_pct: 7.772021622287532
-  rms_error_pct: 7.702734405767572
-  overshoot_startup_pct: 1.9592041699327731
+  objective_iae_pct: 7.77202162228751
+  rms_error_pct: 7.702734405767548
+  overshoot_startup_pct: 1.9592041699327452
   hf_force: 72.06528809871902
   effort: 84.37699143120192
-  switch_step: 100.39329023431085
+  switch_step: 100.39329023431138
   stable: true
 - lambda: 5.0
   gamma_scale: 100.0
   span: [0.6429, 1.194, 2.429, 1.394, 1.68, 30.27]
   objective_iae_pct: 14.615207004586441
   rms_error_pct: 17.171083287385695
-  overshoot_startup_pct: 6.463374688305836
+  overshoot_startup_pct: 6.463374688305819
   hf_force: 89.16055890704156
   effort: 96.01909760649029
-  switch_step: 385.8949708191438
+  switch_step: 385.89497081914374
   stable: true
 - lambda: 10.0
   gamma_scale: 1.0
   span: [0.5855, 1.134, 2.386, 1.81, 2.691, 29.72]
-  objective_iae_pct: 4.266527991014347
-  rms_error_pct: 3.7879094825120156
+  objective_iae_pct: 4.266527991014348
+  rms_error_pct: 3.787909482512019
   overshoot_startup_pct: 0.010621882609048358
-  hf_force: 0.014730963210018468
-  effort: 5.452326022233743
-  switch_step: 0.212072430910057
+  hf_force: 0.014730963210018426
+  effort: 5.452326022233742
+  switch_step: 0.21207243091005434
   stable: true
 - lambda: 10.0
   gamma_scale: 3.0
   span: [0.5855, 1.134, 2.386, 1.81, 2.691, 29.72]
-  objective_iae_pct: 2.7836153591438597
-  rms_error_pct: 1.7439674324370744
+  objective_iae_pct: 2.7836153591438606
+  rms_error_pct: 1.7439674324370749
   overshoot_startup_pct: 0.0014668039923573795
-  hf_force: 0.013414040936030507
+  hf_force: 0.01341404093603048
   effort: 5.689771543755574
   switch_step: 0.3578498052273478
   stable: true
 - lambda: 10.0
   gamma_scale: 10.0
   span: [0.5855, 1.134, 2.386, 1.81, 2.691, 29.72]
-  objective_iae_pct: 1.846720660533695
-  rms_error_pct: 0.5885043142491534
-  overshoot_startup_pct: 0.0009996152496606163
-  hf_force: 0.014978179537886346
-  effort: 5.771915909457494
-  switch_step: 1.0401760716618242
+  objective_iae_pct: 1.846720660533704
+  rms_error_pct: 0.5885043142491718
+  overshoot_startup_pct: 0.0009996152496629291
+  hf_force: 0.01497817953788669
+  effort: 5.771915909457493
+  switch_step: 1.0401760716618036
   stable: true
 - lambda: 10.0
   gamma_scale: 30.0
   span: [0.5855, 1.134, 2.386, 1.81, 2.691, 29.72]
-  objective_iae_pct: 3.6256884835947742
-  rms_error_pct: 3.075908460739713
-  overshoot_startup_pct: 1.0448827812295942
-  hf_force: 37.11115883812358
-  effort: 38.724505206847816
-  switch_step: 118.21661538553715
+  objective_iae_pct: 3.6256884835948107
+  rms_error_pct: 3.075908460739811
+  overshoot_startup_pct: 1.0448827812288748
+  hf_force: 37.111158838123025
+  effort: 38.72450520684714
+  switch_step: 118.2166153855375
   stable: true
 - lambda: 10.0
   gamma_scale: 100.0
   span: [0.5855, 1.134, 2.386, 1.81, 2.691, 29.72]
-  objective_iae_pct: 8.32340558326182
-  rms_error_pct: 8.895922317189308
-  overshoot_startup_pct: 1.1846254453654612
+  objective_iae_pct: 8.323405583261819
+  rms_error_pct: 8.895922317189301
+  overshoot_startup_pct: 1.1846254453654637
   hf_force: 70.55511578241429
   effort: 73.31466205028596
-  switch_step: 266.0948080931045
+  switch_step: 266.0948080931046
   stable: true
 - lambda: 20.0
   gamma_scale: 1.0
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 3.1015636934231217
-  rms_error_pct: 2.579811431675085
-  overshoot_startup_pct: 3.7537088164516206
-  hf_force: 0.01905234479429174
-  effort: 5.637073300517848
+  objective_iae_pct: 3.101563693423122
+  rms_error_pct: 2.5798114316750875
+  overshoot_startup_pct: 3.7537088164516272
+  hf_force: 0.019052344794293637
+  effort: 5.637073300517849
   switch_step: 0.42374088128638654
   stable: true
 - lambda: 20.0
   gamma_scale: 3.0
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 1.7105161194438852
-  rms_error_pct: 1.0028096784719114
-  overshoot_startup_pct: 2.614788403170823
-  hf_force: 0.013271963543414332
+  objective_iae_pct: 1.7105161194438838
+  rms_error_pct: 1.00280967847191
+  overshoot_startup_pct: 2.6147884031708224
+  hf_force: 0.013271963543414556
   effort: 5.762587527714586
-  switch_step: 0.7804514774613853
+  switch_step: 0.7804514774613631
   stable: true
 - lambda: 20.0
   gamma_scale: 10.0
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 1.033879115646809
-  rms_error_pct: 0.30934059226132793
-  overshoot_startup_pct: 5.923366636073624e-05
-  hf_force: 0.01585933211836756
+  objective_iae_pct: 1.0338791156468103
+  rms_error_pct: 0.30934059226133076
+  overshoot_startup_pct: 5.9233666358423274e-05
+  hf_force: 0.015859332118372062
   effort: 5.789746097965096
-  switch_step: 2.4991277363667415
+  switch_step: 2.499127736366731
   stable: true
 - lambda: 20.0
   gamma_scale: 30.0
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 2.7439876524216205
-  rms_error_pct: 2.475317204345828
-  overshoot_startup_pct: 1.081205403109818
+  objective_iae_pct: 2.743987652421619
+  rms_error_pct: 2.4753172043458256
+  overshoot_startup_pct: 1.0812054031098457
   hf_force: 29.75086162766839
   effort: 30.414294804747524
-  switch_step: 101.89433839140673
+  switch_step: 101.89433839140811
   stable: true
 - lambda: 20.0
   gamma_scale: 100.0
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 7.555319780662247
-  rms_error_pct: 8.147468846394851
-  overshoot_startup_pct: 1.1814118332461667
+  objective_iae_pct: 7.555319780662245
+  rms_error_pct: 8.147468846394853
+  overshoot_startup_pct: 1.1814118332461645
   hf_force: 66.44647493510593
   effort: 68.09095160839495
-  switch_step: 230.47376549121793
+  switch_step: 230.47376549121796
   stable: true
 - lambda: 40.0
   gamma_scale: 1.0
   span: [0.8588, 1.128, 2.123, 7.81, 8.758, 26.41]
-  objective_iae_pct: 2.1959843900731557
-  rms_error_pct: 1.5054336107654167
-  overshoot_startup_pct: 13.687599037157907
-  hf_force: 0.025736037928490607
-  effort: 5.742245793639149
-  switch_step: 0.7995765700912716
+  objective_iae_pct: 2.1959843900731535
+  rms_error_pct: 1.505433610765414
+  overshoot_startup_pct: 13.687599037157916
+  hf_force: 0.02573603792849015
+  effort: 5.7422457936391496
+  switch_step: 0.7995765700912663
   stable: true
 - lambda: 40.0
   gamma_scale: 3.0
   span: [0.8588, 1.128, 2.123, 7.81, 8.758, 26.41]
-  objective_iae_pct: 1.2981959789200386
-  rms_error_pct: 0.524331602383955
-  overshoot_startup_pct: 12.778487152699135
-  hf_force: 0.017365774885552333
+  objective_iae_pct: 1.2981959789200406
+  rms_error_pct: 0.5243316023839565
+  overshoot_startup_pct: 12.77848715269913
+  hf_force: 0.01736577488555243
   effort: 5.787591099243068
-  switch_step: 1.9659200535317023
+  switch_step: 1.9659200535316943
   stable: true
 - lambda: 40.0
   gamma_scale: 10.0
   span: [0.8588, 1.128, 2.123, 7.81, 8.758, 26.41]
-  objective_iae_pct: 1.0493357009618502
-  rms_error_pct: 0.1674864415765731
-  overshoot_startup_pct: 8.003819872342337
-  hf_force: 0.01739298165232697
+  objective_iae_pct: 1.0493357009618518
+  rms_error_pct: 0.16748644157657447
+  overshoot_startup_pct: 8.003819872342342
+  hf_force: 0.017392981652326545
   effort: 5.79410701218882
   switch_step: 8.083502672916381
   stable: true
 - lambda: 40.0
   gamma_scale: 30.0
   span: [0.8588, 1.128, 2.123, 7.81, 8.758, 26.41]
-  objective_iae_pct: 3.3760049023158594
-  rms_error_pct: 3.3723992126676023
-  overshoot_startup_pct: 4.973142660338993
-  hf_force: 27.780618145041867
-  effort: 39.071982980719646
-  switch_step: 89.39364358902975
+  objective_iae_pct: 3.376004902315984
+  rms_error_pct: 3.3723992126644924
+  overshoot_startup_pct: 4.9731426603305815
+  hf_force: 27.780618144989052
+  effort: 39.07198298062772
+  switch_step: 89.39364358902976
   stable: true
 - lambda: 40.0
   gamma_scale: 100.0
   span: [0.8588, 1.128, 2.123, 7.81, 8.758, 26.41]
-  objective_iae_pct: 7.041121560608442
-  rms_error_pct: 7.8631624340981086
-  overshoot_startup_pct: 3.9486755683845516
+  objective_iae_pct: 7.041121560608439
+  rms_error_pct: 7.863162434098108
+  overshoot_startup_pct: 3.948675568384551
   hf_force: 73.67445908746804
   effort: 78.678956155783
-  switch_step: 246.02169975420412
+  switch_step: 246.02169975420435
   stable: true
 - lambda: 14.14
   gamma_scale: 7.071
   span: [0.542, 1.085, 2.35, 2.638, 3.529, 29.26]
-  objective_iae_pct: 1.5262401482267027
-  rms_error_pct: 0.6108246283167603
+  objective_iae_pct: 1.526240148226702
+  rms_error_pct: 0.6108246283167597
   overshoot_startup_pct: 0.0
-  hf_force: 0.01446860852312507
-  effort: 5.776191115143671
-  switch_step: 1.0464800619726358
+  hf_force: 0.014468608523124928
+  effort: 5.776191115143672
+  switch_step: 1.0464800619726322
   stable: true
 - lambda: 14.14
   gamma_scale: 10.0
   span: [0.542, 1.085, 2.35, 2.638, 3.529, 29.26]
-  objective_iae_pct: 1.375698295966293
-  rms_error_pct: 0.43275644253205653
+  objective_iae_pct: 1.3756982959662891
+  rms_error_pct: 0.432756442532053
   overshoot_startup_pct: 6.851613157850729e-05
-  hf_force: 0.015536666147375998
-  effort: 5.783230601250427
-  switch_step: 1.5828364869201774
+  hf_force: 0.015536666147376267
+  effort: 5.783230601250425
+  switch_step: 1.5828364869201845
   stable: true
 - lambda: 14.14
   gamma_scale: 14.14
   span: [0.542, 1.085, 2.35, 2.638, 3.529, 29.26]
-  objective_iae_pct: 1.2575171296683731
-  rms_error_pct: 0.3001684816477151
+  objective_iae_pct: 1.2575171296683805
+  rms_error_pct: 0.30016848164772697
   overshoot_startup_pct: 0.00019034977181050147
-  hf_force: 0.0154351748374022
-  effort: 5.7877382293551225
-  switch_step: 10.20382036377951
+  hf_force: 0.015435174837402109
+  effort: 5.787738229355124
+  switch_step: 10.20382036377956
   stable: true
 - lambda: 20.0
   gamma_scale: 7.071
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 1.1547273460142207
-  rms_error_pct: 0.439852510729736
-  overshoot_startup_pct: 4.056011331660114e-05
-  hf_force: 0.015421986237368976
-  effort: 5.786045195638455
-  switch_step: 1.6272729034557243
+  objective_iae_pct: 1.154727346061382
+  rms_error_pct: 0.43985251076359827
+  overshoot_startup_pct: 4.0560113057549106e-05
+  hf_force: 0.0154219856224444
+  effort: 5.786045195631778
+  switch_step: 1.6272729034557205
   stable: true
 - lambda: 20.0
   gamma_scale: 10.0
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 1.033879115646809
-  rms_error_pct: 0.30934059226132793
-  overshoot_startup_pct: 5.923366636073624e-05
-  hf_force: 0.01585933211836756
+  objective_iae_pct: 1.0338791156468103
+  rms_error_pct: 0.30934059226133076
+  overshoot_startup_pct: 5.9233666358423274e-05
+  hf_force: 0.015859332118372062
   effort: 5.789746097965096
-  switch_step: 2.4991277363667415
+  switch_step: 2.499127736366731
   stable: true
 - lambda: 20.0
   gamma_scale: 14.14
   span: [0.4845, 1.017, 2.299, 3.81, 4.714, 28.62]
-  objective_iae_pct: 0.948800121035955
-  rms_error_pct: 0.21429808365211067
+  objective_iae_pct: 0.9488001210359528
+  rms_error_pct: 0.21429808365211048
   overshoot_startup_pct: 0.0
-  hf_force: 0.016714995652580653
+  hf_force: 0.016714995652579574
   effort: 5.791798259359314
-  switch_step: 12.551809885304213
+  switch_step: 12.55180988530408
   stable: true
 - lambda: 28.28
   gamma_scale: 7.071
   span: [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
-  objective_iae_pct: 0.9906848169332625
-  rms_error_pct: 0.31337628567415937
-  overshoot_startup_pct: 5.153088570250051
-  hf_force: 0.016400603908906512
+  objective_iae_pct: 0.990684816933263
+  rms_error_pct: 0.313376285674158
+  overshoot_startup_pct: 5.153088570250046
+  hf_force: 0.016400603908906047
   effort: 5.791191385942958
-  switch_step: 2.7172120574395953
+  switch_step: 2.717212057439593
   stable: true
 - lambda: 28.28
   gamma_scale: 10.0
   span: [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
-  objective_iae_pct: 0.8831911388647963
-  rms_error_pct: 0.2207510441908592
-  overshoot_startup_pct: 3.706067120845121
-  hf_force: 0.016229323852548747
+  objective_iae_pct: 0.883191138864794
+  rms_error_pct: 0.22075104419085959
+  overshoot_startup_pct: 3.7060671208451184
+  hf_force: 0.01622932385254893
   effort: 5.79279825188437
-  switch_step: 4.675433012036738
+  switch_step: 4.675433012036727
   stable: true
 - lambda: 28.28
   gamma_scale: 14.14
   span: [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
-  objective_iae_pct: 0.8021424608907556
-  rms_error_pct: 0.1535058787432503
+  objective_iae_pct: 0.8021424608907554
+  rms_error_pct: 0.15350587874324906
   overshoot_startup_pct: 2.03239827494122
-  hf_force: 0.017812642930638018
+  hf_force: 0.01781264293063885
   effort: 5.793815817087768
-  switch_step: 34.1659237031909
+  switch_step: 34.16592370319085
   stable: true
 smc:
-  disturbance_bound: [14.60258955481593, 15.319208207631341, 58.70293082628545, 22.315203970531815, 41.958564027379595, 3511.061038482694]
-  model_error_bound: [4.170353238978247, 0.1198326106327127, 20.36152781755612, 10.341070090065116, 17.846578243310553, 608.2327990033983]
+  disturbance_bound: [14.60258955481593, 15.319208207631341, 58.70293082628547, 22.315203970531815, 41.958564027379595, 3511.061038482694]
+  model_error_bound: [4.170353238978248, 0.11983261063271204, 20.36152781755612, 10.341070090065118, 17.84657824331056, 608.2327990033983]
   lambda: [28.28, 28.28, 28.28, 28.28, 28.28, 28.28]
 sigma: [4.3467, 4.2487, 0.5304, 1.2562, 9.2149, 3.194]
-seconds: 80.5
+seconds: 28.4
 result_hash: c471d40d8f37999a
 log: ['PD: 29 offline runs; kp [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051], kv [46.0873, 6.52239, 3.78409, 1.24954, 0.204101,
     0.00386003]; start-up overshoot per coordinate [7.8, 7.8, 7.8, 7.82, 7.82, 7.8] % (mean 7.81 %)', 'PD+FSMC: 34 candidates
@@ -386,7 +388,7 @@ report_lines: ['What the paper does not print is calibrated offline, on the undi
     4.2487, 0.5304, 1.2562, 9.2149, 3.194] N (RMS of the calibrated PD''s undisturbed force)', '- PD loop linearised at rest:
     spectral radius 0.9891 at T = 0.002 s, gain margin 5.78 (lockstep), 1.40 with one period of delay (radius 0.9895).', '-
     SMC bounds (acceleration units): disturbance (3 sigma at level 0.4) [14.6, 15.3, 58.7, 22.3, 42.0, 3511.1], model error
-    (+/-20 %) [4.2, 0.1, 20.4, 10.3, 17.8, 608.2], margin 1.2.', '- Parameters hash c471d40d8f37999a; the search took 80.5
+    (+/-20 %) [4.2, 0.1, 20.4, 10.3, 17.8, 608.2], margin 1.2.', '- Parameters hash c471d40d8f37999a; the search took 28.4
     s.', '', 'PD+FSMC candidates (objective: mean IAE / (|A| t_end) over the undisturbed run; admissible: stable, HF force
     <= 1 % of the RMS force, start-up overshoot <= PD''s, the switch from PD steps the forces by <= 20 N):', '', '| lambda
     | gamma scale | objective % | RMS error % | start-up overshoot % | HF force N | switch step N | stable |', '|---|---|---|---|---|---|---|---|',
