@@ -280,9 +280,19 @@ def test_fallback_within_its_bound_in_realtime(procs, probe):
     controllers = start_graph(procs, probe, active="smc", laws=("pd", "smc"), fallback="pd",
                               plant={"mode": "realtime", "publish_rate": 1 / period}, standby="hot")
     wait_for(lambda: len(relayed) > 200, 60, "the loop under smc")
+    # A realtime start on a loaded machine can leave smc's first states unanswered for the
+    # fallback timeout (a fallback then, correctly): put smc back before the kill.
+    request = GetParameters.Request(names=["active_controller"])
+    if call(probe, GetParameters, "controller_manager/get_parameters", request).values[0].string_value != "smc":
+        [result] = set_parameters(probe, "controller_manager", active_controller="smc")
+        assert result.successful, result.reason
+        t_back = time.monotonic()
+        wait_for(lambda: len([m for t, m in relayed if t > t_back + 0.5]) > 50, 30, "the loop under smc again")
+    t_kill = time.monotonic()
     procs.stop(controllers["smc"], signal.SIGKILL)
-    wait_for(lambda: any(m.reason == "fallback" for _, m in switches), 10, "the fallback switch")
-    t_switch = stamp_key(next(m for _, m in switches if m.reason == "fallback").header.stamp)
+    after_kill = lambda: [m for t, m in switches if t > t_kill and m.reason == "fallback"]  # noqa: E731
+    wait_for(after_kill, 10, "the fallback switch")
+    t_switch = stamp_key(after_kill()[0].header.stamp)
     wait_for(lambda: latest_key(relayed) > t_switch + 20 * 10_000_000, 10, "the loop under pd")
     # The switch is stamped with the first command of the fallback; the relayed command
     # before it is the dead controller's last (the manager relays nothing in between).
