@@ -11,7 +11,7 @@ margin, and if not, what each point on the way costs. The baseline is not bent: 
 frontier is the answer.
 
 For each stiffness scale a (kp = a x the calibrated kp), the damping kv is searched
-(``calibrate.pd_damping``: bisection then Newton, at this T and d) for every
+(``calibrate.pd_damping_either``: bisection then Newton, at this T and d) for every
 coordinate's start-up overshoot at the target. Each point then reports, from a full
 offline run and the linearised loop (``margins.law_margins``):
 
@@ -23,9 +23,9 @@ offline run and the linearised loop (``margins.law_margins``):
   calibration asks for).
 
 kv is searched in [0, 8 sqrt(a) x the calibrated kv] (eight times the calibrated
-damping ratio), twice: once with an unstable run counted as too little damping, once as too much
-(with delay either can destabilise); the point keeps the search that ends closer to the
-target on its worst coordinate. A coordinate whose overshoot stays below the target with kv = 0 ends
+damping ratio): an unstable run counted as too little damping, and where that misses the target
+also as too much (with delay either can destabilise), keeping the search that ends
+closer to the target on its worst coordinate. A coordinate whose overshoot stays below the target with kv = 0 ends
 with kv = 0 (the springs hold it short of the reference: too little stiffness to
 overshoot); one still above it at the top of the range ends there; both show as not
 reached, and a loop unstable however little damped shows as unstable.
@@ -45,7 +45,7 @@ from contibot_control.closed_loop import simulate
 from contibot_control.pd import DEFAULT_KP, DEFAULT_KV, PDLaw
 from contibot_control.reference import Reference
 
-from .calibrate import Overshoots, Settings, delay_arg, pd_damping, rate_arg
+from .calibrate import Overshoots, Settings, delay_arg, pd_damping_either, rate_arg
 from .evaluation import evaluate
 from .margins import law_margins
 from .metrics import reference_fit
@@ -76,13 +76,8 @@ def point(scale: float, period: float, delay: int, s: Settings = Settings()) -> 
     kp = np.array(DEFAULT_KP) * scale
     ov = Overshoots(period, delay)
     kv_hi = KV_RANGE * math.sqrt(scale) * np.array(DEFAULT_KV)
-    tried = []
-    for unstable_above in (True, False):
-        kv, _ = pd_damping(ov, kp, s.target_overshoot_pct, s.search_duration, kv_hi, unstable_above)
-        over = ov(kp, kv, s.duration)
-        miss = float(np.max(np.abs(over - s.target_overshoot_pct)))     # inf: unstable
-        tried.append((miss, kv, over))
-    _, kv, over = min(tried, key=lambda item: item[0])
+    kv, _ = pd_damping_either(ov, kp, s.target_overshoot_pct, s.search_duration, kv_hi, s.tolerance_pct)
+    over = ov(kp, kv, s.duration)
     ref = Reference()
     trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=period, delay_periods=delay,
                      stop_on_fault=True)
