@@ -13,7 +13,6 @@ and peak queue, and a 60 s run at 20000 msg/s over 4 topics with the threaded re
 from __future__ import annotations
 
 import json
-import math
 import re
 import subprocess
 import sys
@@ -32,12 +31,16 @@ SEARCH_SECONDS = 5.0
 
 def _cpu_seconds(pid: int) -> float:
     seconds = procfs.cpu_seconds(pid)
-    return math.nan if seconds is None else seconds
+    if seconds is None:
+        raise RuntimeError(f"recorder process {pid} is gone: no CPU time to measure")
+    return seconds
 
 
 def _peak_rss_mb(pid: int) -> float:
     kib = procfs.status_kib(pid, "VmHWM")
-    return math.nan if kib is None else kib / 1024.0
+    if kib is None:
+        raise RuntimeError(f"recorder process {pid} is gone: no peak memory to measure")
+    return kib / 1024.0
 
 
 def one_run(variant: str, topics: int, rate: int, seconds: float) -> dict:

@@ -13,16 +13,17 @@ root="$(cd "$(dirname "$0")/.." && pwd)"
 out="$root/ros2_ws/src/contibot_control/config"
 check=()
 timing=()
+out_given=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --out)
       [ $# -ge 2 ] || { echo "calibrate.sh: --out needs a folder (see --help)" >&2; exit 2; }
-      out="$2"; shift 2;;
+      out="$2"; out_given=1; shift 2;;
     --check) check=(--check); shift;;
     --rate)
       [ $# -ge 2 ] || { echo "calibrate.sh: --rate needs a rate in Hz (see --help)" >&2; exit 2; }
-      awk -v r="$2" 'BEGIN { if (r !~ /^[0-9]+([.][0-9]+)?$/ || r + 0 <= 0) exit 1; n = 1000 / r; exit !(n >= 1 && n == int(n)) }' || {
-        echo "calibrate.sh: --rate must be a rate whose period is a whole number of the plant's 1 ms step (1000, 500, 250, 200, 125, 100 ... Hz), got '$2'" >&2; exit 2; }
+      awk -v r="$2" 'BEGIN { if (r !~ /^[0-9]+([.][0-9]+)?$/ || r + 0 < 50 || r + 0 > 1000) exit 1; n = 1000 / r; d = n - int(n + 0.5); exit !(d < 1e-9 && d > -1e-9) }' || {
+        echo "calibrate.sh: --rate must be a rate from 50 to 1000 Hz whose period is a whole number of the plant's 1 ms step (1000, 500, 250, 200, 125, 100 ... 50), got '$2'" >&2; exit 2; }
       timing+=(--rate "$2"); shift 2;;
     --delay)
       [ $# -ge 2 ] || { echo "calibrate.sh: --delay needs a number of periods (see --help)" >&2; exit 2; }
@@ -33,13 +34,18 @@ while [ $# -gt 0 ]; do
       printf '%s\n' "usage: calibrate.sh [--out DIR] [--check] [--rate HZ] [--delay PERIODS]" \
         "  --out DIR  where calibrated.yaml and calibration.yaml go (default: ros2_ws/src/contibot_control/config)" \
         "  --check    recompute and compare with the files there (exit 1 when they differ)" \
-        "  --rate HZ  the control rate calibrated for (default 500; its period a whole number of ms)" \
+        "  --rate HZ  the control rate calibrated for (default 500; 50 to 1000 Hz, its period a whole" \
+        "             number of ms); with --rate or --delay, --out is needed" \
         "  --delay D  the plant's actuation_delay calibrated for, periods (default 0, the idealised loop;" \
         "             1: a ros2_control loop). A loop the paper's PD cannot hold: one line, exit 2"
       exit 0;;
     *) echo "calibrate.sh: unknown argument '$1' (see --help)" >&2; exit 2;;
   esac
 done
+if [ ${#timing[@]} -gt 0 ] && [ -z "$out_given" ]; then
+  echo "calibrate.sh: --rate or --delay needs --out DIR (the shipped gains in ros2_ws/src/contibot_control/config are for the default loop)" >&2
+  exit 2
+fi
 "$root/scripts/setup.sh"
 "$root/scripts/build.sh"
 # shellcheck disable=SC1091

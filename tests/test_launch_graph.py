@@ -264,15 +264,15 @@ def test_switch_at_a_robot_time_in_a_fast_lockstep_run(tmp_path):
     however fast or loaded lockstep runs. A lockstep robot can pass T before a command
     started after it is up gets there (it then says the robot's time and schedules
     nothing): started first, the command waits for the manager, which is up before time
-    starts."""
+    starts, and T leaves seconds of wall time for the service's discovery under load."""
     marker = new_marker()
     hogs = Hogs(seconds=180)
     cli = subprocess.Popen([sys.executable, "-m", "contibot_common.ros_cli", "--timeout", "120",
-                            "--at-sim-time", "4", "param-set", "/controller_manager",
+                            "--at-sim-time", "10", "param-set", "/controller_manager",
                             "active_controller", "smc"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                            text=True)
     proc = launch(tmp_path, marker, "--mode", "lockstep", "--composed", "--controllers", "pd,smc",
-                  "--controller", "pd", "--sim-duration", "8")
+                  "--controller", "pd", "--sim-duration", "14")
     try:
         said = cli.communicate(timeout=150)[0]
         assert cli.returncode == 0, said
@@ -281,7 +281,7 @@ def test_switch_at_a_robot_time_in_a_fast_lockstep_run(tmp_path):
         out = output(tmp_path)
         switch = [line for line in out.splitlines() if "switch t=" in line]
         assert len(switch) == 1 and "pd -> smc (scheduled)" in switch[0], out
-        assert "switch t=4.000 s" in switch[0], switch
+        assert "switch t=10.000 s" in switch[0], switch
         wait_for(lambda: not marked(marker), 10, "every process of the graph to end")
     finally:
         hogs.stop()

@@ -143,6 +143,25 @@ def test_topic_hz_reports_the_publish_rate_and_ends_by_itself(graph):
     print(done.stdout)
 
 
+def test_ctrl_c_ends_a_wait_for_a_service_at_once_with_exit_130():
+    """A command waiting (up to --timeout) for a service that is not there: Ctrl-C ends it
+    at once, as an interrupted command (130), not when the timeout runs out."""
+    proc = subprocess.Popen([sys.executable, "-m", "contibot_common.ros_cli", "--timeout", "60", "param-get",
+                             "/nobody_here", "x"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3.0)                  # imported, initialised, waiting for the service
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGINT)
+        t = time.monotonic()
+        out, err = proc.communicate(timeout=10)
+        assert proc.returncode == 130 and time.monotonic() - t < 5.0, (proc.returncode, err)
+        assert "Traceback" not in err, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
 def test_ctrl_c_ends_hz_and_echo_with_exit_0(graph):
     procs, probe, tmp = graph
     for args, shown in ((["topic", "hz", "/joint_states"], "average rate: "),

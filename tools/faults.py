@@ -657,14 +657,18 @@ class KillCampaign:
         # Better, from the plant's own states: the last period whose applied forces changed
         # (to non-zero) is the one the last command took effect in; it arrived during the
         # period before (a loaded plant may take it well after the probe saw it).
+        # (The campaign's plant runs undisturbed and with actuation_delay 0: its applied
+        # forces change only when a command arrives, and act from the next period.)
         zeros = [k for k, e in self.efforts(t_kill - 1.0, t_until)
                  if k > before_stamp and all(x == 0.0 for x in e)]
         applied = [(k, u) for k, u in self.applied(t_kill - 1.0, t_until)
-                   if (after_stamp is None or k < after_stamp) and (not zeros or k < zeros[0])]
-        changes = [k for (_, a), (k, b) in zip(applied, applied[1:])
+                   if (after_stamp is None or k < after_stamp) and (not zeros or k < min(zeros))]
+        # The state before the change: the command was there by then (the earlier of two
+        # states, so that a state the probe missed never makes the bound later).
+        changes = [ka for (ka, a), (_, b) in zip(applied, applied[1:])
                    if np.any(b != 0.0) and not np.allclose(a, b, rtol=1e-9, atol=1e-9)]
         if changes:
-            arrival = max(arrival, changes[-1] - self.period_ns)
+            arrival = max(arrival, changes[-1])
         lag = arrival - before_stamp
         bound = COMMAND_TIMEOUT + 4 * self.period
         limit = arrival + round(bound * 1e9)

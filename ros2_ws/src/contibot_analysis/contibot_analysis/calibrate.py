@@ -47,6 +47,7 @@ import argparse
 import hashlib
 import itertools
 import math
+import re
 import sys
 import time
 from collections import deque
@@ -395,15 +396,20 @@ def calibrate(s: Settings) -> tuple[dict, dict]:
     kp, kv, pd_record = pd_search(s, log)
     margins = pd_margins(kp, kv, s.period)
     if s.delay == 0 and (margins["gain_margin"] < 2.0 or margins["radius_delayed"] >= 1.0):
-        raise RuntimeError(f"PD gains without the required margins: {margins}")
+        raise (RuntimeError if s.period == Settings.period else CannotServe)(
+            f"PD gains without the required margins at {1 / s.period:g} Hz: {margins}")
     if s.delay > 0:
         # The paper's overshoot is the baseline's definition: kept, and what it costs said.
         at = law_margins(PDLaw(kp, kv), s.period, s.delay)
         margins["at_delay"] = at.as_dict()
         if not at.meets():
-            log.append(f"PD keeps the paper's {s.target_overshoot_pct} % at gain margin {at.gain_margin:.2f}, "
-                       f"phase margin {at.phase_margin_deg:.1f} deg with {s.delay} period(s) of delay: short of "
-                       "2 and 30 deg (python -m contibot_analysis.frontier shows what lower stiffness costs)")
+            short = [what for what, ok in ((f"gain margin {at.gain_margin:.2f} < 2", at.gain_margin >= 2.0),
+                                           (f"phase margin {at.phase_margin_deg:.1f} deg < 30 deg",
+                                            at.phase_margin_deg >= 30.0)) if not ok]
+            log.append(f"PD keeps the paper's {s.target_overshoot_pct} % with {s.delay} period(s) of delay at "
+                       f"gain margin {at.gain_margin:.2f}, phase margin {at.phase_margin_deg:.1f} deg: short on "
+                       f"{' and '.join(short) or 'the gain floor'} (python -m contibot_analysis.frontier "
+                       "shows what lower stiffness costs)")
     sigma = sigma_reference(kp, kv, s)
     fsmc, candidates = fsmc_search(kp, kv, float(np.mean(pd_record["overshoot_pct"])), s, log)
     k, phi, smc_record = smc_gains(sigma, fsmc["lambda"], s)
@@ -476,17 +482,20 @@ def write(out: Path, params: dict, record: dict) -> None:
 PLANT_STEP_MS = 1               # the offline plant integrates in 1 ms steps
 
 
+RATE_RANGE = (50.0, 1000.0)     # [Hz]: periods of 1 to 20 plant steps
+
+
 def rate_arg(text: str) -> float:
-    """--rate: a control rate whose period is a whole number of the plant's 1 ms step."""
-    try:
-        rate = float(text)
-    except ValueError:
-        rate = math.nan
-    steps = 1000.0 / rate if rate > 0 else math.nan
-    if not (math.isfinite(steps) and steps >= 1 and abs(steps - round(steps)) < 1e-9):
+    """--rate: a control rate from 50 to 1000 Hz whose period is a whole number of the
+    plant's 1 ms step (a plain decimal number, as calibrate.sh checks it)."""
+    plain = re.fullmatch(r"[0-9]+(\.[0-9]+)?", text.strip()) is not None
+    rate = float(text) if plain else math.nan
+    steps = 1000.0 / rate if RATE_RANGE[0] <= rate <= RATE_RANGE[1] else math.nan
+    if not (math.isfinite(steps) and abs(steps - round(steps)) < 1e-9):
         raise argparse.ArgumentTypeError(
-            f"--rate must be a rate whose period is a whole number of the plant's {PLANT_STEP_MS} ms "
-            f"step (1000, 500, 250, 200, 125, 100 ... Hz), got {text!r}")
+            f"--rate must be a rate from {RATE_RANGE[0]:g} to {RATE_RANGE[1]:g} Hz whose period is a whole "
+            f"number of the plant's {PLANT_STEP_MS} ms step (1000, 500, 250, 200, 125, 100 ... 50), "
+            f"got {text!r}")
     return rate
 
 

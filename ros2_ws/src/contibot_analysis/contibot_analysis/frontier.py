@@ -141,6 +141,15 @@ def _scales(text: str) -> tuple[float, ...]:
     return scales
 
 
+def _finite(x):
+    """inf and nan as null: strict JSON has neither (inf here: a run that diverged)."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    return None if isinstance(x, float) and not math.isfinite(x) else x
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m contibot_analysis.frontier", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -150,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"stiffness scales of the calibrated kp (default {','.join(f'{a:g}' for a in SCALES)})")
     ap.add_argument("--json", type=Path, metavar="FILE", help="also write the points as JSON")
     args = ap.parse_args(argv)
+    if args.json is not None and not args.json.parent.is_dir():
+        ap.error(f"--json: folder {args.json.parent} does not exist")
     target = Settings().target_overshoot_pct
     points = frontier(args.rate, args.delay, args.scales)
     print(f"PD frontier at {args.rate:g} Hz, actuation delay {args.delay}: kv searched for the paper's "
@@ -158,8 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n" + verdict(points, args.rate, args.delay, target))
     if args.json is not None:
         try:
-            args.json.write_text(json.dumps({"rate": args.rate, "delay": args.delay, "target_pct": target,
-                                             "points": [asdict(p) for p in points]}, indent=1))
+            args.json.write_text(json.dumps(_finite({"rate": args.rate, "delay": args.delay, "target_pct": target,
+                                                     "points": [asdict(p) for p in points]}), indent=1))
         except OSError as exc:
             print(f"frontier: cannot write {args.json}: {exc.strerror}", file=sys.stderr)
             return 1

@@ -143,7 +143,7 @@ def timing_job(law: str, values: dict, level: float, seed: int, mode: str, sigma
     keys = ("overshoot_startup_pct", "rms_error_pct", "diverged", "fault")
     rows = []
     for delay in DELAYS:
-        for lv in (0.0, level):
+        for lv in (0.0, level) if level > 0 else (0.0,):
             trace = simulate(registry.build(law, values), ref, duration=duration, delay_periods=delay,
                              disturbance=lv, seed=seed, disturbance_mode=mode, sigma=sigma, stop_on_fault=True)
             summary = _summary(trace)

@@ -172,20 +172,24 @@ def timing_lines(study: dict) -> list[str]:
             _timing_cell(cell.get((t["law"], d, noisy))) for d in delays for noisy in (False, True)) + " |")
     said = []
     for d in delays:
-        pd, fsmc = cell.get(("pd", d, False)), cell.get(("pd_fsmc", d, False))
-        if pd is None or fsmc is None:
+        runs = [(cell.get(("pd", d, noisy)), cell.get(("pd_fsmc", d, noisy))) for noisy in (False, True)]
+        runs = [(pd, fs) for pd, fs in runs if pd is not None and fs is not None]
+        if not runs:
             continue
-        if fsmc["diverged"]:
+        pd, fsmc = runs[0]                                   # undisturbed: the figures said
+        if any(fs["diverged"] for _, fs in runs):
             verdict = "does not hold (PD+FSMC diverges)"
-        elif pd["diverged"]:
-            verdict = f"PD diverges, PD+FSMC does not (RMS error {fsmc['rms_error_pct']:.2f} %)"
+        elif any(p["diverged"] for p, _ in runs):
+            verdict = (f"holds only in that PD diverges (PD+FSMC's RMS error {fsmc['rms_error_pct']:.2f} %"
+                       " undisturbed)")
         else:
-            better = fsmc["rms_error_pct"] < 0.5 * pd["rms_error_pct"]
-            verdict = (f"{'holds' if better else 'does not hold'} (RMS error {fsmc['rms_error_pct']:.2f} % "
-                       f"against {pd['rms_error_pct']:.2f} %)")
+            better = all(fs["rms_error_pct"] < p["rms_error_pct"] for p, fs in runs)
+            verdict = (f"{'holds' if better else 'does not hold'}: RMS error {fsmc['rms_error_pct']:.2f} % "
+                       f"against {pd['rms_error_pct']:.2f} % undisturbed, PD's "
+                       f"{pd['rms_error_pct'] / max(fsmc['rms_error_pct'], 1e-12):.3g} times PD+FSMC's")
         said.append(f"delay {d}: {verdict}")
-    lines += ["", "The paper's claim that PD+FSMC tracks better than PD (below half PD's RMS error, "
-              "undisturbed), per delay: " + "; ".join(said) + "."]
+    lines += ["", "The paper's claim that PD+FSMC tracks better than PD (lower RMS error, undisturbed and "
+              "disturbed, as in the claims table), per delay: " + "; ".join(said) + "."]
     return lines
 
 

@@ -75,7 +75,8 @@ def test_calibration_for_a_real_loop_keeps_the_papers_overshoot_and_says_its_mar
     np.testing.assert_allclose(overshoot, s.target_overshoot_pct, atol=s.tolerance_pct)
     at = record["pd"]["margins"]["at_delay"]
     assert 1.0 < at["gain_margin"] < 2.0 and at["radius"] < 1.0, at
-    assert any("short of 2 and 30 deg" in line for line in record["log"]), record["log"]
+    assert any("short on gain margin 1.8" in line and "phase margin" not in line.split("short on")[1]
+               for line in record["log"]), record["log"]
     fsmc = params["/**/pd_fsmc_controller"]["ros__parameters"]
     assert fsmc["kp"] == pd["kp"] and fsmc["kv"] == pd["kv"]
     fs = simulate(registry.build("pd_fsmc", {**registry.defaults("pd_fsmc"), **fsmc}), ref,
@@ -94,8 +95,11 @@ def test_a_loop_the_papers_pd_cannot_hold_ends_with_one_line_and_exit_2(tmp_path
 
 
 @pytest.mark.parametrize("args, says", [
-    (["--rate", "300"], "--rate must be a rate whose period is a whole number"),
+    (["--rate", "300"], "--rate must be a rate from 50 to 1000 Hz whose period is a whole number"),
     (["--rate", "0"], "--rate must be"),
+    (["--rate", "0.001"], "--rate must be"),
+    (["--rate", "1e3"], "--rate must be"),
+    (["--delay", "1"], "--rate or --delay needs --out"),
     (["--delay", "-1"], "--delay must be a whole number of periods from 0 to 50"),
     (["--delay", "51"], "--delay must be"),
     (["--rate"], "--rate needs a rate"),

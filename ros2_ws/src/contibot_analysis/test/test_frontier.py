@@ -32,7 +32,9 @@ def test_one_period_at_200_hz_loses_the_papers_stiffness():
 
 
 @pytest.mark.parametrize("args, says", [
-    (["--rate", "300"], "--rate must be a rate whose period is a whole number"),
+    (["--rate", "300"], "--rate must be a rate from 50 to 1000 Hz whose period is a whole number"),
+    (["--rate", "20"], "--rate must be"),
+    (["--rate", "1e3"], "--rate must be"),
     (["--rate", "abc"], "--rate must be"),
     (["--rate", "0"], "--rate must be"),
     (["--rate", "2000"], "--rate must be"),
@@ -55,6 +57,13 @@ def test_json_output_and_an_unwritable_file(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["rate"] == 500 and data["delay"] == 0 and len(data["points"]) == 1
     assert data["points"][0]["reached"] is True
-    assert main(["--rate", "500", "--delay", "0", "--scales", "1",
-                 "--json", str(tmp_path / "no" / "such" / "f.json")]) == 1
+    with pytest.raises(SystemExit) as stop:          # checked before the runs
+        main(["--rate", "500", "--delay", "0", "--scales", "1", "--json", str(tmp_path / "no" / "f.json")])
+    assert stop.value.code == 2 and "does not exist" in capsys.readouterr().err
+    (tmp_path / "dir.json").mkdir()
+    assert main(["--rate", "500", "--delay", "0", "--scales", "1", "--json", str(tmp_path / "dir.json")]) == 1
     assert "cannot write" in capsys.readouterr().err
+    # a diverged point: null, not Infinity (strict JSON)
+    assert main(["--rate", "200", "--delay", "1", "--scales", "0.7", "--json", str(out)]) == 0
+    text = out.read_text()
+    assert "Infinity" not in text and json.loads(text)["points"][0]["rms_error_pct"] is None

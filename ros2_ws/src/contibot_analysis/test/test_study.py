@@ -60,5 +60,6 @@ def test_timing_runs_are_the_delayed_closed_loop_and_the_report_says_per_delay()
     assert lines[0].startswith("| controller | delay 0 (idealised), undisturbed | delay 0, level 0.4 |")
     assert "| PD | " in lines[2] and "diverged" in lines[2]
     claim = lines[-1]
-    assert "delay 0: holds" in claim and "delay 1: does not hold" in claim, claim
-    assert "delay 2: PD diverges, PD+FSMC does not" in claim, claim
+    assert "delay 0: holds: RMS error" in claim, claim
+    assert "delay 1: holds: RMS error" in claim and "PD's 1.1" in claim, claim
+    assert "delay 2: holds only in that PD diverges" in claim, claim

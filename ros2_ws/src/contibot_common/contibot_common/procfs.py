@@ -10,9 +10,9 @@ from pathlib import Path
 def stat_fields(pid: int) -> list[str] | None:
     """The fields of /proc/<pid>/stat after the command name (which may hold spaces and
     parentheses): [0] is the state, [11] utime and [12] stime in clock ticks."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
+    try:      # bytes: a command name need not be UTF-8
+        return Path(f"/proc/{pid}/stat").read_bytes().rsplit(b")", 1)[1].decode("ascii").split()
+    except (OSError, IndexError, ValueError):
         return None
 
 

@@ -49,7 +49,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
-from .ros_cli_graph import STOP, add_verbs, pause
+from .ros_cli_graph import STOP, add_verbs, pause, wait_for_service
 from .service_call import RESEND_S, call, trigger_resend
 
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
@@ -124,7 +124,7 @@ def format_value(value) -> str:
 
 def _client(node, srv_type, name: str, timeout: float):
     client = node.create_client(srv_type, name)
-    if not client.wait_for_service(timeout_sec=timeout):
+    if not wait_for_service(node, client, timeout):
         raise RuntimeError(f"service {name} is not available (is the node running?)")
     return client
 

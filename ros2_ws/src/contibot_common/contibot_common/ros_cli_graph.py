@@ -34,6 +34,17 @@ from .service_call import RESEND_S, call
 STOP = StopSignals()
 
 
+def wait_for_service(node, client, timeout: float) -> bool:
+    """Whether the client's service is there within ``timeout`` [s], spinning meanwhile (a
+    stop ends the wait at once: rclpy's own wait only ends when the context shuts down)."""
+    deadline = time.monotonic() + timeout
+    while not client.service_is_ready():
+        if time.monotonic() > deadline:
+            return False
+        pause(node)
+    return True
+
+
 def pause(node, seconds: float = 0.05) -> None:
     """Spin ``node`` (None: sleep) for at most ``seconds`` (at most 0.05, so that a stop
     is seen at once), then end the command with KeyboardInterrupt if a stop was asked."""
@@ -153,7 +164,7 @@ def _list_parameters(node, name: str, deadline: float) -> list[str] | None:
     from rcl_interfaces.srv import ListParameters
     client = node.create_client(ListParameters, f"{name}/list_parameters")
     try:
-        if not client.wait_for_service(timeout_sec=max(0.0, deadline - time.monotonic())):
+        if not wait_for_service(node, client, max(0.0, deadline - time.monotonic())):
             return None
         answer = call(client, ListParameters.Request(depth=ListParameters.Request.DEPTH_RECURSIVE),
                       max(0.1, deadline - time.monotonic()), lambda s: pause(node, s),
