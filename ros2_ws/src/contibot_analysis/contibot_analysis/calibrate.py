@@ -104,7 +104,7 @@ class CannotServe(RuntimeError):
     """The loop asked for (rate, delay) has no PD with the paper's overshoot."""
 
 
-def _overshoots(trace, ref: Reference) -> np.ndarray:
+def overshoots(trace, ref: Reference) -> np.ndarray:
     return np.array([startup_overshoot_pct(trace.q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)])
 
 
@@ -120,18 +120,18 @@ class Overshoots:
         self.runs += 1
         trace = simulate(PDLaw(kp, kv), self.ref, duration=duration, period=self.period,
                          delay_periods=self.delay, stop_on_fault=True)
-        return np.full(6, np.inf) if trace.fault else _overshoots(trace, self.ref)
+        return np.full(6, np.inf) if trace.fault else overshoots(trace, self.ref)
 
 
 def pd_damping(ov: Overshoots, kp: np.ndarray, target: float, duration: float,
-               kv_hi: np.ndarray, unstable_above: bool = True) -> tuple[np.ndarray, int]:
+               kv_hi: np.ndarray, unstable_above: bool = True) -> tuple[np.ndarray, int, np.ndarray]:
     """kv with every coordinate's start-up overshoot at ``target`` for this kp: a joint
     bisection in [0, kv_hi], then Newton steps on the six overshoots (finite-difference
     Jacobian) until each is within 0.05 % of it. A coordinate that cannot reach the target
     ends at a bound (0: the springs hold it short even undamped; kv_hi: no damping in
     range brings it down). An unstable run counts as overshooting (more damping), or with
     ``unstable_above`` False as too much damping (with delay, derivative gain can be what
-    destabilises). Returns (kv, Newton steps)."""
+    destabilises). Returns (kv, Newton steps, its overshoots)."""
     lo, hi = np.zeros(6), np.array(kv_hi, dtype=float)
     for _ in range(12):
         kv = 0.5 * (lo + hi)
@@ -158,7 +158,7 @@ def pd_damping(ov: Overshoots, kp: np.ndarray, target: float, duration: float,
             break
         kv = np.clip(kv + step, 0.5 * kv, 2.0 * kv)
         o = ov(kp, kv, duration)
-    return kv, newton
+    return kv, newton, o
 
 
 def pd_damping_either(ov: Overshoots, kp: np.ndarray, target: float, duration: float, kv_hi: np.ndarray,
@@ -168,8 +168,8 @@ def pd_damping_either(ov: Overshoots, kp: np.ndarray, target: float, duration: f
     keeping the search that ends closer on its worst coordinate."""
     tried = []
     for unstable_above in (True, False):
-        kv, newton = pd_damping(ov, kp, target, duration, kv_hi, unstable_above)
-        miss = float(np.max(np.abs(ov(kp, kv, duration) - target)))      # inf: unstable
+        kv, newton, o = pd_damping(ov, kp, target, duration, kv_hi, unstable_above)
+        miss = float(np.max(np.abs(o - target)))      # inf: unstable
         tried.append((miss, kv, newton))
         if miss <= tolerance:
             break
@@ -198,7 +198,7 @@ def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict
             kp[low] *= 1.25
         else:
             raise RuntimeError(f"PD search: no stiffness up to {kp.tolist()} shows {target} % overshoot with kv = 0")
-        kv, newton = pd_damping(ov, kp, target, s.search_duration, 8.0 * np.array(KV0))
+        kv, newton, _ = pd_damping(ov, kp, target, s.search_duration, 8.0 * np.array(KV0))
     kp, kv = _round(kp), _round(kv)
     final = ov(kp, kv, s.duration)
     if np.any(np.abs(final - target) > s.tolerance_pct):

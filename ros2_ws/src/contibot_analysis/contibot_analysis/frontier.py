@@ -45,7 +45,7 @@ from contibot_control.closed_loop import simulate
 from contibot_control.pd import DEFAULT_KP, DEFAULT_KV, PDLaw
 from contibot_control.reference import Reference
 
-from .calibrate import Overshoots, Settings, delay_arg, pd_damping_either, rate_arg
+from .calibrate import Overshoots, Settings, delay_arg, overshoots, pd_damping_either, rate_arg
 from .evaluation import evaluate
 from .margins import law_margins
 from .metrics import reference_fit
@@ -77,10 +77,10 @@ def point(scale: float, period: float, delay: int, s: Settings = Settings()) -> 
     ov = Overshoots(period, delay)
     kv_hi = KV_RANGE * math.sqrt(scale) * np.array(DEFAULT_KV)
     kv, _ = pd_damping_either(ov, kp, s.target_overshoot_pct, s.search_duration, kv_hi, s.tolerance_pct)
-    over = ov(kp, kv, s.duration)
     ref = Reference()
     trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=period, delay_periods=delay,
                      stop_on_fault=True)
+    over = np.full(6, np.inf) if trace.fault else overshoots(trace, ref)       # as Overshoots does
     t, q_ref = np.asarray(trace.t), np.asarray(trace.q_ref)
     summary = evaluate(t, np.asarray(trace.q), q_ref, np.asarray(trace.u),
                        reference_fit(t, q_ref, frequency=ref.frequency), fault=trace.fault)["summary"]
