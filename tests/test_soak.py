@@ -15,6 +15,19 @@ SOAK = str(ROOT / "scripts" / "soak.sh")
 NODES = ["recorder", "plant", "reference", "pd", "smc", "pd_fsmc", "ctc", "manager"]
 
 
+def bag_counts(bag: Path) -> dict[str, int]:
+    """Messages per topic, from the statistics of the bag's MCAP files."""
+    from mcap.reader import make_reader
+    counts: dict[str, int] = {}
+    for f in sorted(bag.glob("*.mcap")):
+        with open(f, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+        for cid, n in summary.statistics.channel_message_counts.items():
+            topic = summary.channels[cid].topic
+            counts[topic] = counts.get(topic, 0) + n
+    return counts
+
+
 def tables(stdout: str) -> tuple[dict[str, list[str]], dict[str, str]]:
     """The summary's node table (node -> its other columns) and figure table."""
     nodes, figures = {}, {}
@@ -101,8 +114,14 @@ def test_one_minute_soak_figures_are_sane_and_nothing_is_left(tmp_path):
     print(f"late cycles {late} of {periods} ({100 * late / periods:.1f} %)")
     assert figures["arm faults"] == "none"
     assert "lost during the run 0" in figures["recorder"]
+    # Every state the plant published is in the bag (the loop's answers are a figure: on
+    # this 2-core machine a realtime 200 Hz controller answered 58-64 % of the states in
+    # time, and the plant applied the newest; the bench measures that against its target).
+    counts = bag_counts(out / "bag")
+    assert counts["/joint_states"] >= periods and counts["/clock"] >= periods, counts
+    assert 0 < counts["/actuator_forces"] <= counts["/joint_states"], counts
     messages = int(re.search(r"(\d+) messages", figures["recorder"]).group(1))
-    assert messages > 5 * periods           # the loop's topics at its rate (cold standbys: silent)
+    assert messages == sum(counts.values()), (messages, counts)
     assert figures["nodes died during the run"] == "none"
     assert figures["processes left after the stop"] == "none"
     assert (out / "bag" / "metadata.yaml").exists() and (out / "summary.md").exists()

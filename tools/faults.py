@@ -624,7 +624,11 @@ class KillCampaign:
         return [decode(d, self.T["ControllerSwitch"]) for _, d, _, _ in self.switches.since(t)]
 
     def active_param(self) -> str:
-        return self.probe.get_parameters("/controller_manager", ["active_controller"], 5.0)["active_controller"]
+        # 12 calls of 5 s: a restarted manager is the server of a service whose killed
+        # predecessor's endpoints linger until their lease ends; the probe's client can be
+        # matched to those first (the same 60 s bound as a restarted controller's forces).
+        return self.probe.get_parameters("/controller_manager", ["active_controller"], 5.0,
+                                         attempts=12)["active_controller"]
 
     def zero_force(self, subject: str, t_kill: float, t_until: float, p99: float,
                    before_stamp: int | None = None, after_stamp: int | None = None) -> None:

@@ -140,12 +140,14 @@ class Probe:
                 self.node.destroy_client(client)
         raise WaitTimeout(f"{last} ({attempts} attempts)")
 
-    def get_parameters(self, node: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
+    def get_parameters(self, node: str, names: list[str], timeout: float = 10.0,
+                       attempts: int = 3) -> dict[str, Any]:
         """Values by name, through the standard rcl_interfaces/srv/GetParameters service
-        (arrays as lists)."""
+        (arrays as lists); ``attempts`` calls of at most ``timeout`` s each."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
-        answer = self.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=names), timeout)
+        answer = self.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=names), timeout,
+                           attempts)
         values = {}
         for name, value in zip(names, answer.values):
             v = parameter_value_to_python(value)
