@@ -5,8 +5,9 @@
 # reference force (contibot_analysis.calibrate says how). Writes calibrated.yaml (used by
 # run.sh and the nodes' defaults) and calibration.yaml (the search) into
 # ros2_ws/src/contibot_control/config, or --out DIR. --rate and --delay calibrate for
-# another loop (default 500 Hz, actuation delay 0: the paper's idealised loop); a loop the
-# paper's PD cannot be calibrated on ends with one line and exit 2.
+# another loop (default 500 Hz, actuation delay 1: a ros2_control loop's timing, the
+# plant's default; 0 is the paper's idealised loop); a loop the paper's PD cannot be
+# calibrated on ends with one line and exit 2.
 #   ./scripts/calibrate.sh [--out DIR] [--check] [--rate HZ] [--delay PERIODS]
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -36,8 +37,9 @@ while [ $# -gt 0 ]; do
         "  --check    recompute and compare with the files there (exit 1 when they differ)" \
         "  --rate HZ  the control rate calibrated for (default 500; 50 to 1000 Hz, its period a whole" \
         "             number of ms); with --rate or --delay, --out is needed" \
-        "  --delay D  the plant's actuation_delay calibrated for, periods (default 0, the idealised loop;" \
-        "             1: a ros2_control loop). A loop the paper's PD cannot hold: one line, exit 2"
+        "  --delay D  the plant's actuation_delay calibrated for, periods (default 1, a ros2_control" \
+        "             loop, the plant's default; 0: the paper's idealised loop). A loop the paper's PD" \
+        "             cannot hold: one line, exit 2"
       exit 0;;
     *) echo "calibrate.sh: unknown argument '$1' (see --help)" >&2; exit 2;;
   esac

@@ -17,7 +17,7 @@ import numpy as np
 
 from contibot_control.law_base import ControlLaw
 from contibot_control.reference import Reference
-from contibot_sim.actuation import check_delay
+from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY, check_delay
 from contibot_sim.batch import BatchPlant
 from contibot_sim.disturbance import BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, rest_state
@@ -27,7 +27,8 @@ PERIOD = 0.002
 
 def simulate_batch(law: ControlLaw, params: Sequence[ContinuumParams], reference: Reference,
                    duration: float, noises: Sequence[BandLimitedNoise | None] | None = None,
-                   max_force: float = 200.0, period: float = PERIOD, delay_periods: int = 0) -> dict:
+                   max_force: float = 200.0, period: float = PERIOD,
+                   delay_periods: int = DEFAULT_ACTUATION_DELAY) -> dict:
     """One batched closed loop of len(params) plants under ``law`` (built with batch=N).
 
     delay_periods: the plant's actuation_delay (the clamped command of period k acts over

@@ -7,14 +7,19 @@ baseline and states how; every step is a documented, deterministic search on the
 undisturbed plant (none looks at a disturbed run):
 
 1. **PD** (``pd_search``): every coordinate's start-up overshoot (the robot at rest, the
-   reference starting at its maximum) equal to the paper's 7.8 %. Stiffness first: from
-   the inertia-scaled start kp0, a coordinate whose overshoot with kv = 0 does not exceed
-   the target by 2 % gets kp x 1.25 until it does (the least stiffness that can show the
-   target); then kv by a joint bisection in [0, 8 kv0] and Newton steps on the six
-   overshoots (finite-difference Jacobian) until each is within 0.05 % of the target.
-   Margins (``pd_margins``): the one-period map of the real integrator, linearised at
-   the rest state, closed by the PD law; the loop must keep a gain margin >= 2 at the
-   control period and stay stable with one period of delay (the realtime graph).
+   reference starting at its maximum) equal to the paper's 7.8 %, on the loop calibrated
+   for (default: 500 Hz with the plant's default actuation delay, one period, a
+   ros2_control loop's timing). Stiffness first, on the idealised loop (no delay: what
+   the paper's PD is): from the inertia-scaled start kp0, a coordinate whose overshoot
+   with kv = 0 does not exceed the target by 2 % gets kp x 1.25 until it does (the least
+   stiffness that can show the target); then kv by a joint bisection and Newton steps on
+   the six overshoots (finite-difference Jacobian) until each is within 0.05 % of the
+   target, searched again on the delayed loop. Margins: without delay the one-period
+   map of the real integrator, linearised at the rest state, closed by the PD law, must
+   keep a gain margin >= 2 and stay stable with one period of delay; with delay the
+   delayed loop's gain and phase margins (``margins.law_margins``) are reported, and
+   where they fall short of 2 and 30 deg the paper's overshoot is kept and the shortfall
+   said (``python -m contibot_analysis.frontier``: what lower stiffness costs).
 2. **Disturbance reference** (``sigma_reference``): sigma_j, the additive noise's force per
    actuator at level 1, is the RMS of the calibrated PD's undisturbed force over the
    analysed window.
@@ -61,7 +66,7 @@ from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
-from contibot_sim.actuation import MAX_DELAY
+from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
 from contibot_sim.batch import BatchPlant
 from contibot_sim.dynamics import ContinuumParams, bias_forces, force_coefficients, mass_matrix, rest_state
 from contibot_sim.plant import Plant
@@ -84,7 +89,7 @@ class Settings:
     duration: float = 6.0                 # the experiment's run [s]
     search_duration: float = 2.5          # PD search runs: the start-up peak is in the first 0.5 s
     period: float = 0.002                 # control period T [s]
-    delay: int = 0                        # the plant's actuation_delay calibrated for [periods]
+    delay: int = DEFAULT_ACTUATION_DELAY  # the plant's actuation_delay calibrated for [periods]
     level: float = 0.4                    # the paper's disturbance level (for SMC's bound)
     model_error: float = 0.2              # SMC's model-error bound: +/- 20 %
     smc_margin: float = 1.2
@@ -202,7 +207,7 @@ def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict
     kp, kv = _round(kp), _round(kv)
     final = ov(kp, kv, s.duration)
     if np.any(np.abs(final - target) > s.tolerance_pct):
-        other = s.delay > 0 or s.period != Settings.period       # not the idealised 500 Hz loop
+        other = s.delay != Settings.delay or s.period != Settings.period   # not the default loop
         raise (CannotServe if other else RuntimeError)(
             f"PD search: start-up overshoots {final.round(2).tolist()} % miss {target} +/- "
             f"{s.tolerance_pct} % over the full {s.duration} s run with {s.delay} period(s) of delay at "
@@ -396,7 +401,8 @@ def calibrate(s: Settings) -> tuple[dict, dict]:
     kp, kv, pd_record = pd_search(s, log)
     margins = pd_margins(kp, kv, s.period)
     if s.delay == 0 and (margins["gain_margin"] < 2.0 or margins["radius_delayed"] >= 1.0):
-        raise (RuntimeError if s.period == Settings.period else CannotServe)(
+        default = s.period == Settings.period and s.delay == Settings.delay
+        raise (RuntimeError if default else CannotServe)(
             f"PD gains without the required margins at {1 / s.period:g} Hz: {margins}")
     if s.delay > 0:
         # The paper's overshoot is the baseline's definition: kept, and what it costs said.

@@ -4,7 +4,7 @@ a robot runs (period T, d periods of actuation delay; docs/model.md section 4).
     python -m contibot_analysis.frontier [--rate HZ] [--delay D] [--scales A,B,...] [--json FILE]
 
 The paper's PD is defined by one figure, 7.8 % start-up overshoot on the undisturbed
-plant. The calibrated gains reach it on the idealised loop (500 Hz, no delay). A real
+plant. The calibrated gains reach it on the default loop (500 Hz, one period of delay). A real
 stack acts at least a period late, and high stiffness loses stability with that delay.
 So the question for each (rate, delay) is whether any PD keeps the paper's figure and a
 margin, and if not, what each point on the way costs. The baseline is not bent: the
@@ -22,7 +22,7 @@ offline run and the linearised loop (``margins.law_margins``):
 - ``meets``: gain margin >= 2 and phase margin >= 30 degrees (the robustness the
   calibration asks for).
 
-kv is searched in [0, 8 sqrt(a) x the calibrated kv] (eight times the calibrated
+kv is searched in [0, 8 sqrt(a) x the idealised loop's calibrated kv] (eight times its
 damping ratio): an unstable run counted as too little damping, and where that misses the target
 also as too much (with delay either can destabilise), keeping the search that ends
 closer to the target on its worst coordinate. A coordinate whose overshoot stays below the target with kv = 0 ends
@@ -36,7 +36,8 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -45,13 +46,13 @@ from contibot_control.closed_loop import simulate
 from contibot_control.pd import DEFAULT_KP, DEFAULT_KV, PDLaw
 from contibot_control.reference import Reference
 
-from .calibrate import Overshoots, Settings, delay_arg, overshoots, pd_damping_either, rate_arg
+from .calibrate import CannotServe, Overshoots, Settings, delay_arg, overshoots, pd_damping_either, pd_search, rate_arg
 from .evaluation import evaluate
 from .margins import law_margins
 from .metrics import reference_fit
 
 SCALES = (1.0, 0.7, 0.5, 0.35, 0.25, 0.15, 0.1)
-KV_RANGE = 8.0                  # kv searched in [0, KV_RANGE sqrt(scale) x the calibrated kv]
+KV_RANGE = 8.0                  # kv searched in [0, KV_RANGE sqrt(scale) x the idealised kv]
 
 
 @dataclass(frozen=True)
@@ -71,11 +72,22 @@ class Point:
     meets: bool                 # gain margin >= 2 and phase margin >= 30 degrees
 
 
+@lru_cache(maxsize=8)
+def ideal_kv(period: float, s: Settings = Settings()) -> np.ndarray:
+    """The calibrated damping of the paper's PD on the idealised loop at this period (no
+    delay): the frontier's damping range scales from it, as the calibration's does (the
+    shipped kv is for the default loop's delay; the calibrated kv where this loop has none)."""
+    try:
+        return pd_search(replace(s, period=period, delay=0), [])[1]
+    except (CannotServe, RuntimeError):
+        return np.array(DEFAULT_KV)
+
+
 def point(scale: float, period: float, delay: int, s: Settings = Settings()) -> Point:
     """One point of the frontier: the stiffness scale, its damping, its figures."""
     kp = np.array(DEFAULT_KP) * scale
     ov = Overshoots(period, delay)
-    kv_hi = KV_RANGE * math.sqrt(scale) * np.array(DEFAULT_KV)
+    kv_hi = KV_RANGE * math.sqrt(scale) * ideal_kv(period, s)
     kv, _ = pd_damping_either(ov, kp, s.target_overshoot_pct, s.search_duration, kv_hi, s.tolerance_pct)
     ref = Reference()
     trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=period, delay_periods=delay,

@@ -137,8 +137,24 @@ def _robustness_runs(model_cases: list[dict] | None, sweep: list[dict] | None) -
     return f" Robustness: {' and '.join(parts)}." if parts else ""
 
 
+def timing_cases(study: dict, delay: int) -> list[dict]:
+    """The study's timing runs at one delay as cases (``claims.claims`` takes them): one seed each."""
+    return [{"controller": t["law"], "disturbance": r["disturbance"], "mode": study.get("mode"),
+             "seed": t["seed"] if r["disturbance"] > 0 else None, "model_error": False, "summary": r["summary"]}
+            for t in study.get("timing") or [] for r in t["rows"] if r["delay"] == delay and "summary" in r]
+
+
+def runs_delay(cases: list[dict]) -> int | None:
+    """The runs' actuation delay, from their plants' own status: one for every run, or None."""
+    delays = {(c.get("status") or {}).get("actuation_delay") for c in cases}
+    return next(iter(delays)) if len(delays) == 1 and None not in delays else None
+
+
 def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] | None,
-                   sweep: list[dict] | None = None) -> list[str]:
+                   sweep: list[dict] | None = None, ideal_cases: list[dict] | None = None,
+                   delay: int | None = None) -> list[str]:
+    """The claims table; with ``ideal_cases`` (the offline loop without actuation delay,
+    one seed) a column pair beside the runs' own timing (``delay`` periods)."""
     seeds = sorted({int(c["seed"]) for c in all_cases if c["seed"] is not None and c["disturbance"] == level})
     lines = ["## Claims of the paper", "",
              "Every figure by the definitions at the end (a mean over the six coordinates, in % of each "
@@ -146,10 +162,23 @@ def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] 
              f"level {level:g} mean [min, max] over seeds {', '.join(map(str, seeds)) or '-'}"
              + (" (the recorded run and the offline loop)" if len(seeds) > 1 else "")
              + f"; {window_text(all_cases)}; {WINDOWS}."
-             + _robustness_runs(model_cases, sweep), "",
-             "| claim | our figure | verdict | reason |", "|---|---|---|---|"]
+             + _robustness_runs(model_cases, sweep)]
+    ideal = {c.claim: c for c in claims(ideal_cases, level)} if ideal_cases else {}
+    if not ideal:
+        return lines + ["", "| claim | our figure | verdict | reason |", "|---|---|---|---|"] + [
+            f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.reason} |"
+            for c in claims(all_cases, level, model_cases, sweep)]
+    timing = f"{delay} period(s) of actuation delay" if delay is not None else "the runs' timing"
+    lines[-1] += (f" Two timings: the runs' ({timing}: a real stack's loop) and the paper's idealised "
+                  "loop (no delay: the offline loop, equal to lockstep, seed "
+                  f"{', '.join(sorted({str(c['seed']) for c in ideal_cases if c['seed'] is not None})) or '-'}; "
+                  "'-' where it has no figure), with the same gains. The reason is the runs'.")
+    lines += ["", f"| claim | our figure ({timing}) | verdict | idealised loop (no delay) | verdict | reason |",
+              "|---|---|---|---|---|---|"]
     for c in claims(all_cases, level, model_cases, sweep):
-        lines.append(f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.reason} |")
+        i = ideal.get(c.claim)
+        lines.append(f"| {c.claim} | {c.ours} | **{c.verdict}** | {i.ours if i else '-'} | "
+                     f"{f'**{i.verdict}**' if i else '-'} | {c.reason} |")
     return lines
 
 
@@ -168,7 +197,9 @@ def report(cases: list[dict], figs: list[str], params: dict, offline: dict | Non
                                if not any(c["controller"] == g["controller"] and c["disturbance"] == g["disturbance"]
                                           and c["seed"] == g["seed"] for g in cases)]
     model_cases = (offline or {}).get("model_error")
-    lines += claims_section(all_cases, level, model_cases, (offline or {}).get("sweep")) + [""]
+    delay = runs_delay(cases)
+    lines += claims_section(all_cases, level, model_cases, (offline or {}).get("sweep"),
+                            timing_cases(offline, 0) if offline and delay != 0 else None, delay) + [""]
     lines += headline(cases) + [""]
     if offline:
         lines += seeds_section(all_cases, level) + [""]

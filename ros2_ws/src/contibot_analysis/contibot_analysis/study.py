@@ -17,9 +17,10 @@ the single loop by a test), with the gains of the parameters file:
   dampers (one at a time and all together), and all three together from -50 % to
   +100 %, to see where each model-based controller breaks (PD uses no model);
 - the robustness sweep (``sweep``): plants drawn within +/-20 % with the calibrated gains;
-- timing: every controller with 0, 1 and 2 periods of actuation delay (the idealised
-  loop, a real stack's read-update-write, one period more), undisturbed and at
-  ``--level`` with seed 1.
+- timing: every controller with 0 to 3 periods of actuation delay (the idealised loop,
+  a real stack's read-update-write, the plant's default, then one and two periods more:
+  the robustness the calibration asks for), undisturbed and at ``--level`` with seed 1;
+  its delay-0 runs are the claims table's idealised column.
 
 Writes ``study.json`` (cases, curves, report lines, figure names), ``study_traces.npz``
 (seed-1 and undisturbed trajectories for the lockstep check) and the figures.
@@ -59,7 +60,7 @@ MODEL_DURATION = 4.0      # model-error and sensitivity runs [s]: two reference 
 LAMBDAS = (5.0, 10.0, 14.14, 20.0, 28.28, 40.0, 56.57)
 LEVEL_FACTORS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 SWEEP_SPREAD = 0.2        # the sweep's plants: masses and springs within +/- 20 % of the nominal
-DELAYS = (0, 1, 2)        # actuation delays of the timing runs [periods]: idealised, a real loop, +1
+DELAYS = (0, 1, 2, 3)     # actuation delays of the timing runs [periods]: idealised, a real loop, +1, +2
 
 
 def gains(params: dict, law: str) -> dict:
@@ -138,16 +139,20 @@ def lambda_job(values: dict, level: float, seeds: list[int], mode: str, sigma: l
 def timing_job(law: str, values: dict, level: float, seed: int, mode: str, sigma: list[float],
                duration: float) -> dict:
     """One controller on each actuation delay of DELAYS (the plant's actuation_delay, the
-    offline loop equal to lockstep), undisturbed and at ``level`` with ``seed``."""
+    offline loop equal to lockstep), undisturbed and at ``level`` with ``seed``. Each row
+    has the table's figures and the whole summary (the claims on the idealised loop)."""
     ref = Reference()
     keys = ("overshoot_startup_pct", "rms_error_pct", "diverged", "fault")
     rows = []
     for delay in DELAYS:
+        nominal_q = None
         for lv in (0.0, level) if level > 0 else (0.0,):
             trace = simulate(registry.build(law, values), ref, duration=duration, delay_periods=delay,
                              disturbance=lv, seed=seed, disturbance_mode=mode, sigma=sigma, stop_on_fault=True)
-            summary = _summary(trace)
-            rows.append({"delay": delay, "disturbance": lv, **{k: summary[k] for k in keys}})
+            summary = _summary(trace, nominal_q if nominal_q is not None and len(nominal_q) >= len(trace.t)
+                               else None)
+            nominal_q = trace.q if lv == 0.0 else nominal_q
+            rows.append({"delay": delay, "disturbance": lv, **{k: summary[k] for k in keys}, "summary": summary})
     return {"law": law, "seed": seed, "rows": rows}
 
 

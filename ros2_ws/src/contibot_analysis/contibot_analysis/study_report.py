@@ -152,7 +152,7 @@ def _timing_cell(row: dict | None) -> str:
 
 
 def timing_lines(study: dict) -> list[str]:
-    """The controllers on 0, 1, 2 periods of actuation delay, and what that does to the
+    """The controllers on each actuation delay of the timing runs, and what that does to the
     paper's tracking claim (PD+FSMC better than PD)."""
     timing = study.get("timing") or []
     if not timing:

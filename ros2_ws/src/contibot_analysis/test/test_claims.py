@@ -53,7 +53,7 @@ def test_chattering_holds_against_smc_and_not_against_pd_under_the_disturbance(o
     mean_fs = sum(s["chattering_hf"] for s in fs) / 2
     mean_pd = sum(s["chattering_hf"] for s in pd) / 2
     assert f"mean {mean_fs:.3g} against {mean_pd:.3g} N" in claim.reason
-    assert "PD 1.3" in claim.ours and "force variation disturbed PD+FSMC" in claim.ours
+    assert f"PD {mean_pd:.3g} [" in claim.ours and "force variation disturbed PD+FSMC" in claim.ours
 
 
 def test_chattering_holds_when_pd_fsmc_is_the_quietest(offline_cases):

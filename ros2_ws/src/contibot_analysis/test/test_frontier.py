@@ -6,17 +6,31 @@ import sys
 import numpy as np
 import pytest
 
-from contibot_analysis.frontier import main, point, table, verdict
+from contibot_analysis.frontier import ideal_kv, main, point, table, verdict
 from contibot_control.pd import DEFAULT_KV
 
 
-def test_the_idealised_loop_finds_the_calibrated_pd_again():
-    """500 Hz without delay is the loop the gains were calibrated on: the search finds the
-    paper's 7.8 % on every coordinate again, with the calibrated damping, and margins."""
+def test_the_default_loop_finds_the_calibrated_pd_again_short_of_gain_margin_2():
+    """500 Hz with one period of delay is the loop the shipped gains are calibrated on:
+    the search finds the paper's 7.8 % on every coordinate again with the calibrated
+    damping, stable with one more period, at gain margin 1.89 (short of 2: the
+    frontier's answer for the paper's stiffness, said rather than bent)."""
+    p = point(1.0, 0.002, 1)
+    assert p.reached and p.stable and not p.meets, p
+    np.testing.assert_allclose(p.overshoot_pct, 7.8, atol=0.5)
+    np.testing.assert_allclose(p.kv, DEFAULT_KV, rtol=0.05)
+    assert 1.5 < p.gain_margin < 2.0 and p.phase_margin_deg >= 30.0 and p.extra_periods >= 1, p
+    assert "the best that keeps the overshoot (kp x1) has 1.89" in verdict([p], 500, 1, 7.8)
+
+
+def test_the_idealised_loop_keeps_the_papers_pd_with_margins():
+    """Without delay the same stiffness keeps 7.8 % with less damping (the idealised loop's
+    calibration) and a gain margin above 2."""
     p = point(1.0, 0.002, 0)
     assert p.reached and p.stable and p.meets, p
     np.testing.assert_allclose(p.overshoot_pct, 7.8, atol=0.5)
-    np.testing.assert_allclose(p.kv, DEFAULT_KV, rtol=0.3)
+    np.testing.assert_allclose(p.kv, ideal_kv(0.002), rtol=0.05)
+    assert np.all(np.array(p.kv) < np.array(DEFAULT_KV))
     assert p.gain_margin > 2.0 and p.extra_periods >= 1, p
     assert "kp x1 keeps the paper's 7.8 %" in verdict([p], 500, 0, 7.8)
 

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from contibot_analysis.report import claims_section, runs_delay, timing_cases
 from contibot_analysis.study import DELAYS, gains, lambda_job, level_job, seeds_job, timing_job
 from contibot_analysis.study_report import timing_lines
 from contibot_control.closed_loop import simulate
@@ -55,11 +56,36 @@ def test_timing_runs_are_the_delayed_closed_loop_and_the_report_says_per_delay()
     w = trace.t >= 2.0
     rms = np.mean(np.sqrt(np.mean(e[w] ** 2, axis=0)) / Reference().amplitude * 100)
     assert pd[(1, 0.0)]["rms_error_pct"] == pytest.approx(rms, rel=1e-12)
-    assert pd[(2, 0.0)]["diverged"]              # the calibrated PD holds no two periods at 500 Hz
+    assert not pd[(2, 0.0)]["diverged"] and pd[(3, 0.0)]["diverged"]   # at 500 Hz it holds one more period
     lines = timing_lines({"timing": timing, "level": 0.4})
     assert lines[0].startswith("| controller | delay 0 (idealised), undisturbed | delay 0, level 0.4 |")
     assert "| PD | " in lines[2] and "diverged" in lines[2]
     claim = lines[-1]
     assert "delay 0: holds: RMS error" in claim, claim
-    assert "delay 1: holds: RMS error" in claim and "PD's 1.1" in claim, claim
-    assert "delay 2: holds only in that PD diverges" in claim, claim
+    assert "delay 1: holds: RMS error" in claim and "PD's 2.18 times" in claim, claim
+    assert "delay 2: does not hold: RMS error" in claim, claim
+    assert "delay 3: does not hold (PD+FSMC diverges)" in claim, claim
+
+
+def test_the_claims_table_shows_the_runs_timing_beside_the_idealised_loop():
+    """The report's claims table: the runs' figures (here the offline loop at the plant's
+    default delay, which equals lockstep) and, beside them, the timing runs without delay,
+    with the delay read from the runs' own plant status."""
+    values = {law: defaults(law) for law in ("pd", "pd_fsmc")}
+    study = {"mode": "additive", "timing": [timing_job(law, values[law], 0.4, 1, "additive", SIGMA, 3.0)
+                                            for law in values]}
+    runs = [dict(c, status={"actuation_delay": 1}) for c in timing_cases(study, 1)]
+    ideal = timing_cases(study, 0)
+    assert {(c["controller"], c["disturbance"], c["seed"]) for c in ideal} == {
+        (law, lv, 1 if lv else None) for law in values for lv in (0.0, 0.4)}
+    assert runs_delay(runs) == 1 and runs_delay(runs + [dict(runs[0], status={})]) is None
+    text = "\n".join(claims_section(runs, 0.4, None, None, ideal, runs_delay(runs)))
+    header = next(x for x in text.splitlines() if x.startswith("| claim |"))
+    assert header == ("| claim | our figure (1 period(s) of actuation delay) | verdict | "
+                      "idealised loop (no delay) | verdict | reason |")
+    row = next(x for x in text.splitlines() if x.startswith("| PD+FSMC tracks better than PD |"))
+    cells = [c.strip() for c in row.strip("|").split(" | ")]
+    pd0 = next(r for r in study["timing"][0]["rows"] if r["delay"] == 0 and r["disturbance"] == 0)
+    assert f"vs {pd0['rms_error_pct']:.2f} %" in cells[3] and cells[4] == "**holds**", cells
+    # Without the idealised runs (the runs are that loop themselves): the one column.
+    assert "| claim | our figure | verdict | reason |" in claims_section(ideal, 0.4, None, None, None, 0)

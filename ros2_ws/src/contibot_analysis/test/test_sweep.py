@@ -38,7 +38,7 @@ def test_delayed_batch_equals_single_delayed_runs(delay):
                          delay_periods=delay)
         np.testing.assert_allclose(run["q"][:, i, :], trace.q, rtol=0, atol=1e-12)
     undelayed = simulate_batch(build("pd_fsmc", defaults("pd_fsmc"), batch=3), params, Reference(), 0.3, noises,
-                               max_force=20.0)
+                               max_force=20.0, delay_periods=0)
     assert not np.allclose(undelayed["q"], run["q"])
     with pytest.raises(ValueError, match="actuation_delay must be a whole number"):
         simulate_batch(build("pd", defaults("pd"), batch=1), params[:1], Reference(), 0.1, delay_periods=-1)

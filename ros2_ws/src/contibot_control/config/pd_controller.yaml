@@ -7,7 +7,7 @@
     # proportional gains [N/m | N m/rad] (6 values; each > 0.0 and <= 1000000000.0; runtime)
     kp: [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051]
     # derivative gains [N s/m | N m s/rad] (6 values; each >= 0.0 and <= 1000000000.0; runtime)
-    kv: [46.0873, 6.52239, 3.78409, 1.24954, 0.204101, 0.00386003]
+    kv: [49.846, 13.9353, 19.016, 1.3005, 0.227684, 0.0366156]
     # what the controller does while the manager relays another: cold: nothing (no computation,
     #   no publishing; as an inactive ros2_control controller), activated from a reset law on
     #   the newest state; hot: computes and publishes every answer, adaptation frozen, for tools

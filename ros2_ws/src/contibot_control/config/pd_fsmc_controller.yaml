@@ -7,13 +7,13 @@
     # PD part: proportional gains (6 values; each > 0.0 and <= 1000000000.0; runtime)
     kp: [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051]
     # PD part: derivative gains (6 values; each >= 0.0 and <= 1000000000.0; runtime)
-    kv: [46.0873, 6.52239, 3.78409, 1.24954, 0.204101, 0.00386003]
+    kv: [49.846, 13.9353, 19.016, 1.3005, 0.227684, 0.0366156]
     # sliding surface slope [1/s] (6 values; each > 0.0 and <= 1000000000.0; runtime)
-    lambda: [28.28, 28.28, 28.28, 28.28, 28.28, 28.28]
+    lambda: [7.071, 7.071, 7.071, 7.071, 7.071, 7.071]
     # fuzzy adaptation gains (6 values; each >= 0.0 and <= 1000000000.0; runtime)
-    gamma: [90000.0, 90000.0, 90000.0, 900.0, 300.0, 90.0]
+    gamma: [3818.7, 3818.7, 3818.7, 38.187, 12.729, 3.8187]
     # fuzzy input universe half-width (in S) (6 values; each > 0.0 and <= 1000000000.0; runtime)
-    span: [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
+    span: [0.6864, 1.284, 2.654, 1.412, 2.287, 33.23]
     # bound of the fuzzy consequents [N | N m] (6 values; each > 0.0 and <= 1000000000.0;
     #   runtime)
     theta_max: [100.0, 100.0, 100.0, 10.0, 5.0, 2.0]

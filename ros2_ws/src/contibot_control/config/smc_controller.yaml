@@ -5,7 +5,7 @@
 /**/smc_controller:
   ros__parameters:
     # sliding surface slope [1/s] (6 values; each > 0.0 and <= 1000000000.0; runtime)
-    lambda: [28.28, 28.28, 28.28, 28.28, 28.28, 28.28]
+    lambda: [7.071, 7.071, 7.071, 7.071, 7.071, 7.071]
     # switching gain, acceleration units [m/s^2 | rad/s^2] (6 values; each >= 0.0 and <=
     #   1000000000.0; runtime)
     k: [22.53, 18.53, 94.88, 39.19, 71.77, 4943.0]

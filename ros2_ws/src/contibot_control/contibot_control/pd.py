@@ -13,10 +13,11 @@ from .law_base import ControlOutput, ReferenceSample, errors, non_negative, posi
 
 # Per coordinate s1 s2 s3 theta1 theta2 theta3, calibrated (scripts/calibrate.sh,
 # config/calibrated.yaml; a test keeps them equal) so that every coordinate's start-up
-# overshoot is the paper's 7.8 %; the angle gains follow the inertias, which span three
+# overshoot is the paper's 7.8 % on the default loop (500 Hz, one period of actuation
+# delay: a ros2_control loop); the angle gains follow the inertias, which span three
 # orders of magnitude (theta3 is driven on I3 = m3 l^2 / 12 alone).
 DEFAULT_KP = [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051]
-DEFAULT_KV = [46.0873, 6.52239, 3.78409, 1.24954, 0.204101, 0.00386003]
+DEFAULT_KV = [49.846, 13.9353, 19.016, 1.3005, 0.227684, 0.0366156]
 
 
 class PDLaw:

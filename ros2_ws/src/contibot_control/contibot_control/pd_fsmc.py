@@ -28,9 +28,9 @@ from .law_base import ControlOutput, ReferenceSample, errors, non_negative, posi
 from .pd import DEFAULT_KP, DEFAULT_KV
 
 # Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal).
-DEFAULT_LAMBDA = [28.28] * 6
-DEFAULT_GAMMA = [90000.0, 90000.0, 90000.0, 900.0, 300.0, 90.0]
-DEFAULT_SPAN = [0.6228, 0.9164, 2.227, 5.466, 6.388, 27.7]
+DEFAULT_LAMBDA = [7.071] * 6
+DEFAULT_GAMMA = [3818.7, 3818.7, 3818.7, 38.187, 12.729, 3.8187]
+DEFAULT_SPAN = [0.6864, 1.284, 2.654, 1.412, 2.287, 33.23]
 DEFAULT_THETA_MAX = [100.0, 100.0, 100.0, 10.0, 5.0, 2.0]
 
 

@@ -22,7 +22,7 @@ from .law_base import ControlOutput, ReferenceSample, errors, non_negative, posi
 
 # Calibrated (scripts/calibrate.sh, config/calibrated.yaml; a test keeps them equal): K from
 # the disturbance and model-error bounds, phi = 2 K T (K T / phi = 0.5 at T = 2 ms).
-DEFAULT_LAMBDA = [28.28] * 6
+DEFAULT_LAMBDA = [7.071] * 6
 DEFAULT_K = [22.53, 18.53, 94.88, 39.19, 71.77, 4943.0]
 DEFAULT_PHI = [0.09012, 0.07412, 0.3795, 0.1568, 0.2871, 19.77]
 

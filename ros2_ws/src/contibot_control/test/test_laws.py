@@ -44,10 +44,11 @@ def test_ctc_with_exact_model_decays_exponentially():
     """A step of A from rest: with the exact model, e'' + kv e' + kp e = 0 (kp = 400,
     kv = 40: a double pole at -20/s), so e(t) = A (1 + 20 t) exp(-20 t). The forces are
     held over each 2 ms period, which the fastest coordinates (s3, theta3: springs on
-    the smallest masses) feel: they follow the law less closely, but decay as well."""
+    the smallest masses) feel: they follow the law less closely, but decay as well. The
+    law's own property, so on the idealised loop (no actuation delay)."""
     amp = np.array([0.02] * 3 + [0.2] * 3)
     step = Reference(kind="step", amplitude=amp)
-    tr = simulate(CTCLaw(), step, duration=0.6)
+    tr = simulate(CTCLaw(), step, duration=0.6, delay_periods=0)
     e = tr.q_ref - tr.q
     slow = [0, 1, 3, 4]
     for t in (0.05, 0.1, 0.2):
@@ -63,10 +64,14 @@ def test_ctc_with_exact_model_decays_exponentially():
 @pytest.mark.parametrize("disturbance", [0.0, 0.4])
 @pytest.mark.parametrize("mass_error", [0.0, 0.2])
 def test_pd_fsmc_tracks_better_than_pd(disturbance, mass_error):
+    """On the default loop (one period of actuation delay), with the gains calibrated for
+    it: PD+FSMC's RMS error was 0.49-0.52x PD's undisturbed and 0.67-0.68x at level 0.4
+    (the same without delay; the gains calibrated for no delay had a far larger lead,
+    lost with one period)."""
     model = nominal_model(mass_error=mass_error, spring_error=-mass_error)
     pd = simulate(PDLaw(), Reference(), duration=4.0, disturbance=disturbance)
     fsmc = simulate(PDFSMCLaw(model=model), Reference(), duration=4.0, disturbance=disturbance)
-    assert rms(fsmc).mean() < 0.6 * rms(pd).mean()
+    assert rms(fsmc).mean() < 0.8 * rms(pd).mean()
 
 
 @pytest.mark.parametrize("mass_error", [0.0, 0.2])

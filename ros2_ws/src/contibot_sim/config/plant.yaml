@@ -25,7 +25,7 @@
     #   loop). Realtime: at least this, a command answering the newest state acting from the
     #   next period at the earliest; status.command_age_* measure it [periods] (>= 0 and <= 50;
     #   runtime)
-    actuation_delay: 0
+    actuation_delay: 1
     # lockstep: wall time to wait for the forces answering a state (re-sending it every
     #   lockstep_resend) before advancing with the last ones; counted in
     #   status.lockstep_timeouts. The first state waits for the graph to come up and is re-sent
@@ -56,7 +56,7 @@
     # additive mode: noise standard deviation per actuator at level 1 (RMS of the calibrated
     #   PD's undisturbed force per actuator (analysed window)) [N] (6 values; each > 0.0 and <=
     #   1000000.0; runtime)
-    disturbance_sigma: [4.3467, 4.2487, 0.5304, 1.2562, 9.2149, 3.194]
+    disturbance_sigma: [4.347, 4.249, 0.5299, 1.2566, 9.2149, 3.194]
     # noise sample hold time [s] (> 0.0 and <= 1.0; runtime)
     disturbance_sample_time: 0.01
     # noise seed (>= 0 and <= 2147483647; runtime)

@@ -19,7 +19,10 @@ from typing import Sequence
 import numpy as np
 
 MAX_DELAY = 50       # periods: the bound of the plant's actuation_delay parameter
-DEFAULT_ACTUATION_DELAY = 0   # the plant's default, and the offline loop's
+# The plant's default, and the offline loop's: a ros2_control loop's read-update-write
+# (the command answering the state of period k acts from period k+1). 0 is the paper's
+# idealised loop.
+DEFAULT_ACTUATION_DELAY = 1
 AGE_HISTORY = 2000   # applied commands whose age is kept for the percentiles
 
 

@@ -26,7 +26,7 @@ import numpy as np
 # (written by scripts/calibrate.sh into the controllers' parameters file; this default
 # and config/plant.yaml hold the same values, a test checks it).
 SIGMA_REFERENCE = "RMS of the calibrated PD's undisturbed force per actuator (analysed window)"
-DEFAULT_SIGMA = (4.3467, 4.2487, 0.5304, 1.2562, 9.2149, 3.194)
+DEFAULT_SIGMA = (4.347, 4.249, 0.5299, 1.2566, 9.2149, 3.194)
 
 
 class Mode(str, Enum):
