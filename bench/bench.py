@@ -214,16 +214,19 @@ def _launch_status(args: list[str], warmup: float, window: float, env: dict | No
 
 def bench_standby(out: dict) -> None:
     """The full graph with the recorder, realtime 200 Hz, SMC active, as separate
-    processes: the standby controllers cold (the default: no work) against hot (the
-    baseline: every controller answers every state), ``--graph-seconds`` each: CPU cores
-    of the graph's processes, state-to-force latency, late cycles."""
+    processes, ``--graph-seconds`` each: the standby controllers hot (every controller
+    answers every state) and the reference sent on each state's arrival (the baselines),
+    then cold with the reference on arrival, then the defaults (cold, the reference sent
+    one state ahead). CPU cores of the graph's processes, state-to-force latency, late
+    cycles."""
     import tempfile
 
     from contibot_control.registry import LAW_NAMES as LAWS
-    for mode in ("hot", "cold"):
+    for mode, ahead, key in (("hot", False, "hot"), ("cold", False, "cold_on_arrival"), ("cold", True, "cold")):
         with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
             f.write("".join(f"/**/{law}_controller:\n  ros__parameters:\n    standby: {mode}\n"
-                            for law in LAWS))
+                            for law in LAWS)
+                    + f"/**/reference:\n  ros__parameters:\n    send_ahead: {str(ahead).lower()}\n")
         try:
             first, last, wall, cores = _launch_status(
                 ["--mode", "realtime", "--rate", "200", "--controller", "smc", "--record", SCRATCH_BAG,
@@ -231,12 +234,13 @@ def bench_standby(out: dict) -> None:
         finally:
             os.unlink(f.name)
         cycles = max(1, last.steps - first.steps)
-        out[f"standby_{mode}_200Hz_cpu_cores"] = cores
-        out[f"standby_{mode}_200Hz_latency_p50_ms"] = last.latency_p50 * 1e3
-        out[f"standby_{mode}_200Hz_latency_p99_ms"] = last.latency_p99 * 1e3
-        out[f"standby_{mode}_200Hz_late_pct"] = 100.0 * (last.late_cycles - first.late_cycles) / cycles
-        print(f"bench: standby {mode}: {cores:.2f} cores, latency p50/p99 {last.latency_p50 * 1e3:.2f}/"
-              f"{last.latency_p99 * 1e3:.2f} ms", flush=True)
+        out[f"standby_{key}_200Hz_cpu_cores"] = cores
+        out[f"standby_{key}_200Hz_latency_p50_ms"] = last.latency_p50 * 1e3
+        out[f"standby_{key}_200Hz_latency_p99_ms"] = last.latency_p99 * 1e3
+        out[f"standby_{key}_200Hz_late_pct"] = 100.0 * (last.late_cycles - first.late_cycles) / cycles
+        print(f"bench: standby {mode}, reference {'ahead' if ahead else 'on arrival'}: {cores:.2f} cores, "
+              f"latency p50/p99 {last.latency_p50 * 1e3:.2f}/{last.latency_p99 * 1e3:.2f} ms, late "
+              f"{out[f'standby_{key}_200Hz_late_pct']:.2f} %", flush=True)
 
 
 def bench_graph(out: dict) -> None:

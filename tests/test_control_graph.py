@@ -25,6 +25,7 @@ from contibot_control.manager_node import FALLBACK_LINE
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
+from contibot_msgs.msg import Reference as Reference_msg
 from contibot_sim.dynamics import ContinuumParams, rest_state
 from graph import call, set_parameters, wait_for
 
@@ -421,3 +422,53 @@ def test_realtime_loop_latency_and_bumpless_switch(procs, probe):
     # machine push the arm off the reference; test_bumpless_switch_to_a_standby_pd_fsmc
     # checks the blend where the answer cannot depend on the load.)
     assert switch.blend_time == 0.1 and np.isfinite(switch.force_gap) and np.isfinite(switch.force_jump)
+
+
+def test_the_reference_is_sent_one_state_ahead(procs, probe):
+    """The reference node answers a state with the sample for the next state's stamp (this
+    one's plus the last step), so the reference is at the controllers before its state and
+    the node is off the path from state to forces. A state it did not foresee (the first,
+    a changed step, time going back) gets its own sample at once; a parameter change
+    re-sends the sample sent ahead with the new reference. The probe plays the plant."""
+    refs = probe.collect(Reference_msg, "reference", qos=1000)
+    pub = probe.node.create_publisher(JointState, "joint_states",
+                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    procs.start("contibot_control", "reference")
+    probe.wait_discovered()
+    wait_for(lambda: probe.node.count_subscribers("joint_states") >= 1, 30, "the reference node's subscription")
+    q0 = rest_state(ContinuumParams())
+    ref = Reference()
+
+    def newest(key):
+        return next((m for _, m in reversed(refs) if stamp_key(m.header.stamp) == key), None)
+
+    def send(key, wanted, what):
+        # (re-sent until answered: the first messages may go out before the match is complete)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            pub.publish(joint_state_msg(key * 1e-9, q0, [0.0] * 6, [0.0] * 6))
+            try:
+                return wait_for(lambda: all(newest(k) is not None for k in wanted), 1.0, what)
+            except AssertionError:
+                continue
+        raise AssertionError(f"timed out after 30 s waiting for {what}")
+
+    send(0, [0], "the sample for the first state (not foreseen)")
+    send(PERIOD_NS, [PERIOD_NS, 2 * PERIOD_NS], "the samples for 2 ms and, ahead, 4 ms")
+    time.sleep(0.3)         # (the answer to a re-send may still be on its way)
+    n = len(refs)
+    pub.publish(joint_state_msg(2 * PERIOD_NS * 1e-9, q0, [0.0] * 6, [0.0] * 6))
+    wait_for(lambda: newest(3 * PERIOD_NS) is not None, 10, "the sample for 6 ms, ahead")
+    time.sleep(0.3)
+    # the foreseen state got no sample of its own: only the one for the state after it
+    assert [stamp_key(m.header.stamp) for _, m in refs[n:]] == [3 * PERIOD_NS]
+    for key in (0, PERIOD_NS, 2 * PERIOD_NS, 3 * PERIOD_NS):
+        sample = ref.sample(time_from_msg(time_to_msg(key * 1e-9)))
+        assert list(newest(key).position) == list(sample.q_ref) and list(newest(key).velocity) == list(sample.q_ref_dot)
+    send(7 * PERIOD_NS, [7 * PERIOD_NS, 12 * PERIOD_NS], "a changed step: its own sample, and 14 + 10 ms ahead")
+    amplitude = [float(2 * a) for a in ref.amplitude]
+    assert set_parameters(probe, "reference", amplitude=amplitude)[0].successful
+    doubled = Reference(amplitude=amplitude).sample(time_from_msg(time_to_msg(12 * PERIOD_NS * 1e-9)))
+    wait_for(lambda: list(newest(12 * PERIOD_NS).position) == list(doubled.q_ref), 10,
+             "the sample sent ahead, re-sent with the new amplitude")
+    send(5 * PERIOD_NS, [5 * PERIOD_NS], "time going back: its own sample at once")

@@ -57,7 +57,9 @@ def test_lockstep_responds_as_the_dynamics_predicts(procs, probe):
     ref = Plant(p, q0, [0.0] * 6)
     by_time = {round(time_from_msg(m.header.stamp), 6): m for m in states}
     for k in range(1, 300):
-        ref.advance(U, 0.002)
+        # actuation_delay 1 (the default): the forces answering the state of period k act
+        # over period k + 1, so the first period runs with none.
+        ref.advance(U if k > 1 else [0.0] * 6, 0.002)
         q, q_dot = joint_state_arrays(by_time[round(ref.t, 6)])
         np.testing.assert_allclose(q, ref.q, atol=1e-12)
         np.testing.assert_allclose(q_dot, ref.q_dot, atol=1e-12)

@@ -18,3 +18,7 @@
     # sine phase at t = 0 [rad] (default pi/2: the reference starts at its maximum, a step away
     #   from the robot at rest) (>= -6.283185307179586 and <= 6.283185307179586; runtime)
     phase: 1.5707963267948966
+    # answer each state with the sample for the next state's stamp too, so that it is at the
+    #   controllers before that state (false: each state's own sample on its arrival, one more
+    #   hop on the path from state to forces) (runtime)
+    send_ahead: true

@@ -27,6 +27,9 @@ REFERENCE = [
     Spec("step_time", 0.0, "time of the step [s]", 0.0, 1e6),
     Spec("phase", DEFAULT_PHASE, "sine phase at t = 0 [rad] (default pi/2: the reference starts "
          "at its maximum, a step away from the robot at rest)", -2.0 * math.pi, 2.0 * math.pi),
+    Spec("send_ahead", True, "answer each state with the sample for the next state's stamp "
+         "too, so that it is at the controllers before that state (false: each state's own "
+         "sample on its arrival, one more hop on the path from state to forces)"),
 ]
 
 MANAGER = [
