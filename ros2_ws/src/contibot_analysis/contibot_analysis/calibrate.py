@@ -4,7 +4,8 @@
 
 The paper prints no gains. A reproduction calibrates them against the paper's own
 baseline and states how; every step is a documented, deterministic search on the
-undisturbed plant (none looks at a disturbed run):
+undisturbed plant, but the noise's hold time, which is defined by the baseline PD's
+disturbed figure (no step looks at a disturbed run of PD+FSMC or SMC):
 
 1. **PD** (``pd_search``): every coordinate's start-up overshoot (the robot at rest, the
    reference starting at its maximum) equal to the paper's 7.8 %, on the loop calibrated
@@ -23,7 +24,13 @@ undisturbed plant (none looks at a disturbed run):
 2. **Disturbance reference** (``sigma_reference``): sigma_j, the additive noise's force per
    actuator at level 1, is the RMS of the calibrated PD's undisturbed force over the
    analysed window.
-3. **PD+FSMC** (``fsmc_search``), with that same PD part: the fuzzy span of each
+3. **Noise hold time** (``hold_search``): the paper's noise has a level (40 %) and no
+   bandwidth. The hold time of each sample is searched (a grid from 2 to 500 ms, then a
+   bisection between two holds that straddle the target) for PD's disturbed start-up
+   overshoot, mean over seeds 1-5, at the paper's 22 %. In additive mode none reaches it
+   (the figures are in the log): the plant's default hold stays, and PD+FSMC's disturbed
+   overshoot is a prediction to compare with the paper's 1.3 %.
+4. **PD+FSMC** (``fsmc_search``), with that same PD part: the fuzzy span of each
    coordinate is the range of S = e' + lambda e seen over the whole run under the PD
    and sliding parts alone (gamma = 0: the range the compensator has to work on), so that
    the rules partition it; lambda and a scale g of the inertia-scaled adaptation gains
@@ -34,7 +41,7 @@ undisturbed plant (none looks at a disturbed run):
    from PD at t = 0.5, 1, 1.5 or 2 s (a standby until then, blended over 0.1 s as the
    manager does), no relayed force steps by more than 20 N (10 % of the force limit) in
    one period.
-4. **SMC** (``smc_gains``): the same surface slope lambda; the switching gain (an
+5. **SMC** (``smc_gains``): the same surface slope lambda; the switching gain (an
    acceleration, SMC premultiplies it by D^) per coordinate is margin x (3-sigma bound of
    the disturbance, |D^-1 Fcoeff (level sigma n)|, plus the acceleration error of the
    equivalent control with masses, springs and dampers off by +/- model_error, both
@@ -68,6 +75,7 @@ from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
 from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
 from contibot_sim.batch import BatchPlant
+from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME, BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams, bias_forces, force_coefficients, mass_matrix, rest_state
 from contibot_sim.plant import Plant
 
@@ -103,6 +111,12 @@ class Settings:
     # With delay the adaptation, an integrator on S, is what loses stability first: the
     # grid reaches lower gains.
     delay_gamma_scales: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+    # The noise's hold time (its bandwidth, which the paper does not give): PD's disturbed
+    # start-up overshoot, mean over these seeds at ``level``, against the paper's 22 %.
+    disturbed_overshoot_pct: float = 22.0
+    disturbed_tolerance_pct: float = 1.0
+    hold_times: tuple[float, ...] = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+    noise_seeds: tuple[int, ...] = (1, 2, 3, 4, 5)
 
 
 class CannotServe(RuntimeError):
@@ -269,6 +283,58 @@ def sigma_reference(kp, kv, s: Settings) -> list[float]:
     return [round(float(x), 4) for x in np.sqrt(np.mean(trace.u[w] ** 2, axis=0))]
 
 
+def hold_search(kp, kv, sigma, s: Settings, log: list[str]) -> tuple[float, dict]:
+    """The noise's hold time at which PD's disturbed start-up overshoot (additive noise at
+    ``s.level`` with ``sigma``, mean over ``s.noise_seeds``) is the paper's 22 %: each hold
+    of the grid, then a bisection (on a log scale) between two that straddle the target.
+    None reaching it within the tolerance: the plant's default hold stays, and the curve
+    says why. Only the baseline PD is run: PD+FSMC's disturbed figures stay predictions."""
+    ref = Reference()
+    target = s.disturbed_overshoot_pct
+
+    def mean_overshoot(h: float) -> dict:
+        ovs = []
+        for seed in s.noise_seeds:
+            noise = BandLimitedNoise(s.level, sample_time=h, seed=seed, sigma=sigma)
+            trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=s.period, delay_periods=s.delay,
+                             noise=noise, stop_on_fault=True)
+            ovs.append(math.inf if trace.fault else float(np.mean(overshoots(trace, ref))))
+        return {"hold_time": h, "overshoot_pct": float(np.mean(ovs)), "min_pct": min(ovs), "max_pct": max(ovs)}
+
+    curve = [mean_overshoot(h) for h in s.hold_times]
+    near = [c for c in curve if abs(c["overshoot_pct"] - target) <= s.disturbed_tolerance_pct]
+    straddle = [(a, b) for a, b in zip(curve, curve[1:])
+                if (a["overshoot_pct"] - target) * (b["overshoot_pct"] - target) < 0]
+    if not near and straddle:
+        lo, hi = straddle[0]
+        for _ in range(8):
+            mid = mean_overshoot(math.sqrt(lo["hold_time"] * hi["hold_time"]))
+            curve.append(mid)
+            if abs(mid["overshoot_pct"] - target) <= s.disturbed_tolerance_pct:
+                near = [mid]
+                break
+            lo, hi = (mid, hi) if (mid["overshoot_pct"] - target) * (lo["overshoot_pct"] - target) > 0 else (lo, mid)
+    curve.sort(key=lambda c: c["hold_time"])
+    figures = ", ".join(f"{c['hold_time']:g} s {c['overshoot_pct']:.2f} %" for c in curve)
+    if near:
+        best = min(near, key=lambda c: abs(c["overshoot_pct"] - target))
+        hold = round(best["hold_time"], 6)
+        log.append(f"Noise hold time {hold:g} s: PD's disturbed start-up overshoot {best['overshoot_pct']:.2f} % "
+                   f"(the paper's {target:g} %; mean of seeds {list(s.noise_seeds)} at level {s.level:g}); "
+                   f"per hold: {figures}")
+    else:
+        hold = DEFAULT_SAMPLE_TIME
+        top = max(curve, key=lambda c: c["overshoot_pct"])
+        log.append(f"Noise hold time: none reaches the paper's {target:g} % with PD (mean of seeds "
+                   f"{list(s.noise_seeds)}, additive noise at level {s.level:g}: {figures}); the most is "
+                   f"{top['overshoot_pct']:.2f} % at {top['hold_time']:g} s: once a sample is held over the "
+                   f"start-up peak (the first few tenths of a second) a longer hold changes nothing, and noise of "
+                   f"{100 * s.level:.0f} % of PD's RMS force is small beside its start-up forces. The plant's "
+                   f"default {hold:g} s stays")
+    return hold, {"target_pct": target, "hold_time": hold, "reached": bool(near),
+                  "curve": curve}
+
+
 def smc_gains(sigma, lam, s: Settings) -> tuple[list[float], list[float], dict]:
     """Switching gain per coordinate from the disturbance and model-error bounds, and phi."""
     p, ref = ContinuumParams(), Reference()
@@ -417,6 +483,11 @@ def calibrate(s: Settings) -> tuple[dict, dict]:
                        f"{' and '.join(short) or 'the gain floor'} (python -m contibot_analysis.frontier "
                        "shows what lower stiffness costs)")
     sigma = sigma_reference(kp, kv, s)
+    hold, hold_record = hold_search(kp, kv, sigma, s, log)
+    if hold != DEFAULT_SAMPLE_TIME:
+        # (The offline study and the sweep draw their noise with the default hold.)
+        raise CannotServe(f"the noise hold {hold:g} s reaches PD's {s.disturbed_overshoot_pct:g} %, but the "
+                           f"offline study carries only the default {DEFAULT_SAMPLE_TIME:g} s")
     fsmc, candidates = fsmc_search(kp, kv, float(np.mean(pd_record["overshoot_pct"])), s, log)
     k, phi, smc_record = smc_gains(sigma, fsmc["lambda"], s)
     log.append(f"SMC: lambda {fsmc['lambda'][0]:g} (PD+FSMC's surface), K {k} (acceleration units), "
@@ -429,7 +500,7 @@ def calibrate(s: Settings) -> tuple[dict, dict]:
         "/**/plant": {"ros__parameters": {"disturbance_mode": "additive", "disturbance_sigma": sigma}},
     })
     record = plain({"settings": asdict(s), "pd": {**pd_record, "margins": margins},
-              "pd_fsmc_candidates": candidates, "smc": smc_record, "sigma": sigma,
+              "pd_fsmc_candidates": candidates, "smc": smc_record, "sigma": sigma, "noise_hold": hold_record,
               "seconds": round(time.monotonic() - t0, 1), "result_hash": params_hash(params), "log": log})
     record["report_lines"] = report_lines(record, params)
     return params, record

@@ -109,3 +109,26 @@ def test_calibrate_sh_refuses_a_bad_loop_before_it_sets_up(args, says):
     script = SRC.parents[1] / "scripts" / "calibrate.sh"
     done = subprocess.run([str(script), *args], capture_output=True, text=True, timeout=30)
     assert done.returncode == 2 and says in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+def test_no_noise_hold_reaches_the_papers_22_percent_and_a_reachable_target_is_found():
+    """PD's disturbed start-up overshoot (additive noise, level 0.4) grows with the hold
+    time and levels off below the paper's 22 %: the default hold stays and the log says
+    why. A target inside the curve is found by the bisection, within its tolerance."""
+    from dataclasses import replace
+
+    from contibot_analysis.calibrate import hold_search
+    from contibot_control.pd import DEFAULT_KP, DEFAULT_KV
+    from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME
+    s = replace(Settings(), duration=2.5, noise_seeds=(1, 2), hold_times=(0.002, 0.02, 0.2, 0.5))
+    log: list[str] = []
+    hold, record = hold_search(np.array(DEFAULT_KP), np.array(DEFAULT_KV), list(DEFAULT_SIGMA), s, log)
+    curve = [c["overshoot_pct"] for c in record["curve"]]
+    assert hold == DEFAULT_SAMPLE_TIME and not record["reached"], record
+    assert curve == sorted(curve) and 7.8 < curve[0] and curve[-1] < 22.0 - s.disturbed_tolerance_pct, curve
+    assert "none reaches the paper's 22 %" in log[0] and "The plant's default 0.01 s stays" in log[0]
+    middle = 0.5 * (curve[0] + curve[1])
+    hold, record = hold_search(np.array(DEFAULT_KP), np.array(DEFAULT_KV), list(DEFAULT_SIGMA),
+                               replace(s, disturbed_overshoot_pct=middle, disturbed_tolerance_pct=0.05), log)
+    found = min(record["curve"], key=lambda c: abs(c["hold_time"] - hold))     # (hold: rounded to 1 us)
+    assert record["reached"] and 0.002 < hold < 0.02 and abs(found["overshoot_pct"] - middle) <= 0.05, record

@@ -18,6 +18,10 @@ settings:
   lambdas: [2.0, 5.0, 10.0, 20.0, 40.0]
   gamma_scales: [1.0, 3.0, 10.0, 30.0, 100.0]
   delay_gamma_scales: [0.01, 0.03, 0.1, 0.3, 1.0, 3.0]
+  disturbed_overshoot_pct: 22.0
+  disturbed_tolerance_pct: 1.0
+  hold_times: [0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5]
+  noise_seeds: [1, 2, 3, 4, 5]
 pd:
   runs: 21
   newton_steps: 1
@@ -425,42 +429,63 @@ smc:
   model_error_bound: [4.170353238978248, 0.11983261063271204, 20.36152781755612, 10.341070090065118, 17.84657824331056, 608.2327990033983]
   lambda: [7.071, 7.071, 7.071, 7.071, 7.071, 7.071]
 sigma: [4.347, 4.249, 0.5299, 1.2566, 9.2149, 3.194]
-seconds: 45.5
+noise_hold:
+  target_pct: 22.0
+  hold_time: 0.01
+  reached: false
+  curve:
+  - {hold_time: 0.002, overshoot_pct: 8.144085077804611, min_pct: 6.833971310470289, max_pct: 8.70625719309402}
+  - {hold_time: 0.005, overshoot_pct: 8.530515578469709, min_pct: 6.578135668552858, max_pct: 9.685441385414954}
+  - {hold_time: 0.01, overshoot_pct: 8.91023578472404, min_pct: 5.741830432274512, max_pct: 10.883332508174206}
+  - {hold_time: 0.02, overshoot_pct: 9.201688662810072, min_pct: 6.725452197054023, max_pct: 12.186084725340535}
+  - {hold_time: 0.05, overshoot_pct: 9.758175093824374, min_pct: 1.4898225453085086, max_pct: 16.725026205021432}
+  - {hold_time: 0.1, overshoot_pct: 10.53406639630385, min_pct: 2.84687668685147, max_pct: 17.965190478325407}
+  - {hold_time: 0.2, overshoot_pct: 10.753074710162842, min_pct: 0.677163625759138, max_pct: 18.86892928532252}
+  - {hold_time: 0.5, overshoot_pct: 10.765940352881822, min_pct: 0.7414918393540298, max_pct: 18.86892928532252}
+seconds: 36.9
 result_hash: f79bc08592a68f4b
 log: ['PD: 21 offline runs; kp [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051], kv [49.846, 13.9353, 19.016, 1.3005, 0.227684,
     0.0366156]; start-up overshoot per coordinate [7.8, 7.8, 7.8, 7.8, 7.8, 7.83] % (mean 7.80 %)', 'PD keeps the paper''s
     7.8 % with 1 period(s) of delay at gain margin 1.89, phase margin 33.0 deg: short on gain margin 1.89 < 2 (python -m contibot_analysis.frontier
-    shows what lower stiffness costs)', 'PD+FSMC: 39 candidates in 4 batched runs; lambda 7.071, gamma 0.4243 x [9000.0, 9000.0,
-    9000.0, 90.0, 30.0, 9.0], span [0.6864, 1.284, 2.654, 1.412, 2.287, 33.23]; objective 5.959 %, RMS error 5.90 %, start-up
-    overshoot 1.43 % (undisturbed)', 'SMC: lambda 7.071 (PD+FSMC''s surface), K [22.53, 18.53, 94.88, 39.19, 71.77, 4943.0]
-    (acceleration units), phi [0.09012, 0.07412, 0.3795, 0.1568, 0.2871, 19.77]: K T / phi = 0.5', 'Disturbance reference
-    sigma [4.347, 4.249, 0.5299, 1.2566, 9.2149, 3.194] N (RMS of the calibrated PD''s undisturbed force)']
+    shows what lower stiffness costs)', 'Noise hold time: none reaches the paper''s 22 % with PD (mean of seeds [1, 2, 3,
+    4, 5], additive noise at level 0.4: 0.002 s 8.14 %, 0.005 s 8.53 %, 0.01 s 8.91 %, 0.02 s 9.20 %, 0.05 s 9.76 %, 0.1 s
+    10.53 %, 0.2 s 10.75 %, 0.5 s 10.77 %); the most is 10.77 % at 0.5 s: once a sample is held over the start-up peak (the
+    first few tenths of a second) a longer hold changes nothing, and noise of 40 % of PD''s RMS force is small beside its
+    start-up forces. The plant''s default 0.01 s stays', 'PD+FSMC: 39 candidates in 4 batched runs; lambda 7.071, gamma 0.4243
+    x [9000.0, 9000.0, 9000.0, 90.0, 30.0, 9.0], span [0.6864, 1.284, 2.654, 1.412, 2.287, 33.23]; objective 5.959 %, RMS
+    error 5.90 %, start-up overshoot 1.43 % (undisturbed)', 'SMC: lambda 7.071 (PD+FSMC''s surface), K [22.53, 18.53, 94.88,
+    39.19, 71.77, 4943.0] (acceleration units), phi [0.09012, 0.07412, 0.3795, 0.1568, 0.2871, 19.77]: K T / phi = 0.5', 'Disturbance
+    reference sigma [4.347, 4.249, 0.5299, 1.2566, 9.2149, 3.194] N (RMS of the calibrated PD''s undisturbed force)']
 report_lines: ['What the paper does not print is calibrated offline, on the undisturbed plant only (`contibot_analysis.calibrate`,
     module docstring for every step):', '', '- PD: 21 offline runs; kp [3000.0, 3000.0, 7324.22, 30.0, 10.0, 14.3051], kv
     [49.846, 13.9353, 19.016, 1.3005, 0.227684, 0.0366156]; start-up overshoot per coordinate [7.8, 7.8, 7.8, 7.8, 7.8, 7.83]
     % (mean 7.80 %)', '- PD keeps the paper''s 7.8 % with 1 period(s) of delay at gain margin 1.89, phase margin 33.0 deg:
-    short on gain margin 1.89 < 2 (python -m contibot_analysis.frontier shows what lower stiffness costs)', '- PD+FSMC: 39
-    candidates in 4 batched runs; lambda 7.071, gamma 0.4243 x [9000.0, 9000.0, 9000.0, 90.0, 30.0, 9.0], span [0.6864, 1.284,
-    2.654, 1.412, 2.287, 33.23]; objective 5.959 %, RMS error 5.90 %, start-up overshoot 1.43 % (undisturbed)', '- SMC: lambda
-    7.071 (PD+FSMC''s surface), K [22.53, 18.53, 94.88, 39.19, 71.77, 4943.0] (acceleration units), phi [0.09012, 0.07412,
-    0.3795, 0.1568, 0.2871, 19.77]: K T / phi = 0.5', '- Disturbance reference sigma [4.347, 4.249, 0.5299, 1.2566, 9.2149,
-    3.194] N (RMS of the calibrated PD''s undisturbed force)', '- PD loop linearised at rest: spectral radius 0.9886 at T
-    = 0.002 s, gain margin 4.36 (lockstep), 1.89 with one period of delay (radius 0.9890).', '- SMC bounds (acceleration units):
-    disturbance (3 sigma at level 0.4) [14.6, 15.3, 58.7, 22.3, 42.0, 3511.1], model error (+/-20 %) [4.2, 0.1, 20.4, 10.3,
-    17.8, 608.2], margin 1.2.', '- Parameters hash f79bc08592a68f4b; the search took 45.5 s.', '', 'PD+FSMC candidates (objective:
-    mean IAE / (|A| t_end) over the undisturbed run; admissible: stable, HF force <= 1 % of the RMS force, start-up overshoot
-    <= PD''s, the switch from PD steps the forces by <= 20 N):', '', '| lambda | gamma scale | objective % | RMS error % |
-    start-up overshoot % | HF force N | switch step N | stable |', '|---|---|---|---|---|---|---|---|', '| 2 | 0.01 | 7.713
-    | 7.99 | 3.12 | 0.231 | 0.131 | yes |', '| 2 | 0.03 | 7.615 | 7.85 | 2.99 | 0.241 | 0.132 | yes |', '| 2 | 0.1 | 7.492
-    | 7.51 | 3.25 | 0.292 | 0.291 | yes |', '| 2 | 0.3 | 7.366 | 6.80 | 3.47 | 0.226 | 0.191 | yes |', '| 2 | 1 | 7.325 |
-    5.45 | 3.74 | 0.113 | 0.181 | yes |', '| 2 | 3 | 16.598 | 18.66 | 9.39 | 126 | 0.186 | yes |', '| 5 | 0.01 | 8.056 | 9.21
-    | 2.72 | 0.0925 | 0.117 | yes |', '| 5 | 0.03 | 8.081 | 9.16 | 2.57 | 0.138 | 0.117 | yes |', '| 5 | 0.1 | 7.576 | 8.27
-    | 2.33 | 0.213 | 0.133 | yes |', '| 5 | 0.3 | 6.558 | 6.59 | 1.81 | 0.0278 | 0.139 | yes |', '| 5 | 1 | 12.299 | 16.67
-    | 7.63 | 124 | 0.231 | yes |', '| 5 | 3 | 15.126 | 16.98 | 8.06 | 126 | 0.222 | yes |', '| 10 | 0.01 | 8.471 | 9.48 |
-    2.87 | 0.173 | 0.104 | yes |', '| 10 | 0.03 | 8.252 | 9.16 | 2.71 | 0.205 | 0.106 | yes |', '| 10 | 0.1 | 7.566 | 8.20
-    | 2.30 | 0.176 | 0.119 | yes |', '| 10 | 0.3 | 6.357 | 6.65 | 1.77 | 0.18 | 0.11 | yes |', '| 10 | 1 | 13.148 | 15.15
-    | 6.94 | 122 | 0.21 | yes |', '| 10 | 3 | 14.068 | 16.10 | 9.07 | 124 | 0.387 | yes |', '| 20 | 0.01 | 8.625 | 9.81 |
-    4.65 | 0.225 | 0.164 | yes |', '| 20 | 0.03 | 8.856 | 10.23 | 4.60 | 0.113 | 0.156 | yes |', '| 20 | 0.1 | 7.860 | 9.00
+    short on gain margin 1.89 < 2 (python -m contibot_analysis.frontier shows what lower stiffness costs)', '- Noise hold
+    time: none reaches the paper''s 22 % with PD (mean of seeds [1, 2, 3, 4, 5], additive noise at level 0.4: 0.002 s 8.14
+    %, 0.005 s 8.53 %, 0.01 s 8.91 %, 0.02 s 9.20 %, 0.05 s 9.76 %, 0.1 s 10.53 %, 0.2 s 10.75 %, 0.5 s 10.77 %); the most
+    is 10.77 % at 0.5 s: once a sample is held over the start-up peak (the first few tenths of a second) a longer hold changes
+    nothing, and noise of 40 % of PD''s RMS force is small beside its start-up forces. The plant''s default 0.01 s stays',
+  '- PD+FSMC: 39 candidates in 4 batched runs; lambda 7.071, gamma 0.4243 x [9000.0, 9000.0, 9000.0, 90.0, 30.0, 9.0], span
+    [0.6864, 1.284, 2.654, 1.412, 2.287, 33.23]; objective 5.959 %, RMS error 5.90 %, start-up overshoot 1.43 % (undisturbed)',
+  '- SMC: lambda 7.071 (PD+FSMC''s surface), K [22.53, 18.53, 94.88, 39.19, 71.77, 4943.0] (acceleration units), phi [0.09012,
+    0.07412, 0.3795, 0.1568, 0.2871, 19.77]: K T / phi = 0.5', '- Disturbance reference sigma [4.347, 4.249, 0.5299, 1.2566,
+    9.2149, 3.194] N (RMS of the calibrated PD''s undisturbed force)', '- PD loop linearised at rest: spectral radius 0.9886
+    at T = 0.002 s, gain margin 4.36 (lockstep), 1.89 with one period of delay (radius 0.9890).', '- SMC bounds (acceleration
+    units): disturbance (3 sigma at level 0.4) [14.6, 15.3, 58.7, 22.3, 42.0, 3511.1], model error (+/-20 %) [4.2, 0.1, 20.4,
+    10.3, 17.8, 608.2], margin 1.2.', '- Parameters hash f79bc08592a68f4b; the search took 36.9 s.', '', 'PD+FSMC candidates
+    (objective: mean IAE / (|A| t_end) over the undisturbed run; admissible: stable, HF force <= 1 % of the RMS force, start-up
+    overshoot <= PD''s, the switch from PD steps the forces by <= 20 N):', '', '| lambda | gamma scale | objective % | RMS
+    error % | start-up overshoot % | HF force N | switch step N | stable |', '|---|---|---|---|---|---|---|---|', '| 2 | 0.01
+    | 7.713 | 7.99 | 3.12 | 0.231 | 0.131 | yes |', '| 2 | 0.03 | 7.615 | 7.85 | 2.99 | 0.241 | 0.132 | yes |', '| 2 | 0.1
+    | 7.492 | 7.51 | 3.25 | 0.292 | 0.291 | yes |', '| 2 | 0.3 | 7.366 | 6.80 | 3.47 | 0.226 | 0.191 | yes |', '| 2 | 1 |
+    7.325 | 5.45 | 3.74 | 0.113 | 0.181 | yes |', '| 2 | 3 | 16.598 | 18.66 | 9.39 | 126 | 0.186 | yes |', '| 5 | 0.01 | 8.056
+    | 9.21 | 2.72 | 0.0925 | 0.117 | yes |', '| 5 | 0.03 | 8.081 | 9.16 | 2.57 | 0.138 | 0.117 | yes |', '| 5 | 0.1 | 7.576
+    | 8.27 | 2.33 | 0.213 | 0.133 | yes |', '| 5 | 0.3 | 6.558 | 6.59 | 1.81 | 0.0278 | 0.139 | yes |', '| 5 | 1 | 12.299
+    | 16.67 | 7.63 | 124 | 0.231 | yes |', '| 5 | 3 | 15.126 | 16.98 | 8.06 | 126 | 0.222 | yes |', '| 10 | 0.01 | 8.471 |
+    9.48 | 2.87 | 0.173 | 0.104 | yes |', '| 10 | 0.03 | 8.252 | 9.16 | 2.71 | 0.205 | 0.106 | yes |', '| 10 | 0.1 | 7.566
+    | 8.20 | 2.30 | 0.176 | 0.119 | yes |', '| 10 | 0.3 | 6.357 | 6.65 | 1.77 | 0.18 | 0.11 | yes |', '| 10 | 1 | 13.148 |
+    15.15 | 6.94 | 122 | 0.21 | yes |', '| 10 | 3 | 14.068 | 16.10 | 9.07 | 124 | 0.387 | yes |', '| 20 | 0.01 | 8.625 | 9.81
+    | 4.65 | 0.225 | 0.164 | yes |', '| 20 | 0.03 | 8.856 | 10.23 | 4.60 | 0.113 | 0.156 | yes |', '| 20 | 0.1 | 7.860 | 9.00
     | 4.50 | 0.0702 | 0.141 | yes |', '| 20 | 0.3 | 5.375 | 5.39 | 4.85 | 0.153 | 0.249 | yes |', '| 20 | 1 | 12.824 | 14.98
     | 12.79 | 116 | 0.387 | yes |', '| 20 | 3 | 13.114 | 14.97 | 17.08 | 117 | 0.864 | yes |', '| 40 | 0.01 | 9.642 | 10.35
     | 7.36 | 0.0781 | 0.184 | yes |', '| 40 | 0.03 | 9.332 | 9.85 | 7.92 | 0.152 | 0.191 | yes |', '| 40 | 0.1 | 8.066 | 8.32

@@ -27,6 +27,10 @@ import numpy as np
 # and config/plant.yaml hold the same values, a test checks it).
 SIGMA_REFERENCE = "RMS of the calibrated PD's undisturbed force per actuator (analysed window)"
 DEFAULT_SIGMA = (4.347, 4.249, 0.5299, 1.2566, 9.2149, 3.194)
+# How long one noise sample is held [s]: the paper gives no bandwidth. The calibration
+# looks for the hold at which PD's disturbed start-up overshoot is the paper's 22 % and
+# finds none in additive mode (contibot_analysis.calibrate, step 3): so this stays.
+DEFAULT_SAMPLE_TIME = 0.01
 
 
 class Mode(str, Enum):
@@ -46,7 +50,7 @@ class BandLimitedNoise:
     sigma : (6,) reference force per actuator of the additive mode [N], > 0
     """
 
-    def __init__(self, level: float, sample_time: float = 0.01, seed: int = 0,
+    def __init__(self, level: float, sample_time: float = DEFAULT_SAMPLE_TIME, seed: int = 0,
                  mode: Mode | str = Mode.ADDITIVE, sigma: Sequence[float] = DEFAULT_SIGMA) -> None:
         if not (math.isfinite(level) and level >= 0.0):
             raise ValueError(f"disturbance level must be finite and >= 0, got {level}")

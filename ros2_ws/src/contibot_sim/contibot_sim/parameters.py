@@ -11,7 +11,7 @@ from __future__ import annotations
 from contibot_common.params import Spec
 
 from .actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
-from .disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
+from .disturbance import DEFAULT_SAMPLE_TIME, DEFAULT_SIGMA, SIGMA_REFERENCE
 from .dynamics import ContinuumParams
 
 DEFAULT = ContinuumParams()
@@ -57,7 +57,8 @@ PLANT = [
          "every controller; multiplicative: level x |force|", choices=("additive", "multiplicative")),
     Spec("disturbance_sigma", list(DEFAULT_SIGMA), "additive mode: noise standard deviation per "
          f"actuator at level 1 ({SIGMA_REFERENCE}) [N]", 0.0, 1e6, open_lo=True, length=6),
-    Spec("disturbance_sample_time", 0.01, "noise sample hold time [s]", 0.0, 1.0, open_lo=True),
+    Spec("disturbance_sample_time", DEFAULT_SAMPLE_TIME, "noise sample hold time [s]", 0.0, 1.0,
+         open_lo=True),
     Spec("disturbance_seed", 1, "noise seed", 0, 2**31 - 1),
     Spec("initial_offset", [0.0] * 6, "initial position relative to the gravity rest state "
          "[m, m, m, rad, rad, rad]; applies at start and reset", -1.0, 1.0, length=6),
