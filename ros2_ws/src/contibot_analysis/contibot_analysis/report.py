@@ -141,7 +141,8 @@ def timing_cases(study: dict, delay: int) -> list[dict]:
     """The study's timing runs at one delay as cases (``claims.claims`` takes them): one seed each."""
     return [{"controller": t["law"], "disturbance": r["disturbance"], "mode": study.get("mode"),
              "seed": t["seed"] if r["disturbance"] > 0 else None, "model_error": False, "summary": r["summary"]}
-            for t in study.get("timing") or [] for r in t["rows"] if r["delay"] == delay and "summary" in r]
+            for t in study.get("timing") or [] for r in t["rows"]
+            if r["delay"] == delay and "summary" in r and "rate" not in r]
 
 
 def runs_delay(cases: list[dict]) -> int | None:

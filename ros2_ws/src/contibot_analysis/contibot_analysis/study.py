@@ -19,8 +19,9 @@ the single loop by a test), with the gains of the parameters file:
 - the robustness sweep (``sweep``): plants drawn within +/-20 % with the calibrated gains;
 - timing: every controller with 0 to 3 periods of actuation delay (the idealised loop,
   a real stack's read-update-write, the plant's default, then one and two periods more:
-  the robustness the calibration asks for), undisturbed and at ``--level`` with seed 1;
-  its delay-0 runs are the claims table's idealised column.
+  the robustness the calibration asks for), undisturbed and at ``--level`` with seed 1,
+  and undisturbed at 200 Hz, with each law's margins (gain, phase, delay) on the plant's
+  default delay; its 500 Hz delay-0 runs are the claims table's idealised column.
 
 Writes ``study.json`` (cases, curves, report lines, figure names), ``study_traces.npz``
 (seed-1 and undisturbed trajectories for the lockstep check) and the figures.
@@ -61,6 +62,7 @@ LAMBDAS = (5.0, 10.0, 14.14, 20.0, 28.28, 40.0, 56.57)
 LEVEL_FACTORS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)
 SWEEP_SPREAD = 0.2        # the sweep's plants: masses and springs within +/- 20 % of the nominal
 DELAYS = (0, 1, 2, 3)     # actuation delays of the timing runs [periods]: idealised, a real loop, +1, +2
+SLOW_RATE = 200.0         # the timing runs' second rate [Hz], undisturbed (realtime's default)
 
 
 def gains(params: dict, law: str) -> dict:
@@ -139,8 +141,14 @@ def lambda_job(values: dict, level: float, seeds: list[int], mode: str, sigma: l
 def timing_job(law: str, values: dict, level: float, seed: int, mode: str, sigma: list[float],
                duration: float) -> dict:
     """One controller on each actuation delay of DELAYS (the plant's actuation_delay, the
-    offline loop equal to lockstep), undisturbed and at ``level`` with ``seed``. Each row
-    has the table's figures and the whole summary (the claims on the idealised loop)."""
+    offline loop equal to lockstep), undisturbed and at ``level`` with ``seed``, at the
+    calibrated 500 Hz; then undisturbed at SLOW_RATE. Each 500 Hz row has the table's
+    figures and the whole summary (the claims on the idealised loop). With them, the
+    margins of the law's linear part at both rates on the plant's default delay
+    (``margins.law_margins``; PD+FSMC adapts and has none)."""
+    from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY
+
+    from .margins import law_margins
     ref = Reference()
     keys = ("overshoot_startup_pct", "rms_error_pct", "diverged", "fault")
     rows = []
@@ -153,7 +161,15 @@ def timing_job(law: str, values: dict, level: float, seed: int, mode: str, sigma
                                else None)
             nominal_q = trace.q if lv == 0.0 else nominal_q
             rows.append({"delay": delay, "disturbance": lv, **{k: summary[k] for k in keys}, "summary": summary})
-    return {"law": law, "seed": seed, "rows": rows}
+    for delay in DELAYS:
+        trace = simulate(registry.build(law, values), ref, duration=duration, period=1.0 / SLOW_RATE,
+                         delay_periods=delay, stop_on_fault=True)
+        summary = _summary(trace)
+        rows.append({"delay": delay, "disturbance": 0.0, "rate": SLOW_RATE, **{k: summary[k] for k in keys}})
+    margins = {} if law == "pd_fsmc" else {
+        f"{rate:g}": law_margins(registry.build(law, values), 1.0 / rate, DEFAULT_ACTUATION_DELAY).as_dict()
+        for rate in (500.0, SLOW_RATE)}
+    return {"law": law, "seed": seed, "rows": rows, "margins": margins, "margins_delay": DEFAULT_ACTUATION_DELAY}
 
 
 def sweep_job(law: str, values: dict, plants: int, level: float, mode: str, duration: float) -> dict:

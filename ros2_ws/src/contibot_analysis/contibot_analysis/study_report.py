@@ -158,6 +158,7 @@ def timing_lines(study: dict) -> list[str]:
     if not timing:
         return []
     delays = sorted({r["delay"] for t in timing for r in t["rows"]})
+    slow = sorted({r["rate"] for t in timing for r in t["rows"] if "rate" in r})
     level = study["level"]
     head = []
     for d in delays:
@@ -167,7 +168,8 @@ def timing_lines(study: dict) -> list[str]:
     cell = {}
     for t in timing:
         for r in t["rows"]:
-            cell[(t["law"], r["delay"], r["disturbance"] > 0)] = r
+            if "rate" not in r:
+                cell[(t["law"], r["delay"], r["disturbance"] > 0)] = r
         lines.append(f"| {NAMES.get(t['law'], t['law'])} | " + " | ".join(
             _timing_cell(cell.get((t["law"], d, noisy))) for d in delays for noisy in (False, True)) + " |")
     said = []
@@ -190,6 +192,44 @@ def timing_lines(study: dict) -> list[str]:
         said.append(f"delay {d}: {verdict}")
     lines += ["", "The paper's claim that PD+FSMC tracks better than PD (lower RMS error, undisturbed and "
               "disturbed, as in the claims table), per delay: " + "; ".join(said) + "."]
+    for rate in slow:
+        lines += ["", f"At {rate:g} Hz with the same gains, undisturbed (start-up overshoot % / RMS error %):", "",
+                  "| controller | " + " | ".join(f"delay {d}" for d in delays) + " |", "|---|" + "---|" * len(delays)]
+        for t in timing:
+            got = {r["delay"]: r for r in t["rows"] if r.get("rate") == rate}
+            lines.append(f"| {NAMES.get(t['law'], t['law'])} | "
+                         + " | ".join(_timing_cell(got.get(d)) for d in delays) + " |")
+    return lines + margin_lines(timing, delays, slow)
+
+
+def margin_lines(timing: list[dict], delays: list[int], slow: list[float]) -> list[str]:
+    """Per controller and rate: gain, phase and delay margin of the linear part on the
+    plant's default delay, and the delays of the timing runs it stayed stable with."""
+    if not any(t.get("margins") is not None for t in timing):
+        return []
+    d0 = next((t["margins_delay"] for t in timing if "margins_delay" in t), 1)
+    rates = [500.0, *slow]
+    head = [f"{r:g} Hz: gain margin, phase margin, delay margin; stable with" for r in rates]
+    lines = ["", f"Margins of each controller's linear part at rest with {d0} period(s) of actuation delay "
+             "(`contibot_analysis.margins.law_margins`; the delay margin is how much more delay it keeps "
+             "stable), and the delays of the runs above it stayed stable with (undisturbed):", "",
+             "| controller | " + " | ".join(head) + " |", "|---|" + "---|" * len(rates)]
+    for t in timing:
+        cells = []
+        for rate in rates:
+            stable = [r["delay"] for r in t["rows"] if r["disturbance"] == 0 and not r["diverged"]
+                      and (r.get("rate") == rate if rate != 500.0 else "rate" not in r)]
+            ran = f"{', '.join(map(str, stable)) or 'none'} of {', '.join(map(str, delays))}"
+            m = (t.get("margins") or {}).get(f"{rate:g}")
+            if m is None:
+                cells.append(f"adaptive: no fixed linear part; stable with delay {ran}")
+            elif m["radius"] >= 1.0:
+                cells.append(f"unstable; stable with delay {ran}")
+            else:
+                cells.append(f"{m['gain_margin']:.2f}, {m['phase_margin_deg']:.0f} deg, "
+                             f"{m['delay_margin_periods']:.2f} periods ({m['delay_margin_ms']:.1f} ms); "
+                             f"stable with delay {ran}")
+        lines.append(f"| {NAMES.get(t['law'], t['law'])} | " + " | ".join(cells) + " |")
     return lines
 
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from contibot_analysis.report import claims_section, runs_delay, timing_cases
-from contibot_analysis.study import DELAYS, gains, lambda_job, level_job, seeds_job, timing_job
+from contibot_analysis.study import DELAYS, SLOW_RATE, gains, lambda_job, level_job, seeds_job, timing_job
 from contibot_analysis.study_report import timing_lines
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
@@ -49,8 +49,18 @@ def test_timing_runs_are_the_delayed_closed_loop_and_the_report_says_per_delay()
     values = {law: defaults(law) for law in ("pd", "pd_fsmc")}
     timing = [timing_job(law, values[law], 0.4, 1, "additive", SIGMA, 3.0) for law in values]
     for t in timing:
-        assert [(r["delay"], r["disturbance"]) for r in t["rows"]] == [(d, lv) for d in DELAYS for lv in (0.0, 0.4)]
-    pd = {(r["delay"], r["disturbance"]): r for r in timing[0]["rows"]}
+        assert [(r["delay"], r["disturbance"], r.get("rate")) for r in t["rows"]] == \
+            [(d, lv, None) for d in DELAYS for lv in (0.0, 0.4)] + [(d, 0.0, SLOW_RATE) for d in DELAYS]
+    pd = {(r["delay"], r["disturbance"]): r for r in timing[0]["rows"] if "rate" not in r}
+    slow = {r["delay"]: r for r in timing[0]["rows"] if "rate" in r}
+    trace = simulate(build("pd", values["pd"]), Reference(), duration=3.0, period=1 / SLOW_RATE, delay_periods=0)
+    e = trace.q_ref - trace.q
+    w = trace.t >= 2.0
+    rms = np.mean(np.sqrt(np.mean(e[w] ** 2, axis=0)) / Reference().amplitude * 100)
+    assert slow[0]["rms_error_pct"] == pytest.approx(rms, rel=1e-12) and slow[1]["diverged"]
+    from contibot_analysis.margins import law_margins
+    assert timing[0]["margins"]["500"] == law_margins(build("pd", values["pd"]), 0.002, 1).as_dict()
+    assert timing[1]["margins"] == {}          # PD+FSMC adapts: no fixed linear part
     trace = simulate(build("pd", values["pd"]), Reference(), duration=3.0, delay_periods=1)
     e = trace.q_ref - trace.q
     w = trace.t >= 2.0
@@ -60,11 +70,15 @@ def test_timing_runs_are_the_delayed_closed_loop_and_the_report_says_per_delay()
     lines = timing_lines({"timing": timing, "level": 0.4})
     assert lines[0].startswith("| controller | delay 0 (idealised), undisturbed | delay 0, level 0.4 |")
     assert "| PD | " in lines[2] and "diverged" in lines[2]
-    claim = lines[-1]
+    claim = next(x for x in lines if x.startswith("The paper's claim that PD+FSMC tracks better"))
     assert "delay 0: holds: RMS error" in claim, claim
     assert "delay 1: holds: RMS error" in claim and "PD's 2.18 times" in claim, claim
     assert "delay 2: does not hold: RMS error" in claim, claim
     assert "delay 3: does not hold (PD+FSMC diverges)" in claim, claim
+    margins = lines[lines.index(next(x for x in lines if x.startswith("Margins of each"))):]
+    assert margins[4].startswith("| PD | 1.89, 33 deg, 1.14 periods (2.3 ms); stable with delay 0, 1, 2 of "
+                                 "0, 1, 2, 3 | unstable; stable with delay 0 of 0, 1, 2, 3 |"), margins
+    assert "adaptive: no fixed linear part" in margins[5], margins
 
 
 def test_the_claims_table_shows_the_runs_timing_beside_the_idealised_loop():
