@@ -411,7 +411,7 @@ def _switch_steps(kp, kv, values: dict, n: int, s: Settings, switch_time: float)
     pd = registry.build("pd", {"kp": list(kp), "kv": list(kv)}, batch=n)
     fsmc = registry.build("pd_fsmc", values, batch=n)
     fsmc.reset()
-    fsmc.adapting = False
+    fsmc.adaptation_enabled = False
     jump = np.zeros(n)
     last = None
     line = deque(np.zeros((n, 6)) for _ in range(s.delay))     # the plant's actuation delay
@@ -422,7 +422,7 @@ def _switch_steps(kp, kv, values: dict, n: int, s: Settings, switch_time: float)
             r = ref.sample(t)
             dt = s.period if k else 0.0
             if t >= switch_time - 1e-12:
-                fsmc.adapting = True
+                fsmc.adaptation_enabled = True
             u_pd, u_fs = pd.update(t, dt, q, q_dot, r).u, fsmc.update(t, dt, q, q_dot, r).u
             alpha = min(1.0, max(0.0, (t - switch_time + s.period) / s.blend_time))
             u = (1.0 - alpha) * u_pd + alpha * u_fs

@@ -26,6 +26,7 @@ from contibot_control import registry
 from contibot_control.fuzzy import Shape
 from contibot_control.law_base import ReferenceSample
 from contibot_sim import compiled, dynamics
+from contibot_sim.dynamics import N_COEFFS
 
 LAW_IDS = {"pd": 0, "smc": 1, "pd_fsmc": 2}
 # rows of a plant's gains G[i] (10, 6)
@@ -89,7 +90,7 @@ def _fuzzy(i, j, S, TH, centers, spacing, gaussian, Z):
     return f
 
 
-def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U):
+def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adaptation_enabled, TH, V, centers, spacing, gaussian, W, Z, U):
     """One law's update for plant i: forces U[i]; adaptive states TH[i], V[i] updated."""
     q = to_fixed_tuple(Q[i], 6)
     q_dot = to_fixed_tuple(Q_DOT[i], 6)
@@ -105,7 +106,7 @@ def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spa
         for j in range(6):
             w[_TAU, j] = G[KP, j] * w[_E, j] + G[KV, j] * w[_E_DOT, j]
     else:
-        D, rhs = dynamics._kernel(q, q_dot, None, to_fixed_tuple(cm, 32), math.sin, math.cos)
+        D, rhs = dynamics._kernel(q, q_dot, None, to_fixed_tuple(cm, N_COEFFS), math.sin, math.cos)
         if law == 1:                                    # SMC
             for j in range(6):
                 w[_A, j] = R[2, j] + G[LAM, j] * w[_E_DOT, j]
@@ -125,7 +126,7 @@ def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spa
                     u_st = G[K1, j] * math.sqrt(abs(S)) * sgn + V[i, j]
                 w[_B, j] = G[K, j] * _clip(S / G[PHI, j], -1.0, 1.0) + u_st
                 w[_A, j] = G[KP, j] * w[_E, j] + G[KV, j] * w[_E_DOT, j] + f
-                if adapting:                            # after their use: the output depends on the past
+                if adaptation_enabled:                            # after their use: the output depends on the past
                     step = G[GAMMA, j] * S * dt
                     for m in range(centers.shape[2]):
                         TH[i, j, m] = _clip(TH[i, j, m] + step * Z[i, m], -G[THETA_MAX, j], G[THETA_MAX, j])
@@ -139,9 +140,9 @@ def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spa
         U[i, j] = u[j]
 
 
-def _laws_step(law, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U):
+def _laws_step(law, Q, Q_DOT, R, GG, cm, l, dt, adaptation_enabled, TH, V, centers, spacing, gaussian, W, Z, U):
     for i in prange(Q.shape[0]):
-        _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adapting, TH, V, centers, spacing, gaussian, W, Z, U)
+        _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adaptation_enabled, TH, V, centers, spacing, gaussian, W, Z, U)
 
 
 def _compiled_step():
@@ -205,7 +206,7 @@ class BatchLaw:
         self.v = np.zeros((n, 6))
         self._w = np.zeros((n, 6, 6))
         self._z = np.zeros((n, self.centers.shape[2]))
-        self.adapting = True
+        self.adaptation_enabled = True
 
     @classmethod
     def make(cls, name: str, values: dict, n: int) -> BatchLaw | None:
@@ -222,7 +223,7 @@ class BatchLaw:
         u = np.empty((self.n, 6))
         self._run(LAW_IDS[self.name], np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(q_dot, dtype=float),
                   np.array([ref.q_ref, ref.q_ref_dot, ref.q_ref_ddot], dtype=float), self.G, self.cm, self.l, float(dt),
-                  self.adapting, self.theta, self.v, self.centers, self.spacing, self.gaussian, self._w,
+                  self.adaptation_enabled, self.theta, self.v, self.centers, self.spacing, self.gaussian, self._w,
                   self._z, u)
         return BatchOutput(u)
 

@@ -118,7 +118,7 @@ class ControllerNode(Node):
             if active and cold:
                 self._activate(stamp_key(msg.stamp))
         self.active = active
-        self.law.adapting = active
+        self.law.adaptation_enabled = active
         pair, self._newest_pair = self._newest_pair, None
         if active and pair is not None and stamp_key(pair[0][0].header.stamp) >= self._from_key:
             self._compute(*pair)
@@ -143,7 +143,7 @@ class ControllerNode(Node):
         """Post-set: the law with the new values, keeping what it adapted."""
         new = registry.build(self.law_name, self.params.values)
         registry.carry_state(self.law, new)
-        new.adapting = self.active
+        new.adaptation_enabled = self.active
         self.law = new
         if "standby" in changes and not self.active:
             self._activate()       # hot from now on, or cold: from a clean law either way

@@ -26,7 +26,7 @@ from .law_base import ControlOutput, ReferenceSample, errors, positive, to_actua
 
 class CTCLaw:
     name = "ctc"
-    adapting = True   # no adaptive state: nothing to freeze in standby
+    adaptation_enabled = True   # the standby switch of adaptive states; this law has none
 
     def __init__(self, kp=400.0, kv=40.0, model: ContinuumParams | None = None,
                  delay_periods: float = 0.0) -> None:

@@ -46,7 +46,8 @@ class ControlLaw(Protocol):
     """reset() then update() once per control period, like a ros2_control controller."""
 
     name: str
-    adapting: bool   # False freezes adaptive states (a standby controller: anti-windup)
+    adaptation_enabled: bool   # False holds the adaptive states, where a law has any (a standby
+                               # controller: anti-windup); laws without any ignore it
 
     def reset(self) -> None:
         """Forget internal state (integrators, adapted weights)."""

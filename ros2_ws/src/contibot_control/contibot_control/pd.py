@@ -22,7 +22,7 @@ DEFAULT_KV = [49.846, 13.9353, 19.016, 1.3005, 0.227684, 0.0366156]
 
 class PDLaw:
     name = "pd"
-    adapting = True   # no adaptive state: nothing to freeze in standby
+    adaptation_enabled = True   # the standby switch of adaptive states; this law has none
 
     def __init__(self, kp=DEFAULT_KP, kv=DEFAULT_KV, geometry: ContinuumParams | None = None) -> None:
         self.kp = positive("kp", kp)

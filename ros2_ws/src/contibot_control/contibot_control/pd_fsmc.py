@@ -59,7 +59,7 @@ class PDFSMCLaw:
         self.v = np.zeros(6 if batch is None else (batch, 6))   # super-twisting integrals
         # Anti-windup for a standby controller: while another law drives the robot the
         # error is not this law's doing, so its adaptive states must not integrate it.
-        self.adapting = True
+        self.adaptation_enabled = True
 
     def reset(self) -> None:
         self.fuzzy.reset()
@@ -77,7 +77,7 @@ class PDFSMCLaw:
         tau_sliding = ModelTerms(q, q_dot, self.model).times(self.k * np.clip(S / self.phi, -1.0, 1.0) + u_st)
         tau = tau_pd + tau_fuzzy + tau_sliding
         # Update the adaptive states after using them: the output depends on the past only.
-        if self.adapting:
+        if self.adaptation_enabled:
             self.fuzzy.adapt(S, zeta, dt)
             self.v = np.where(inside, self.v + self.k2 * sgn * dt, self.v)
         return ControlOutput(u=to_actuators(q, tau, self.model), tau=tau, error=e, error_rate=e_dot,

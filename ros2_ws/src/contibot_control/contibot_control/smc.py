@@ -40,7 +40,7 @@ def boundary_layer_ratio(k, phi, period: float) -> np.ndarray:
 
 class SMCLaw:
     name = "smc"
-    adapting = True   # no adaptive state: nothing to freeze in standby
+    adaptation_enabled = True   # the standby switch of adaptive states; this law has none
 
     def __init__(self, lam=DEFAULT_LAMBDA, k=DEFAULT_K, phi=DEFAULT_PHI,
                  model: ContinuumParams | None = None) -> None:

@@ -37,7 +37,7 @@ class BatchPlant:
             raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         self.n = len(params)
         self.coeffs = batch_coeffs(params)
-        self._carray = np.ascontiguousarray([p._carray for p in params])     # (N, 32)
+        self._carray = np.ascontiguousarray([p._carray for p in params])     # (N, N_COEFFS)
         self.dt = float(dt)
         self.integrator = integrator
         self._step = INTEGRATORS[integrator]

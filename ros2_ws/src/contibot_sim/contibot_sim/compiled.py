@@ -41,7 +41,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import dynamics, integrators
-from .dynamics import _accelerations
+from .dynamics import N_COEFFS, _accelerations
 
 ENV_DISABLE = "CONTIBOT_NO_NUMBA"
 INTEGRATOR_NAMES = ("rk4", "semi_implicit_euler")
@@ -137,7 +137,7 @@ def _advance(method, q, q_dot, u, c, tau_ext, dt, n):
 
     Returns (steps done, q, q_dot, the next state: the rejected one when done < n).
     """
-    cc = to_fixed_tuple(c, 32)
+    cc = to_fixed_tuple(c, N_COEFFS)
     x, v = q, q_dot
     for k in range(n):
         xn, vn = _step(method, _accel, x, v, dt, u, cc, tau_ext)
@@ -148,12 +148,12 @@ def _advance(method, q, q_dot, u, c, tau_ext, dt, n):
 
 
 def _batch_advance(method, Q, Q_DOT, U, C, dt, n):
-    """n steps of N plants in place: Q, Q_DOT (N, 6), U (N, 6) held, C (N, 32)."""
+    """n steps of N plants in place: Q, Q_DOT (N, 6), U (N, 6) held, C (N, N_COEFFS)."""
     for i in prange(Q.shape[0]):
         x = to_fixed_tuple(Q[i], 6)
         v = to_fixed_tuple(Q_DOT[i], 6)
         u = to_fixed_tuple(U[i], 6)
-        c = to_fixed_tuple(C[i], 32)
+        c = to_fixed_tuple(C[i], N_COEFFS)
         for _ in range(n):
             x, v = _step(method, _accel, x, v, dt, u, c, None)
         for j in range(6):
@@ -173,7 +173,7 @@ def _batch_advance(method, Q, Q_DOT, U, C, dt, n):
 # (a constant), so that LLVM sees that no row overlaps another.
 
 LANES = 128
-_RQ, _RV, _RU, _RC = 0, 6, 12, 18             # rows of S: q, q_dot, u, c (32)
+_RQ, _RV, _RU, _RC = 0, 6, 12, 18             # rows of S: q, q_dot, u, c (N_COEFFS)
 _RIN, _ROUT = 50, 62                          # a stage's input (v, a) and output (v, a)
 _RSV, _RSA = 74, 92                           # the stages' velocities v2..v4, accelerations a1..a4
 _ROWS = 116
@@ -261,7 +261,7 @@ def _lanes_block(method, Q, Q_DOT, U, C, dt, n, b):
             S[(_RQ + j) * LANES + i] = Q[p, j]
             S[(_RV + j) * LANES + i] = Q_DOT[p, j]
             S[(_RU + j) * LANES + i] = U[p, j]
-        for j in range(32):
+        for j in range(N_COEFFS):
             S[(_RC + j) * LANES + i] = C[p, j]
     for _ in range(n):
         if method == 0:
@@ -308,7 +308,7 @@ class Kernels:
     def _fd_entry_for(self, plain: bool):
         import numba
         six = (0.0,) * 6
-        example = (six, six, six, np.ones(32), None if plain else six)
+        example = (six, six, six, np.ones(N_COEFFS), None if plain else six)
         self._fd(*example)                      # compiled, or loaded from the cache
         entry = self._fd.overloads[tuple(numba.typeof(a) for a in example)].entry_point
         self._fd_entry[plain] = entry
@@ -323,7 +323,7 @@ class Kernels:
 
     def batch_advance(self, integrator: str, Q: np.ndarray, Q_DOT: np.ndarray, U: np.ndarray,
                       C: np.ndarray, dt: float, n: int) -> None:
-        """n steps of N plants in place (all arrays C-contiguous float64, (N, 6) / (N, 32))."""
+        """n steps of N plants in place (all arrays C-contiguous float64, (N, 6) / (N, N_COEFFS))."""
         run = self._batch_lanes if Q.shape[0] >= LANES else self._batch
         run(INTEGRATOR_NAMES.index(integrator), Q, Q_DOT, U, C, float(dt), int(n))
 

@@ -87,6 +87,9 @@ class _Coeffs(NamedTuple):
     gtot: Any   # (m1 + m2 + m3) g
 
 
+N_COEFFS = len(_Coeffs._fields)   # the length of a plant's coefficient array (the compiled kernels')
+
+
 def _make_coeffs(m, inertia, k1, k2, c1, c2, s0, l, g) -> _Coeffs:
     return _Coeffs(*m, *inertia, *k1, *k2, *c1, *c2, *s0, l, g,
                    0.5 * l, m[1] + m[2], m[0] + m[1] + m[2], inertia[1] + inertia[2],
