@@ -72,6 +72,7 @@ from pathlib import Path
 
 import numpy as np
 
+from contibot_common.cli import number
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.manager_node import FALLBACK_LINE
 from contibot_control.registry import LAW_NAMES
@@ -115,16 +116,6 @@ class Parser(argparse.ArgumentParser):
         raise ArgumentError(message)
 
 
-def number(kind, lo, hi, what, open_lo=False):
-    def parse(text):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
-        if not math.isfinite(value) or value > hi or value < lo or (open_lo and value == lo):
-            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
-        return value
-    return parse
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import ast
-import math
 import os
 import re
 import sys
@@ -29,6 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from contibot_common.cli import number
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES
 from harness import (  # tools/ is on sys.path: the script's own folder
@@ -61,14 +61,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
-    def minutes(text):
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number of minutes > 0, got {text!r}") from None
-        if not math.isfinite(value) or value <= 0 or value > 24 * 60:
-            raise argparse.ArgumentTypeError(f"must be a number of minutes > 0 and <= 1440, got {text!r}")
-        return value
+    minutes = number(float, 0.0, 24 * 60, "a number of minutes > 0 and <= 1440", open_lo=True)
 
     def rate(text):
         if not text.isdigit() or not 50 <= int(text) <= 1000:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import ctypes
 import json
-import math
 import os
 import re
 import shutil
@@ -33,6 +32,7 @@ from pathlib import Path
 import yaml
 
 from contibot_bringup import run_report
+from contibot_common.cli import number
 from contibot_common.procfs import cpu_ticks
 from contibot_common.service_call import PendingCall
 from contibot_common.stamps import seconds as stamp_seconds
@@ -81,18 +81,6 @@ def _package_prefix(pkg: str) -> Path | None:
 
 
 # -- arguments ------------------------------------------------------------------------
-def _number(kind, lo: float, hi: float, what: str, open_lo: bool = False):
-    def convert(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
-        if isinstance(value, float) and not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
-        if value < lo or value > hi or (open_lo and value == lo):
-            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
-        return value
-    return convert
 
 
 def _namespace(text: str) -> str:
@@ -144,29 +132,29 @@ def parser() -> argparse.ArgumentParser:
                    "only these can be switched to, as ros2_control switches only loaded controllers")
     p.add_argument("--mode", choices=("realtime", "lockstep"), default="realtime",
                    help="plant mode (default realtime)")
-    p.add_argument("--duration", type=_number(float, 0, 1e7, "a number of seconds > 0", True),
+    p.add_argument("--duration", type=number(float, 0, 1e7, "a number of seconds > 0", True),
                    help="stop after this many wall-clock seconds (default: until Ctrl-C)")
-    p.add_argument("--sim-duration", type=_number(float, 0, 1e7, "a number of seconds > 0", True),
+    p.add_argument("--sim-duration", type=number(float, 0, 1e7, "a number of seconds > 0", True),
                    help="stop when the plant's simulated time reaches this (e.g. in lockstep)")
-    p.add_argument("--disturbance", type=_number(float, 0, 10, "a number from 0 to 10"), default=0.0,
+    p.add_argument("--disturbance", type=number(float, 0, 10, "a number from 0 to 10"), default=0.0,
                    help="band-limited noise level relative to the input, e.g. 0.4 (default 0)")
-    p.add_argument("--seed", type=_number(int, 0, 2**31 - 1, "a whole number from 0 to 2147483647"),
+    p.add_argument("--seed", type=number(int, 0, 2**31 - 1, "a whole number from 0 to 2147483647"),
                    default=1, help="disturbance seed (default 1)")
-    p.add_argument("--rate", type=_number(float, run_report.RATE_MIN, 1000, "a rate from 1 to 1000 Hz"),
+    p.add_argument("--rate", type=number(float, run_report.RATE_MIN, 1000, "a rate from 1 to 1000 Hz"),
                    help="plant publish (and control) rate [Hz] (default "
                    f"{run_report.DEFAULT_RATE['realtime']:g} in realtime, what two cores carry; "
                    f"{run_report.DEFAULT_RATE['lockstep']:g} in lockstep, the control period the "
                    "controllers are calibrated for, exact at any speed)")
     p.add_argument("--namespace", type=_namespace, default="", help="namespace of the robot")
-    p.add_argument("--robots", type=_number(int, 1, 32, "a whole number from 1 to 32"), default=0,
+    p.add_argument("--robots", type=number(int, 1, 32, "a whole number from 1 to 32"), default=0,
                    help="K robots robot1..robotK (under --namespace if given), one recorder for all")
     p.add_argument("--foxglove", action="store_true",
                    help="also serve the graph to Foxglove (ws://127.0.0.1:8765) and the browser panel "
                         "(http://127.0.0.1:8080/), and publish arm_markers; robot k of --robots K on "
                         "ports 8765+k-1 and 8080+k-1")
-    p.add_argument("--foxglove-port", type=_number(int, 1024, 65000, "a port from 1024 to 65000"), default=8765,
+    p.add_argument("--foxglove-port", type=number(int, 1024, 65000, "a port from 1024 to 65000"), default=8765,
                    help="WebSocket port of the first robot (default 8765)")
-    p.add_argument("--panel-port", type=_number(int, 1024, 65000, "a port from 1024 to 65000"), default=8080,
+    p.add_argument("--panel-port", type=number(int, 1024, 65000, "a port from 1024 to 65000"), default=8080,
                    help="panel HTTP port of the first robot (default 8080)")
     p.add_argument("--composed", action="store_true",
                    help="each robot's nodes in one process and one executor (a component container)")
@@ -182,12 +170,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--logs", type=Path, metavar="DIR",
                    help="node logs, kept (default: a new temporary folder, removed after a run that "
                    "ended ok, kept and named in the summary otherwise)")
-    p.add_argument("--ready-timeout", type=_number(float, 0, 3600, "seconds > 0", True), default=60.0,
+    p.add_argument("--ready-timeout", type=number(float, 0, 3600, "seconds > 0", True), default=60.0,
                    help="how long the graph may take to come up (default 60 s)")
-    p.add_argument("--stall-timeout", type=_number(float, 0, 3600, "seconds > 0", True), default=15.0,
+    p.add_argument("--stall-timeout", type=number(float, 0, 3600, "seconds > 0", True), default=15.0,
                    help="stop the run when a running plant's time has not advanced for this long "
                    "(default 15 s)")
-    p.add_argument("--status-interval", type=_number(float, 0, 86400, "a number of seconds >= 0"),
+    p.add_argument("--status-interval", type=number(float, 0, 86400, "a number of seconds >= 0"),
                    default=5.0, metavar="SECONDS",
                    help="while the graph runs, a status line per plant every SECONDS (robot time, rate "
                    "or real-time factor, late cycles, clamped, latency, active controller); 0: none "
