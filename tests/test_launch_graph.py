@@ -305,3 +305,28 @@ def test_at_sim_time_checks_its_value_and_bounds_its_wait():
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 1 and "waited 1.0 s for /clock to reach 1.0 s: no /clock message" in done.stderr, \
         done.stderr
+
+
+def test_a_node_that_cannot_start_ends_the_launch_with_one_line_and_nothing_left(tmp_path):
+    """contibot_control's executables shadowed by a prefix whose ``reference`` cannot be
+    run: the launcher says "cannot start a node" with the reason, stops what it had
+    started (the plant), prints its summary and exits 1, without a traceback."""
+    fake = tmp_path / "prefix"
+    index = fake / "share" / "ament_index" / "resource_index" / "packages"
+    index.mkdir(parents=True)
+    (index / "contibot_control").write_text("")
+    (fake / "lib" / "contibot_control").mkdir(parents=True)
+    (fake / "lib" / "contibot_control" / "reference").write_text("not a program\n")   # not executable
+    env = dict(os.environ, AMENT_PREFIX_PATH=f"{fake}{os.pathsep}{os.environ['AMENT_PREFIX_PATH']}")
+    marker = new_marker()
+    try:
+        done = subprocess.run([sys.executable, "-m", "contibot_bringup.launcher", "--mode", "lockstep",
+                               "--sim-duration", "1", "--logs", str(tmp_path / "logs")],
+                              env=marked_env(marker, env), capture_output=True, text=True, timeout=120)
+        out = done.stdout + done.stderr
+        assert done.returncode == 1, out
+        assert re.search(r"cannot start a node: \[Errno 13\] Permission denied: '.*reference'", out), out
+        assert "launch.sh: summary" in out and "Traceback" not in out, out
+        assert not marked(marker), marked(marker)          # the plant it had started is gone
+    finally:
+        kill_marked(marker)
