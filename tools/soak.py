@@ -10,7 +10,7 @@ minute and at the end (the start figures 10 s after the plant resumed): the plan
 periods, late cycles, command timeouts, refused and clamped commands, state-to-force
 latency; the recorder's losses (its "lost before this one" warnings while it runs, a
 lower bound as they are throttled; the exact count from
-its closing line at the end) and bag size; RSS and open file descriptors
+its recording.json at the end) and bag size; RSS and open file descriptors
 (/proc/<pid>/fd) of every node; and at the end a summary table with the RSS growth per
 node extrapolated to an hour. Every process it started is stopped (SIGINT, then SIGKILL)
 however it ends. Exit code 0 when the run was clean; 1 when a node died, the arm
@@ -20,7 +20,6 @@ was left; 2 for bad arguments; 128+N on signal N.
 from __future__ import annotations
 
 import argparse
-import ast
 import os
 import re
 import sys
@@ -28,6 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from contibot_bag.summary import read_summary
 from contibot_common.cli import number
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES
@@ -95,21 +95,6 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 def recorder_warned_losses(text: str) -> int:
     return sum(int(n) for n in re.findall(r"(\d+) message\(s\) lost before this one", text))
-
-
-def recorder_closing(text: str) -> dict | None:
-    m = re.search(r"bag closed: (\d+) messages in (\d+) file\(s\), per topic (\{.*?\}); lost (.*)$",
-                  text, re.MULTILINE)
-    if not m:
-        return None
-    lost_text = m.group(4).strip()
-    try:
-        lost = {} if lost_text == "none" else ast.literal_eval(lost_text)   # a dict literal
-        if not isinstance(lost, dict) or not all(isinstance(v, int) for v in lost.values()):
-            raise ValueError(lost_text)
-    except (ValueError, SyntaxError):
-        return None
-    return dict(messages=int(m.group(1)), files=int(m.group(2)), lost=lost)
 
 
 class Soak:
@@ -233,9 +218,13 @@ class Soak:
         self.faulted = self.faults()
 
     def stop(self) -> dict:
-        """The recorder first (its closing line has the exact losses), then the rest."""
+        """The recorder first (its recording.json has the exact losses), then the rest."""
         rc = self.procs.stop(self.nodes["recorder"], timeout=20.0)
-        closing = recorder_closing(self.procs.log(self.nodes["recorder"]))
+        try:
+            closing = read_summary(self.bag)
+        except ValueError as exc:
+            self.say(f"soak: {exc}")
+            closing = None
         left = self.procs.close()
         codes = {k: p.returncode for k, p in self.nodes.items()}
         return dict(recorder_rc=rc, closing=closing, left=left, codes=codes)
@@ -265,7 +254,7 @@ def summary(soak: Soak, stopped: dict) -> tuple[str, list[str]]:
     closing_lost = sum(closing["lost"].values()) if closing else 0
     at_stop = closing_lost if not warned else 0
     if closing is None:
-        rec_text = "no closing line"
+        rec_text = "no recording.json (the recorder did not close the bag)"
     else:
         rec_text = (f"{closing['messages']} messages in {closing['files']} file(s), "
                     f"{last['bag_bytes'] / 2**20:.1f} MiB; lost during the run {warned}"
@@ -297,7 +286,7 @@ def summary(soak: Soak, stopped: dict) -> tuple[str, list[str]]:
     if soak.faulted:
         problems.append(f"the arm faulted: {soak.faulted}")
     if closing is None:
-        problems.append("the recorder did not report its losses at close (no readable closing line)")
+        problems.append("the recorder did not report its losses at close (no readable recording.json)")
     elif warned:
         problems.append(f"the recorder lost messages during the run: {closing['lost']}")
     elif at_stop > 1:

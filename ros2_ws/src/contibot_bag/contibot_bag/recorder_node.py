@@ -38,6 +38,7 @@ from contibot_common.ros_params import ParameterSet
 
 from .bag import BagError, BagWriter, parse_custom_data
 from .parameters import RECORDER
+from .summary import SUMMARY_FILE, write_summary
 from .writer_thread import InlineBagWriter, ThreadedBagWriter
 
 IGNORED = {"/rosout", "/parameter_events"}
@@ -251,6 +252,14 @@ class Recorder(Node):
             lost[topic] = lost.get(topic, 0) + n
         self.get_logger().info(f"writer queue peak {self.writer.peak_queue_bytes} bytes "
                                f"(bound {self.params['max_queue_bytes']})")
+        # The closing figures as data, for the tools that supervise a recording (the log
+        # line is for people).
+        summary = {"messages": sum(counts.values()), "files": len(self.bag.files), "per_topic": counts,
+                   "lost": lost, "writer_queue_peak_bytes": self.writer.peak_queue_bytes}
+        try:
+            write_summary(self.bag.folder, summary)
+        except OSError as exc:
+            self.get_logger().error(f"cannot write {self.bag.folder / SUMMARY_FILE}: {exc}")
         self.get_logger().info(f"bag closed: {sum(counts.values())} messages in "
                                f"{len(self.bag.files)} file(s), per topic {counts}; "
                                f"lost {lost or 'none'}")

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import yaml
 
+from contibot_bag.summary import SUMMARY_FILE, read_summary
 from contibot_bringup import run_report
 from contibot_common.cli import number
 from contibot_common.procfs import cpu_ticks
@@ -887,17 +888,12 @@ class Launch:
                 f"{answering}; controller_manager relayed {said(f'{p}/actuator_forces')}. "
                 f"Logs in {self.logs}")
 
-    def _check_bag_complete(self, closed: str, plants: dict) -> None:
+    def _check_bag_complete(self, counts: dict[str, int], plants: dict) -> None:
         """Every state a plant published is in the bag (the plant's own count, +1 for its
-        t = 0 state): a recorder that fell behind and lost the end shows no sequence gap."""
-        import ast
+        t = 0 state): a recorder that fell behind and lost the end shows no sequence gap.
+        ``counts``: the recorder's messages per topic (its recording.json)."""
         if self.args.mode != "lockstep" or not self._plants_done():
             return      # only a plant that ended by itself sends its final count (stop())
-        try:
-            counts = ast.literal_eval(closed.split("per topic ", 1)[1].split("; lost", 1)[0])
-        except (IndexError, ValueError, SyntaxError):
-            self.failures.append(f"cannot read the recorder's counts from its log: {closed[:200]!r}")
-            return
         for ns, w in plants.items():
             if w.status is None:
                 continue
@@ -946,15 +942,21 @@ class Launch:
                 self.warnings.append(bump)
         for c in self.graph.children:
             if c.kind == "recorder":
-                closed = [ln for ln in c.log.read_text(errors="replace").splitlines() if "bag closed" in ln]
-                lines.append("  recorder: " + (closed[-1].split("bag closed: ", 1)[-1] if closed
-                                               else f"did not close its bag (see {c.log})"))
+                try:
+                    closed = read_summary(self.args.record)
+                except ValueError as exc:
+                    closed, why = None, str(exc)
+                else:
+                    why = f"did not close its bag (no {SUMMARY_FILE}; see {c.log})"
+                lines.append("  recorder: " + (
+                    f"{closed['messages']} messages in {closed['files']} file(s), per topic "
+                    f"{closed['per_topic']}; lost {closed['lost'] or 'none'}" if closed else why))
                 if not closed:
-                    self.failures.append("recorder did not close its bag")
-                elif "lost none" not in closed[-1]:
+                    self.failures.append(f"recorder {why}")
+                elif closed["lost"]:
                     self.failures.append("the recorder lost messages")
                 else:
-                    self._check_bag_complete(closed[-1], plants)
+                    self._check_bag_complete(closed["per_topic"], plants)
         for w in self.warnings:
             lines.append(f"  warning: {w}")
         if self.temporary_logs and not self.failures and not self.warnings:
