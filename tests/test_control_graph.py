@@ -472,3 +472,22 @@ def test_the_reference_is_sent_one_state_ahead(procs, probe):
     wait_for(lambda: list(newest(12 * PERIOD_NS).position) == list(doubled.q_ref), 10,
              "the sample sent ahead, re-sent with the new amplitude")
     send(5 * PERIOD_NS, [5 * PERIOD_NS], "time going back: its own sample at once")
+
+
+def test_the_states_the_reference_did_not_foresee_are_answered_without_a_re_send(procs, probe):
+    """At the second state of a run (and after a reset) the reference node sends two samples
+    back to back, the state's own and the next one's: the controller keeps both (it pairs
+    them by stamp), so that state is answered at once, not only when the lockstep plant
+    sends it again (here after 2 s, which no answer takes)."""
+    status = probe.collect(PlantStatus, "status")
+    states = probe.collect(JointState, "joint_states", qos=1000)
+    start_graph(procs, probe, active="pd", laws=("pd",), fallback="pd",
+                plant={"lockstep_resend": 2.0, "status_rate": 20.0})
+    wait_for(lambda: status and status[-1][1].sim_time > 0.2, 60, "0.2 s of lockstep")
+    before = status[-1][1].lockstep_resends        # (the first state waits for the graph)
+    assert call(probe, Trigger, "reset", Trigger.Request()).success
+    n = len(states)
+    wait_for(lambda: any(time_from_msg(m.header.stamp) > 0.2 for _, m in states[n:]), 60,
+             "0.2 s of lockstep after the reset")
+    wait_for(lambda: status[-1][1].sim_time > 0.2 and status[-1][0] > states[-1][0], 10, "a fresh status")
+    assert status[-1][1].lockstep_resends == before, (before, status[-1][1].lockstep_resends)

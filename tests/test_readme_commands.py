@@ -322,9 +322,9 @@ MAIN_JOBS = {
         ["ros2_ws/src/contibot_analysis/test/test_calibrate.py::test_calibration_reproduces_the_committed_file"]),
     ("./scripts/calibrate.sh", "--rate"): (
         "a calibration for another loop (half a minute of CPU): the test runs the same calibration "
-        "for 500 Hz with one period of delay, and the script's refusals of a bad loop",
+        "for the idealised loop (500 Hz without delay), and the script's refusals of a bad loop",
         ["ros2_ws/src/contibot_analysis/test/test_calibrate.py::"
-         "test_calibration_for_a_real_loop_keeps_the_papers_overshoot_and_says_its_margin",
+         "test_calibration_for_the_idealised_loop_keeps_the_stiffness_with_its_margins",
          "ros2_ws/src/contibot_analysis/test/test_calibrate.py::"
          "test_calibrate_sh_refuses_a_bad_loop_before_it_sets_up"]),
     ("./scripts/bench.sh",): ("speed figures are measured by the bench, by hand, not by timed tests; "

@@ -95,7 +95,7 @@ LAWS = LAW_NAMES
 # delay, PD+FSMC (default gains) does not at 200 Hz (closed_loop.simulate(period=0.005,
 # delay_periods=1) drives it into the force limit), PD not with two periods.
 ACTIVE, FALLBACK = "smc", "ctc"
-LOCKSTEP_LAW = "pd_fsmc"   # lockstep has no delay: the paper's controller
+LOCKSTEP_LAW = "pd_fsmc"   # lockstep at 500 Hz with the default delay: the paper's controller holds
 RECORDED = ["/joint_states", "/actuator_forces", "/reference", "/status", "/controller_switch"]
 COMMAND_TIMEOUT = 0.1      # plant (sim s), passed explicitly
 FALLBACK_TIMEOUT = 0.25    # manager (wall s), passed explicitly
@@ -652,8 +652,8 @@ class KillCampaign:
         # Better, from the plant's own states: the last period whose applied forces changed
         # (to non-zero) is the one the last command took effect in; it arrived during the
         # period before (a loaded plant may take it well after the probe saw it).
-        # (The campaign's plant runs undisturbed and with actuation_delay 0: its applied
-        # forces change only when a command arrives, and act from the next period.)
+        # (The campaign's realtime plant runs undisturbed: its applied forces change only
+        # when a command arrives, and act from the next period, actuation_delay 1.)
         zeros = [k for k, e in self.efforts(t_kill - 1.0, t_until)
                  if k > before_stamp and all(x == 0.0 for x in e)]
         applied = [(k, u) for k, u in self.applied(t_kill - 1.0, t_until)

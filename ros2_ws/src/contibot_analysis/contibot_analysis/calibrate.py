@@ -131,7 +131,7 @@ class Overshoots:
     """Start-up overshoot per coordinate [%] of a PD loop at a period and delay, by offline
     runs (counted); inf on every coordinate where the run left the physical range."""
 
-    def __init__(self, period: float, delay: int = 0) -> None:
+    def __init__(self, period: float, delay: int) -> None:
         self.period, self.delay, self.runs = period, delay, 0
         self.ref = Reference()
 
@@ -207,7 +207,7 @@ def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict
         ov = Overshoots(s.period, s.delay)
         kv, newton = pd_damping_either(ov, kp, target, s.search_duration, 8.0 * kv_ideal, s.tolerance_pct)
     else:
-        ov = Overshoots(s.period)
+        ov = Overshoots(s.period, 0)
         kp = np.array(KP0)
         for _ in range(30):
             o = ov(kp, np.zeros(6), s.search_duration)
@@ -221,7 +221,8 @@ def pd_search(s: Settings, log: list[str]) -> tuple[np.ndarray, np.ndarray, dict
     kp, kv = _round(kp), _round(kv)
     final = ov(kp, kv, s.duration)
     if np.any(np.abs(final - target) > s.tolerance_pct):
-        other = s.delay != Settings.delay or s.period != Settings.period   # not the default loop
+        # (the default rate, idealised or with the default delay, is known to serve)
+        other = s.delay not in (0, Settings.delay) or s.period != Settings.period
         raise (CannotServe if other else RuntimeError)(
             f"PD search: start-up overshoots {final.round(2).tolist()} % miss {target} +/- "
             f"{s.tolerance_pct} % over the full {s.duration} s run with {s.delay} period(s) of delay at "
@@ -486,7 +487,7 @@ def calibrate(s: Settings) -> tuple[dict, dict]:
     hold, hold_record = hold_search(kp, kv, sigma, s, log)
     if hold != DEFAULT_SAMPLE_TIME:
         # (The offline study and the sweep draw their noise with the default hold.)
-        raise CannotServe(f"the noise hold {hold:g} s reaches PD's {s.disturbed_overshoot_pct:g} %, but the "
+        raise RuntimeError(f"the noise hold {hold:g} s reaches PD's {s.disturbed_overshoot_pct:g} %, but the "
                            f"offline study carries only the default {DEFAULT_SAMPLE_TIME:g} s")
     fsmc, candidates = fsmc_search(kp, kv, float(np.mean(pd_record["overshoot_pct"])), s, log)
     k, phi, smc_record = smc_gains(sigma, fsmc["lambda"], s)

@@ -36,17 +36,17 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from contibot_control.closed_loop import simulate
-from contibot_control.pd import DEFAULT_KP, DEFAULT_KV, PDLaw
+from contibot_control.pd import DEFAULT_KP, PDLaw
 from contibot_control.reference import Reference
 
-from .calibrate import CannotServe, Overshoots, Settings, delay_arg, overshoots, pd_damping_either, pd_search, rate_arg
+from .calibrate import KV0, Overshoots, Settings, delay_arg, overshoots, pd_damping, pd_damping_either, rate_arg
 from .evaluation import evaluate
 from .margins import law_margins
 from .metrics import reference_fit
@@ -72,22 +72,24 @@ class Point:
     meets: bool                 # gain margin >= 2 and phase margin >= 30 degrees
 
 
-@lru_cache(maxsize=8)
-def ideal_kv(period: float, s: Settings = Settings()) -> np.ndarray:
-    """The calibrated damping of the paper's PD on the idealised loop at this period (no
-    delay): the frontier's damping range scales from it, as the calibration's does (the
-    shipped kv is for the default loop's delay; the calibrated kv where this loop has none)."""
-    try:
-        return pd_search(replace(s, period=period, delay=0), [])[1]
-    except (CannotServe, RuntimeError):
-        return np.array(DEFAULT_KV)
+@lru_cache(maxsize=1)
+def ideal_kv(s: Settings = Settings()) -> np.ndarray:
+    """The damping that gives the calibrated stiffness the paper's overshoot on the
+    idealised loop at the calibrated rate (500 Hz, no delay), searched as the calibration
+    searches it (``pd_damping`` in [0, 8 kv0]): the frontier's damping range at every rate
+    and delay scales from this one reference, as the calibration's does (the shipped kv is
+    the default loop's, with its delay). A range taken from each rate's own idealised
+    damping reaches kv that, with delay, destabilise, and the search ends there."""
+    kv, _, _ = pd_damping(Overshoots(s.period, 0), np.array(DEFAULT_KP), s.target_overshoot_pct,
+                          s.search_duration, 8.0 * np.array(KV0))
+    return kv
 
 
 def point(scale: float, period: float, delay: int, s: Settings = Settings()) -> Point:
     """One point of the frontier: the stiffness scale, its damping, its figures."""
     kp = np.array(DEFAULT_KP) * scale
     ov = Overshoots(period, delay)
-    kv_hi = KV_RANGE * math.sqrt(scale) * ideal_kv(period, s)
+    kv_hi = KV_RANGE * math.sqrt(scale) * ideal_kv(s)
     kv, _ = pd_damping_either(ov, kp, s.target_overshoot_pct, s.search_duration, kv_hi, s.tolerance_pct)
     ref = Reference()
     trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=period, delay_periods=delay,

@@ -43,7 +43,7 @@ from contibot_common.params import file_values
 from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
-from contibot_sim.disturbance import SIGMA_REFERENCE, BandLimitedNoise
+from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME, SIGMA_REFERENCE, BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams
 
 from .batch_loop import simulate_batch
@@ -208,8 +208,8 @@ def run_study(params: dict, level: float, seeds: list[int], duration: float, wor
         results = [(fn.__name__, f.result()) for (fn, _, _), f in zip(jobs, futures)]
     study = {"level": level, "mode": mode, "sigma": sigma, "seeds": seeds, "duration": duration,
              "disturbance_text": (f"band-limited white noise added to each actuator force, sigma_j = level x "
-                                  f"{sigma} N ({SIGMA_REFERENCE}), held 0.01 s, one seeded sequence for "
-                                  "every controller" if mode == "additive" else
+                                  f"{sigma} N ({SIGMA_REFERENCE}), held {DEFAULT_SAMPLE_TIME:g} s, one seeded "
+                                  "sequence for every controller" if mode == "additive" else
                                   "band-limited white noise, level x |u_j| on each actuator force"),
              "cases": [], "model_error": [], "levels": [], "lambda": None, "sweep": [], "timing": []}
     traces: dict = {}

@@ -269,7 +269,8 @@ def write_report(study: dict, out: Path) -> None:
                   "The plant's actuation_delay: a command computed from the state of period k acts from "
                   "period k + d (0: the paper's idealised loop; 1: a ros2_control loop's read-update-write). "
                   "The offline loop equals lockstep at every delay. The gains are the calibrated ones, "
-                  "chosen on the idealised loop (`python -m contibot_analysis.frontier` for PD's).", "",
+                  "chosen on the default loop, 500 Hz with one period of delay "
+                  "(`python -m contibot_analysis.frontier` for PD's).", "",
                   *timing, ""]
     study["figures"] = figs
     study["report_lines"] = lines

@@ -56,31 +56,36 @@ def test_smc_gains_follow_from_the_stored_bound():
 
 
 def test_calibration_reproduces_the_committed_file():
+    """The default loop (500 Hz, one period of delay: a ros2_control loop): the committed
+    gains again, and the margin PD lacks at the paper's overshoot is said, not hidden."""
     params, record = calibrate(Settings())
     assert params == yaml.safe_load(CALIBRATED.read_text())
     assert record["result_hash"] in CALIBRATED.read_text()
-
-
-def test_calibration_for_a_real_loop_keeps_the_papers_overshoot_and_says_its_margin():
-    """500 Hz with one period of delay (a ros2_control loop): PD keeps the idealised
-    stiffness and the paper's 7.8 % with re-searched damping, on that loop; the margins it
-    lacks are said, not hidden; PD+FSMC is calibrated on the same loop and still beats PD."""
-    s = Settings(delay=1)
-    params, record = calibrate(s)
-    pd = params["/**/pd_controller"]["ros__parameters"]
-    assert pd["kp"] == stored("pd_controller")["kp"]                  # the paper's stiffness
-    ref = Reference()
-    trace = simulate(PDLaw(pd["kp"], pd["kv"]), ref, duration=s.duration, delay_periods=1)
-    overshoot = [startup_overshoot_pct(trace.q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)]
-    np.testing.assert_allclose(overshoot, s.target_overshoot_pct, atol=s.tolerance_pct)
     at = record["pd"]["margins"]["at_delay"]
     assert 1.0 < at["gain_margin"] < 2.0 and at["radius"] < 1.0, at
     assert any("short on gain margin 1.8" in line and "phase margin" not in line.split("short on")[1]
                for line in record["log"]), record["log"]
+
+
+def test_calibration_for_the_idealised_loop_keeps_the_stiffness_with_its_margins():
+    """Another loop, the paper's idealised one (no delay): the same stiffness, less damping
+    for the paper's 7.8 % on that loop, the margins a calibration asks for (gain margin
+    >= 2, stable with one period more), and PD+FSMC on the same loop beats PD."""
+    s = Settings(delay=0)
+    params, record = calibrate(s)
+    pd = params["/**/pd_controller"]["ros__parameters"]
+    assert pd["kp"] == stored("pd_controller")["kp"]                  # the paper's stiffness
+    assert all(a < b for a, b in zip(pd["kv"], stored("pd_controller")["kv"]))
+    ref = Reference()
+    trace = simulate(PDLaw(pd["kp"], pd["kv"]), ref, duration=s.duration, delay_periods=0)
+    overshoot = [startup_overshoot_pct(trace.q[:, j], ref.center[j], ref.amplitude[j]) for j in range(6)]
+    np.testing.assert_allclose(overshoot, s.target_overshoot_pct, atol=s.tolerance_pct)
+    m = record["pd"]["margins"]
+    assert m["gain_margin"] >= 2.0 and m["radius_delayed"] < 1.0 and "at_delay" not in m, m
     fsmc = params["/**/pd_fsmc_controller"]["ros__parameters"]
     assert fsmc["kp"] == pd["kp"] and fsmc["kv"] == pd["kv"]
     fs = simulate(registry.build("pd_fsmc", {**registry.defaults("pd_fsmc"), **fsmc}), ref,
-                  duration=s.duration, delay_periods=1)
+                  duration=s.duration, delay_periods=0)
     w = trace.t >= 2.0
     rms = [np.mean(np.sqrt(np.mean((t.q_ref - t.q)[w] ** 2, axis=0)) / ref.amplitude * 100) for t in (trace, fs)]
     assert rms[1] < 0.5 * rms[0], rms
@@ -99,7 +104,7 @@ def test_a_loop_the_papers_pd_cannot_hold_ends_with_one_line_and_exit_2(tmp_path
     (["--rate", "0"], "--rate must be"),
     (["--rate", "0.001"], "--rate must be"),
     (["--rate", "1e3"], "--rate must be"),
-    (["--delay", "1"], "--rate or --delay needs --out"),
+    (["--delay", "0"], "--rate or --delay needs --out"),
     (["--delay", "-1"], "--delay must be a whole number of periods from 0 to 50"),
     (["--delay", "51"], "--delay must be"),
     (["--rate"], "--rate needs a rate"),

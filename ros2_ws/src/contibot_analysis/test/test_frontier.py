@@ -29,7 +29,7 @@ def test_the_idealised_loop_keeps_the_papers_pd_with_margins():
     p = point(1.0, 0.002, 0)
     assert p.reached and p.stable and p.meets, p
     np.testing.assert_allclose(p.overshoot_pct, 7.8, atol=0.5)
-    np.testing.assert_allclose(p.kv, ideal_kv(0.002), rtol=0.05)
+    np.testing.assert_allclose(p.kv, ideal_kv(), rtol=0.05)
     assert np.all(np.array(p.kv) < np.array(DEFAULT_KV))
     assert p.gain_margin > 2.0 and p.extra_periods >= 1, p
     assert "kp x1 keeps the paper's 7.8 %" in verdict([p], 500, 0, 7.8)
@@ -78,6 +78,6 @@ def test_json_output_and_an_unwritable_file(tmp_path, capsys):
     assert main(["--rate", "500", "--delay", "0", "--scales", "1", "--json", str(tmp_path / "dir.json")]) == 1
     assert "cannot write" in capsys.readouterr().err
     # a diverged point: null, not Infinity (strict JSON)
-    assert main(["--rate", "200", "--delay", "1", "--scales", "0.7", "--json", str(out)]) == 0
+    assert main(["--rate", "200", "--delay", "2", "--scales", "1", "--json", str(out)]) == 0
     text = out.read_text()
     assert "Infinity" not in text and json.loads(text)["points"][0]["rms_error_pct"] is None

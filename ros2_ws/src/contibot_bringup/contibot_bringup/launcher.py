@@ -126,8 +126,8 @@ def parser() -> argparse.ArgumentParser:
                 "messages of the loop; 128+N stopped by signal N before the end (Ctrl-C: 130).")
     p.add_argument("--controller", choices=LAWS, default=None,
                    help="initial controller (default smc, or the first of --controllers without "
-                        "it: SMC holds a realtime loop's delay at the default rate; PD and PD+FSMC "
-                        "with their idealised-loop gains do not, README)")
+                        "it: SMC holds a realtime loop's delay at the default rate; PD and PD+FSMC, "
+                        "calibrated for 500 Hz, do not, README)")
     p.add_argument("--controllers", type=_laws, default=LAWS, metavar="LIST",
                    help=f"the controllers to start, comma-separated (default all: {','.join(LAWS)}); "
                    "only these can be switched to, as ros2_control switches only loaded controllers")
@@ -222,17 +222,16 @@ class Child:
     ns: str
     ended: bool = False
     nodes: tuple[str, ...] = ()     # the nodes it hosts (ns/name), when not just itself
+    signalled: bool = False         # the launcher sent it a stop signal
 
     @property
     def node_names(self) -> tuple[str, ...]:
         return self.nodes or (self.name,)
 
-
-def _reached_end(log: Path) -> bool:
-    try:
-        return "s reached: stopping" in log.read_text(errors="replace")
-    except OSError:
-        return False
+    def reached_end(self) -> bool:
+        """A plant that exited 0 without being signalled: it reached its end_time (nodes run
+        in process groups of their own, so a terminal's Ctrl-C reaches only the launcher)."""
+        return self.proc.poll() == 0 and not self.signalled
 
 
 def tail(path: Path, lines: int = 15) -> str:
@@ -286,6 +285,7 @@ class Graph:
                     _drained(c.proc.pid)
             for c in group:
                 if c.proc.poll() is None:
+                    c.signalled = True
                     _signal_group(c.proc.pid, signal.SIGINT)
             deadline = time.monotonic() + GRACE
             for c in group:
@@ -723,7 +723,7 @@ class Launch:
     def _plants_done(self) -> bool:
         plants = [c for c in self.graph.children if c.kind == "plant"]
         return bool(self.args.sim_duration) and all(
-            c.proc.poll() == 0 and _reached_end(c.log) for c in plants)
+            c.reached_end() for c in plants)
 
     def _check_lockstep(self) -> None:
         """A lockstep run with timeouts is not exact: a failure, not a footnote."""
@@ -756,7 +756,7 @@ class Launch:
                 continue
             c.ended = True
             code = c.proc.returncode
-            if c.kind == "plant" and code == 0 and self.args.sim_duration and _reached_end(c.log):
+            if c.kind == "plant" and self.args.sim_duration and c.reached_end():
                 continue     # reached its end_time
             self.fail(f"node {c.name} exited with code {code} while the graph ran; "
                       f"the end of its log ({c.log}):\n{tail(c.log)}")

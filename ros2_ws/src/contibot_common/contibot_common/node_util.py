@@ -28,6 +28,9 @@ from rclpy.signals import SignalHandlerOptions
 # keep a deep history so that a reliable reader that falls behind for a moment (the
 # recorder on a busy machine) still gets every sample instead of losing overwritten ones.
 LOOP_READ_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# The reference node sends up to two samples per state, back to back (the state's own when
+# it was not foreseen, and the next state's): a controller keeps a few, paired by stamp.
+REFERENCE_READ_QOS = QoSProfile(depth=4, reliability=ReliabilityPolicy.RELIABLE)
 LOOP_WRITE_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 
 EXECUTORS = ("events", "single")

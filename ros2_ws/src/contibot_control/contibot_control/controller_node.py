@@ -38,7 +38,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 
 from contibot_common.conversions import forces_msg, joint_state_arrays, reference_arrays, stamp_key, time_from_msg
-from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
+from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, REFERENCE_READ_QOS, spin
 from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
 from contibot_sim.dynamics import ContinuumParams, rest_state
@@ -74,7 +74,7 @@ class ControllerNode(Node):
         self.pub_forces = self.create_publisher(ActuatorForces, "~/actuator_forces", LOOP_WRITE_QOS)
         self.pub_state = self.create_publisher(ControllerState, "~/state", LOOP_WRITE_QOS)
         self.create_subscription(JointState, "joint_states", self._on_state, LOOP_READ_QOS)
-        self.create_subscription(Reference, "reference", self._on_reference, LOOP_READ_QOS)
+        self.create_subscription(Reference, "reference", self._on_reference, REFERENCE_READ_QOS)
         # Which controller the manager relays, and from which state (latched). A cold standby
         # computes nothing; a hot one keeps computing from every state but freezes its
         # adaptation (anti-windup, see pd_fsmc). With no manager in the graph a controller

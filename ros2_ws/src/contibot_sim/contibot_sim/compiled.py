@@ -174,7 +174,7 @@ def _batch_advance(method, Q, Q_DOT, U, C, dt, n):
 
 LANES = 128
 _RQ, _RV, _RU, _RC = 0, 6, 12, 18             # rows of S: q, q_dot, u, c (N_COEFFS)
-_RIN, _ROUT = 50, 62                          # a stage's input (v, a) and output (v, a)
+_RIN, _ROUT = _RC + N_COEFFS, _RC + N_COEFFS + 12   # a stage's input (v, a) and output (v, a)
 _RSV, _RSA = 74, 92                           # the stages' velocities v2..v4, accelerations a1..a4
 _ROWS = 116
 
