@@ -25,8 +25,10 @@ own session, stopped here by pid: SIGINT, then SIGKILL, however this program end
   - the active controller: the manager falls back within fallback_timeout + 2 periods
     (the largest gap between the stamps of consecutive relayed /actuator_forces) of the
     plant time it had seen pass when it switched (its log says how much: more than
-    fallback_timeout only when the manager itself ran late, a figure of its own), says
-    so on controller_switch and in its own active_controller parameter (GetParameters);
+    fallback_timeout only when the manager itself ran late, a figure of its own), plus
+    the loop's latency p99 in whole periods (the fallback, a cold standby, answers as
+    late as any answer of the loop), says so on controller_switch and in its own
+    active_controller parameter (GetParameters);
     the plant zeroes its forces after command_timeout of that silence;
   - the manager and the reference: no commands, so the plant holds the last forces for
     command_timeout and then applies zero force (joint_states effort exactly 0, status
@@ -821,6 +823,10 @@ class KillCampaign:
         # the bound counts from what it had seen, and how late it was is a figure.
         seen = self.fallback_seen(log_mark)
         late = 0.0 if seen is None or seen[2] is None else max(0.0, seen[2] - self.period)
+        # The fallback is a cold standby: it takes over from the newest state it holds when
+        # its activation reaches it, and its first answer comes as late as any answer of the
+        # loop: the plant's own latency p99 before the kill, in whole periods, is added.
+        answer = math.ceil(before.latency_p99 / self.period - 1e-9) * self.period
         self.add(subject, "the manager saw fallback_timeout pass (its log)", None,
                  "no 'falling back' line in its log since the kill" if seen is None else
                  f"after {seen[0] * 1e3:.0f} ms of wall time, {seen[1] * 1e3:.0f} ms of plant time; "
@@ -829,9 +835,10 @@ class KillCampaign:
                     f"before it" + (f": {late * 1e3:.0f} ms of states it did not see in time (it ran late)"
                                     if late > 0 else " (it saw every state)")))
         self.add(subject, "fallback within fallback_timeout + 2 periods (stamps of relayed forces)",
-                 0 < gap <= (bound + late) * 1e9 + 1000 and b is not None,
+                 0 < gap <= (bound + late + answer) * 1e9 + 1000 and b is not None,
                  f"gap {gap * 1e-6:.1f} ms{still} (bound {bound * 1e3:.0f} ms"
-                 f"{f' + {late * 1e3:.0f} ms the manager ran late' if late else ''}) after stamp "
+                 f"{f' + {late * 1e3:.0f} ms the manager ran late' if late else ''} + {answer * 1e3:.0f} ms "
+                 f"of the loop's latency p99, {before.latency_p99 * 1e3:.1f} ms) after stamp "
                  f"{a * 1e-9:.3f} s{wall}")
         active = self.active_param()
         self.add(subject, "manager's active_controller parameter is the fallback (GetParameters)",
