@@ -43,11 +43,13 @@ from contibot_common.params import file_values
 from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
+from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY
 from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME, SIGMA_REFERENCE, BandLimitedNoise
 from contibot_sim.dynamics import ContinuumParams
 
 from .batch_loop import simulate_batch
 from .evaluation import evaluate
+from .margins import law_margins
 from .metrics import reference_fit
 from .study_report import write_report
 from .sweep import chunk_metrics, draw_params, one_compiled_thread
@@ -146,9 +148,6 @@ def timing_job(law: str, values: dict, level: float, seed: int, mode: str, sigma
     figures and the whole summary (the claims on the idealised loop). With them, the
     margins of the law's linear part at both rates on the plant's default delay
     (``margins.law_margins``; PD+FSMC adapts and has none)."""
-    from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY
-
-    from .margins import law_margins
     ref = Reference()
     keys = ("overshoot_startup_pct", "rms_error_pct", "diverged", "fault")
     rows = []
