@@ -76,7 +76,6 @@ import numpy as np
 
 from contibot_common.cli import number
 from contibot_common.stamps import seconds as stamp_seconds
-from contibot_control.manager_node import FALLBACK_LINE
 from contibot_control.registry import LAW_NAMES
 from contibot_sim.dynamics import ContinuumParams, force_coefficients
 from harness import (  # tools/ is on sys.path: the script's own folder
@@ -792,7 +791,6 @@ class KillCampaign:
     def kill_active(self, law: str) -> None:
         subject = f"kill {law} (active)"
         before = self.plant_status()
-        log_mark = len(self.procs.log(self.nodes["manager"]))
         t_kill = self.procs.kill(self.nodes[law])
         try:
             wait_for(lambda: [m for m in self.switches_since(t_kill) if m.reason == "fallback"],
@@ -821,14 +819,14 @@ class KillCampaign:
         # The manager falls back once fallback_timeout has passed on the plant's clock or
         # its own. Running late itself (descheduled on a busy machine), it sees that later:
         # the bound counts from what it had seen, and how late it was is a figure.
-        seen = self.fallback_seen(log_mark)
+        seen = self.fallback_seen(t_kill)
         late = 0.0 if seen is None or seen[2] is None else max(0.0, seen[2] - self.period)
         # The fallback is a cold standby: it takes over from the newest state it holds when
         # its activation reaches it, and its first answer comes as late as any answer of the
         # loop: the plant's own latency p99 before the kill, in whole periods, is added.
         answer = math.ceil(before.latency_p99 / self.period - 1e-9) * self.period
-        self.add(subject, "the manager saw fallback_timeout pass (its log)", None,
-                 "no 'falling back' line in its log since the kill" if seen is None else
+        self.add(subject, "the manager saw fallback_timeout pass (its ControllerSwitch)", None,
+                 "no fallback on controller_switch since the kill" if seen is None else
                  f"after {seen[0] * 1e3:.0f} ms of wall time, {seen[1] * 1e3:.0f} ms of plant time; "
                  + ("the wall clock's timeout" if seen[2] is None else
                     f"the plant-time deadline crossed by a state {seen[2] * 1e3:.0f} ms after the one "
@@ -854,25 +852,26 @@ class KillCampaign:
         self.set_active(law, subject)
         time.sleep(self.s.settle)
 
-    def fallback_seen(self, mark: int) -> tuple[float, float, float | None] | None:
+    def fallback_seen(self, t_kill: float) -> tuple[float, float, float | None] | None:
         """(wall, plant [s] the oldest unanswered state had waited, the plant time [s]
         between the states about the plant-time deadline or None when the wall clock's
-        timeout came first) of the manager's first fallback after ``mark`` (a length of its
-        log), from that log; waited for up to 2 s: the line may still be on its way."""
-        def found():
-            return FALLBACK_LINE.findall(self.procs.log(self.nodes["manager"])[mark:])
-        try:
-            wall, plant, crossing, _ = wait_for(found, 2.0, "the manager's 'falling back' log line", poll=0.1)[0]
-        except WaitTimeout:
+        timeout came first) of the manager's first fallback since wall time ``t_kill``, from
+        its ControllerSwitch message; None when there was none."""
+        found = [m for m in self.switches_since(t_kill) if m.reason == "fallback"]
+        if not found:
             return None
-        return float(wall), float(plant), float(crossing) * 1e-3 if crossing else None
+        m = found[0]
+        return m.waited_wall, m.waited_plant, m.crossing if math.isfinite(m.crossing) else None
 
     def kill_silencing(self, key: str, subject: str, **restart_params) -> None:
         """A node without which no command reaches the plant (manager, reference)."""
         before = self.plant_status()
         t_kill = self.procs.kill(self.nodes[key])
         time.sleep(self.s.outage)
-        self.plant_advanced(t_kill, COMMAND_TIMEOUT + 8 * self.period, 10.0)
+        # Past the zero-force check's bound: the last command may arrive the loop's p99
+        # latency after the newest state at the kill, and 0.1 s more shows the zeros hold.
+        lag = math.ceil(before.latency_p99 / self.period - 1e-9) * self.period
+        self.plant_advanced(t_kill, COMMAND_TIMEOUT + 8 * self.period + lag + 0.1, 10.0)
         t_until = time.monotonic()
         self.zero_force(subject, t_kill, t_until, before.latency_p99)
         after = self.plant_status(after=t_until)

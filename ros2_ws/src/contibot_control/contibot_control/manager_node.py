@@ -25,7 +25,8 @@ the newest state's (so that states reaching the manager late, on a busy machine,
 lengthen the plant's time without commands). Silence
 while no state arrives (the plant paused or not started) is not a controller fault.
 A state the plant sends again (lockstep re-sends a state nobody answered) gets the same
-relayed command again: relaying is idempotent per stamp.
+relayed command again: relaying is idempotent per stamp. An answer to a state the plant
+has already moved on from is never relayed again.
 
 A switch at a given robot time is kept by the graph, not by a client racing the clock:
 ``scheduled_controller`` and ``scheduled_time`` (set together, or in a parameters file)
@@ -39,7 +40,6 @@ plant applies), so that a scheduled one is the same in every lockstep run.
 from __future__ import annotations
 
 import math
-import re
 import time
 from collections import OrderedDict
 from itertools import islice
@@ -62,12 +62,6 @@ from .registry import LAW_NAMES
 
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# The warning the manager logs when it falls back (from _watchdog), for tools that read
-# its log: wall and plant time waited [s], and the crossing [ms] when the plant's clock
-# passed the timeout first.
-FALLBACK_LINE = re.compile(r"unanswered for ([\d.]+) s of wall time, ([\d.]+) s of plant time"
-                           r"(?:, crossed by a state ([\d.]+) ms after the one before)? "
-                           r"\(fallback_timeout [\d.]+ s\): falling back to '([^']*)'")
 ACTIVE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -279,7 +273,8 @@ class ControllerManager(Node):
                 self.get_logger().error(f"after the scheduled switch: {result.reason}")
         return switched
 
-    def _switch(self, name: str, reason: str, from_key: int | None = None) -> None:
+    def _switch(self, name: str, reason: str, from_key: int | None = None,
+                waited: tuple[float, float, float] = (math.nan, math.nan, math.nan)) -> None:
         """Make ``name`` active: from the state ``from_key`` [ns] on (a scheduled switch: its
         answers to older states are not relayed), or from its newest answer (None; a cold
         standby answers from the newest state the manager has seen)."""
@@ -290,7 +285,7 @@ class ControllerManager(Node):
         # From what the plant gets now, the forces last relayed (held): a cold standby's
         # old output stops with the switch, and held forces make every lockstep run blend
         # the same way.
-        self._blend = Blend(previous, reason, self._last_relayed)
+        self._blend = Blend(previous, reason, self._last_relayed, waited=waited)
         # What the new one has answered already no longer waits.
         self._pending.clear()
         self._answered_key = -1
@@ -326,7 +321,7 @@ class ControllerManager(Node):
         return OK, f"relaying {self.active}", values
 
     def _announce(self, stamp: float, previous: str, active: str, reason: str, gap: float,
-                  jump: float) -> None:
+                  jump: float, waited: tuple[float, float, float] = (math.nan, math.nan, math.nan)) -> None:
         if previous:
             self._last_switch = (f"{previous} -> {active} ({reason}) at t={stamp:.3f} s, "
                                  f"force gap {gap:.3g} N, largest step {jump:.3g} N")
@@ -335,13 +330,14 @@ class ControllerManager(Node):
         msg.header.stamp = time_to_msg(stamp)
         msg.previous, msg.active, msg.reason = previous, active, reason
         msg.force_gap, msg.force_jump = gap, jump
+        msg.waited_wall, msg.waited_plant, msg.crossing = waited
         msg.blend_time = self.params["blend_time"] if previous else 0.0
         self.pub_switch.publish(msg)
 
     def _finish_blend(self) -> None:
         b, self._blend = self._blend, None
         if b is not None and b.start is not None:
-            self._announce(b.start, b.previous, self.active, b.reason, b.gap, b.jump)
+            self._announce(b.start, b.previous, self.active, b.reason, b.gap, b.jump, b.waited)
             self.get_logger().info(
                 f"switch {b.previous} -> {self.active} done: outputs differed by {b.gap:.3f} N, "
                 f"largest step of the relayed forces {b.jump:.3f} N")
@@ -367,9 +363,13 @@ class ControllerManager(Node):
         self._answered(key)
         if key != self._relayed_key:
             self._relay(msg)
-        elif self._relayed_msg is not None and not switched:
-            # A second answer to the same stamp (the plant sent that state again because
-            # the first command did not reach it): send the same command again.
+        elif self._relayed_msg is not None and not switched and key == self._state_key:
+            # A second answer to the same stamp while it is still the plant's newest state
+            # (lockstep sent that state again because the first command did not reach it):
+            # send the same command again. Once the plant has moved on it is an old answer
+            # (a fallback taking over from a state already answered, while the reference
+            # is gone): sending it again would restart the plant's command_timeout with a
+            # command about a state long past.
             self.pub.publish(self._relayed_msg)
 
     def _relay(self, msg: ActuatorForces) -> None:
@@ -412,10 +412,12 @@ class ControllerManager(Node):
             # running plant sends a new state each period, a lockstep one the same again).
             return
         waited = f"{wall:.3f} s of wall time, {plant_ns * 1e-9:.3f} s of plant time"
+        crossing = math.nan
         if plant_ns >= self._timeout_ns() and math.isfinite(self._crossing):
             # how far the manager's view jumped as it crossed (> 1 period: states it never
             # saw, because it ran late)
-            waited += f", crossed by a state {self._crossing * 1e3:.0f} ms after the one before"
+            crossing = self._crossing
+            waited += f", crossed by a state {crossing * 1e3:.0f} ms after the one before"
         fallback = self.params["fallback_controller"]
         if fallback == self.active or not self._alive(fallback):
             self.get_logger().error(
@@ -425,7 +427,7 @@ class ControllerManager(Node):
         self.get_logger().warn(f"{self.active!r} left the plant's states unanswered for {waited} "
                                f"(fallback_timeout {timeout} s): falling back to {fallback!r}")
         self._failed.add(self.active)
-        self._switch(fallback, "fallback")
+        self._switch(fallback, "fallback", waited=(wall, plant_ns * 1e-9, crossing))
         # The parameter itself, so that `ros2 param get` (GetParameters) tells the truth;
         # validation and apply see the new value already active: accepted, no second switch.
         result = self.set_parameters([Parameter("active_controller", value=fallback)])[0]
