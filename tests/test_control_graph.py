@@ -1,4 +1,5 @@
 """Controllers and the controller manager closing the loop with the plant over DDS."""
+import math
 import signal
 import subprocess
 import sys
@@ -21,7 +22,6 @@ from contibot_common.conversions import (
     time_to_msg,
 )
 from contibot_control.closed_loop import simulate
-from contibot_control.manager_node import FALLBACK_LINE
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
@@ -315,8 +315,9 @@ def test_fallback_timeout_counts_on_the_plants_clock(procs, probe):
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     pub_state = probe.node.create_publisher(JointState, "joint_states", qos)
     pub_pd = probe.node.create_publisher(ActuatorForces, "pd_controller/actuator_forces", qos)
+    switches = probe.collect(ControllerSwitch, "controller_switch", qos=100)
     timeout = 2.0
-    manager = procs.start("contibot_control", "controller_manager",
+    procs.start("contibot_control", "controller_manager",
                           {"active_controller": "smc", "fallback_controller": "pd",
                            "fallback_timeout": timeout})
     probe.wait_discovered()
@@ -331,10 +332,12 @@ def test_fallback_timeout_counts_on_the_plants_clock(procs, probe):
         pub_state.publish(joint_state_msg(k * 0.01, q, [0.0] * 6, [0.0] * 6))
         pub_pd.publish(forces_msg([0.0] * 6, time_to_msg(k * 0.01)))
         time.sleep(0.002)
-    found = wait_for(lambda: FALLBACK_LINE.findall(procs.log(manager)), 10, "the manager falling back")
-    wall, plant, _, to = found[0]
-    wall, plant = float(wall), float(plant)
+    found = wait_for(lambda: [m for _, m in switches if m.reason == "fallback"], 10,
+                     "the manager's fallback on controller_switch")
+    wall, plant, to = found[0].waited_wall, found[0].waited_plant, found[0].active
     assert to == "pd", found
+    # Decided on the plant's clock: the plant time between the states either side of it.
+    assert math.isfinite(found[0].crossing) and found[0].crossing >= 0.01 - 1e-9, found
     print(f"fell back after {wall:.3f} s of wall time, {plant:.3f} s of plant time")
     # (plant time past the timeout: states a busy manager did not take in time)
     assert timeout <= plant < timeout + 0.5 and wall < timeout, (wall, plant)

@@ -33,6 +33,9 @@ class Blend:
     start: float | None = None      # stamp [s] of the first blended command
     gap: float = math.nan
     jump: float = 0.0
+    # A fallback: (wall [s], plant [s], crossing [s] or NaN) the manager waited (see
+    # ControllerSwitch.msg); NaN for any other switch.
+    waited: tuple[float, float, float] = (math.nan, math.nan, math.nan)
 
     def apply(self, t: float, u_new: Sequence[float], u_old: Sequence[float], duration: float,
               t_prev: float | None, last_relayed: Sequence[float] | None) -> tuple[list[float], bool]:
