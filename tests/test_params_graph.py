@@ -209,7 +209,9 @@ def test_every_parameter_refuses_bad_values_with_its_name(graph):
         assert proc.poll() is None, (n, procs.log(proc))
 
 
-def ros_cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+def ros_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    """ros_cli's own last bound (its guard, 90 s at its default --timeout: it then prints
+    every thread's stack) comes before this one."""
     return subprocess.run([sys.executable, "-m", "contibot_common.ros_cli", *args], env=os.environ,
                           capture_output=True, text=True, timeout=timeout)
 

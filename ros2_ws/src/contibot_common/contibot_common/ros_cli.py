@@ -34,6 +34,11 @@ Each request is sent again every 0.5 s until answered (contibot_common.service_c
 answer just after discovery can be lost), except a Trigger other than ``.../pause`` and
 ``.../resume`` (a reset, a play_next must not be served twice), which is sent once.
 
+Every wait is bounded by ``--timeout``; a command that is not a stream and is still
+running after ``GUARD_WAITS`` times that (plus ``GUARD_SLACK_S``), stuck somewhere no
+bound covers (in DDS, or in the node's shutdown), prints where it is (every thread's
+stack) and exits 1.
+
 Prints the result; exits 1 with the node's reason when refused or not reachable (or a
 node, topic or message that is not there in time), 2 on bad arguments (text that is not
 of the parameter's type, a topic name that is not one, a window below 1).
@@ -41,6 +46,7 @@ of the parameter's type, a topic name that is not one, a window below 1).
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import os
 import sys
 import time
@@ -55,6 +61,8 @@ from .service_call import RESEND_S, call, trigger_resend
 TYPE_WORDS = {1: "a bool", 2: "an integer", 3: "a double", 4: "a string", 5: "a byte array",
               6: "a bool array", 7: "an integer array", 8: "a double array", 9: "a string array"}
 _BOOLS = {"true": True, "false": False}
+GUARD_WAITS = 6        # no command waits more than this many times (clock, services, calls)
+GUARD_SLACK_S = 30.0   # starting Python and rclpy, and shutting down, on a loaded machine
 
 
 def _unquote(text: str) -> str:
@@ -305,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--timeout must be > 0")
     if args.at_sim_time is not None and not (0 <= args.at_sim_time < 1e7):
         parser.error(f"--at-sim-time must be a number of seconds from 0, got {args.at_sim_time}")
+    if not getattr(args, "stream", False):
+        # The last bound: where a command is stuck past every wait's, on stderr, exit 1.
+        faulthandler.dump_traceback_later(GUARD_WAITS * args.timeout + GUARD_SLACK_S, exit=True)
     with STOP:        # Ctrl-C / SIGTERM: a flag the waits check, never an exception in rclpy
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node(getattr(args, "cli_node", "contibot_ros_cli"))
