@@ -299,24 +299,35 @@ def hold_search(kp, kv, sigma, s: Settings, log: list[str]) -> tuple[float, dict
             noise = BandLimitedNoise(s.level, sample_time=h, seed=seed, sigma=sigma)
             trace = simulate(PDLaw(kp, kv), ref, duration=s.duration, period=s.period, delay_periods=s.delay,
                              noise=noise, stop_on_fault=True)
-            ovs.append(math.inf if trace.fault else float(np.mean(overshoots(trace, ref))))
-        return {"hold_time": h, "overshoot_pct": float(np.mean(ovs)), "min_pct": min(ovs), "max_pct": max(ovs)}
+            if not trace.fault:
+                ovs.append(float(np.mean(overshoots(trace, ref))))
+        # A hold at which a seed's run faults has no mean (None): it is no candidate.
+        faulted = len(s.noise_seeds) - len(ovs)
+        return {"hold_time": h, "overshoot_pct": None if faulted else float(np.mean(ovs)),
+                "faulted_seeds": faulted, "min_pct": min(ovs, default=None), "max_pct": max(ovs, default=None)}
+
+    def figure(c: dict) -> str:
+        return (f"{c['hold_time']:g} s {c['overshoot_pct']:.2f} %" if c["overshoot_pct"] is not None
+                else f"{c['hold_time']:g} s faulted ({c['faulted_seeds']} seed(s))")
 
     curve = [mean_overshoot(h) for h in s.hold_times]
-    near = [c for c in curve if abs(c["overshoot_pct"] - target) <= s.disturbed_tolerance_pct]
-    straddle = [(a, b) for a, b in zip(curve, curve[1:])
-                if (a["overshoot_pct"] - target) * (b["overshoot_pct"] - target) < 0]
+    valued = [c for c in curve if c["overshoot_pct"] is not None]
+    near = [c for c in valued if abs(c["overshoot_pct"] - target) <= s.disturbed_tolerance_pct]
+    straddle = [(a, b) for a, b in zip(curve, curve[1:]) if a in valued and b in valued
+                and (a["overshoot_pct"] - target) * (b["overshoot_pct"] - target) < 0]
     if not near and straddle:
         lo, hi = straddle[0]
         for _ in range(8):
             mid = mean_overshoot(math.sqrt(lo["hold_time"] * hi["hold_time"]))
             curve.append(mid)
+            if mid["overshoot_pct"] is None:
+                break
             if abs(mid["overshoot_pct"] - target) <= s.disturbed_tolerance_pct:
                 near = [mid]
                 break
             lo, hi = (mid, hi) if (mid["overshoot_pct"] - target) * (lo["overshoot_pct"] - target) > 0 else (lo, mid)
     curve.sort(key=lambda c: c["hold_time"])
-    figures = ", ".join(f"{c['hold_time']:g} s {c['overshoot_pct']:.2f} %" for c in curve)
+    figures = ", ".join(figure(c) for c in curve)
     if near:
         best = min(near, key=lambda c: abs(c["overshoot_pct"] - target))
         hold = round(best["hold_time"], 6)
@@ -325,13 +336,15 @@ def hold_search(kp, kv, sigma, s: Settings, log: list[str]) -> tuple[float, dict
                    f"per hold: {figures}")
     else:
         hold = DEFAULT_SAMPLE_TIME
-        top = max(curve, key=lambda c: c["overshoot_pct"])
+        top = max((c for c in curve if c["overshoot_pct"] is not None), key=lambda c: c["overshoot_pct"],
+                  default=None)
+        why = ("PD's run faults with this noise at every hold" if top is None else
+               f"the most is {top['overshoot_pct']:.2f} % at {top['hold_time']:g} s: once a sample is held "
+               "over the start-up peak (the first few tenths of a second) a longer hold changes nothing, and "
+               f"noise of {100 * s.level:.0f} % of PD's RMS force is small beside its start-up forces")
         log.append(f"Noise hold time: none reaches the paper's {target:g} % with PD (mean of seeds "
-                   f"{list(s.noise_seeds)}, additive noise at level {s.level:g}: {figures}); the most is "
-                   f"{top['overshoot_pct']:.2f} % at {top['hold_time']:g} s: once a sample is held over the "
-                   f"start-up peak (the first few tenths of a second) a longer hold changes nothing, and noise of "
-                   f"{100 * s.level:.0f} % of PD's RMS force is small beside its start-up forces. The plant's "
-                   f"default {hold:g} s stays")
+                   f"{list(s.noise_seeds)}, additive noise at level {s.level:g}: {figures}); {why}. The "
+                   f"plant's default {hold:g} s stays")
     return hold, {"target_pct": target, "hold_time": hold, "reached": bool(near),
                   "curve": curve}
 

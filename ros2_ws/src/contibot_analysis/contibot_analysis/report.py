@@ -1,6 +1,8 @@
 """report.md: the paper's claims, the runs, every metric, the calibration, the figures."""
 from __future__ import annotations
 
+import math
+
 import yaml
 
 from .claims import PAPER, claims, spread
@@ -151,11 +153,30 @@ def runs_delay(cases: list[dict]) -> int | None:
     return next(iter(delays)) if len(delays) == 1 and None not in delays else None
 
 
+def runs_timing(cases: list[dict]) -> str:
+    """How the runs' loop was timed, from their plants' own status: lockstep applies
+    ``actuation_delay`` exactly, realtime at least that, plus what the loop's latency adds
+    (the applied commands' age at p99, the largest of the runs')."""
+    delay = runs_delay(cases)
+    if delay is None:
+        return "the runs' timing"
+    statuses = [c.get("status") or {} for c in cases]
+    modes = {s.get("mode") for s in statuses}
+    if "realtime" not in modes:
+        return f"{delay} period(s) of actuation delay"
+    ages = [s.get("command_age_p99") for s in statuses if s.get("mode") == "realtime"]
+    ages = [a for a in ages if isinstance(a, (int, float)) and math.isfinite(a)]
+    return (("realtime" if modes == {"realtime"} else "lockstep and realtime")
+            + f", at least {delay} period(s) of actuation delay"
+            + (f", commands up to {max(ages):.1f} periods old at p99" if ages else ""))
+
+
 def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] | None,
                    sweep: list[dict] | None = None, ideal_cases: list[dict] | None = None,
-                   delay: int | None = None) -> list[str]:
+                   delay: int | None = None, timing: str | None = None) -> list[str]:
     """The claims table; with ``ideal_cases`` (the offline loop without actuation delay,
-    one seed) a column pair beside the runs' own timing (``delay`` periods)."""
+    one seed) a column pair beside the runs' own timing (``timing``, a text as
+    :func:`runs_timing` gives; else ``delay`` periods)."""
     seeds = sorted({int(c["seed"]) for c in all_cases if c["seed"] is not None and c["disturbance"] == level})
     lines = ["## Claims of the paper", "",
              "Every figure by the definitions at the end (a mean over the six coordinates, in % of each "
@@ -169,7 +190,8 @@ def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] 
         return lines + ["", "| claim | our figure | verdict | reason |", "|---|---|---|---|"] + [
             f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.reason} |"
             for c in claims(all_cases, level, model_cases, sweep)]
-    timing = f"{delay} period(s) of actuation delay" if delay is not None else "the runs' timing"
+    if timing is None:
+        timing = f"{delay} period(s) of actuation delay" if delay is not None else "the runs' timing"
     lines[-1] += (f" Two timings: the runs' ({timing}: a real stack's loop) and the paper's idealised "
                   "loop (no delay: the offline loop, equal to lockstep, seed "
                   f"{', '.join(sorted({str(c['seed']) for c in ideal_cases if c['seed'] is not None})) or '-'}; "
@@ -200,7 +222,8 @@ def report(cases: list[dict], figs: list[str], params: dict, offline: dict | Non
     model_cases = (offline or {}).get("model_error")
     delay = runs_delay(cases)
     lines += claims_section(all_cases, level, model_cases, (offline or {}).get("sweep"),
-                            timing_cases(offline, 0) if offline and delay != 0 else None, delay) + [""]
+                            timing_cases(offline, 0) if offline and delay != 0 else None, delay,
+                            runs_timing(cases)) + [""]
     lines += headline(cases) + [""]
     if offline:
         lines += seeds_section(all_cases, level) + [""]

@@ -22,7 +22,7 @@ from contibot_common.joints import JOINT_NAMES
 ROBOT_TOPICS = ("joint_states", "reference", "actuator_forces", "status", "controller_switch")
 STATUS_FIELDS = ("mode", "running", "fault", "sim_time", "steps", "late_cycles", "refused_commands",
                  "clamped_commands", "command_timeouts", "lockstep_timeouts", "lockstep_resends",
-                 "actuation_delay")
+                 "actuation_delay", "command_age_p99")
 
 
 @dataclass

@@ -137,3 +137,21 @@ def test_no_noise_hold_reaches_the_papers_22_percent_and_a_reachable_target_is_f
                                replace(s, disturbed_overshoot_pct=middle, disturbed_tolerance_pct=0.05), log)
     found = min(record["curve"], key=lambda c: abs(c["hold_time"] - hold))     # (hold: rounded to 1 us)
     assert record["reached"] and 0.002 < hold < 0.02 and abs(found["overshoot_pct"] - middle) <= 0.05, record
+
+
+def test_a_hold_at_which_pd_faults_is_no_candidate_and_has_no_infinite_mean():
+    """Noise strong enough to throw the arm out of its range: every hold is reported as
+    faulted (no mean, strict JSON), none is chosen, and the log says so."""
+    import json
+    from dataclasses import replace
+
+    from contibot_analysis.calibrate import hold_search
+    from contibot_control.pd import DEFAULT_KP, DEFAULT_KV
+    from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME
+    s = replace(Settings(), duration=1.5, level=200.0, noise_seeds=(1,), hold_times=(0.05, 0.2))
+    log: list[str] = []
+    hold, record = hold_search(np.array(DEFAULT_KP), np.array(DEFAULT_KV), list(DEFAULT_SIGMA), s, log)
+    assert hold == DEFAULT_SAMPLE_TIME and not record["reached"], record
+    assert all(c["overshoot_pct"] is None and c["faulted_seeds"] == 1 for c in record["curve"]), record
+    json.dumps(record, allow_nan=False)
+    assert "faulted (1 seed(s))" in log[0] and "faults with this noise at every hold" in log[0], log

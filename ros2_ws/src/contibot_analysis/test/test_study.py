@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from contibot_analysis.report import claims_section, runs_delay, timing_cases
+from contibot_analysis.report import claims_section, runs_delay, runs_timing, timing_cases
 from contibot_analysis.study import DELAYS, SLOW_RATE, gains, lambda_job, level_job, seeds_job, timing_job
 from contibot_analysis.study_report import timing_lines
 from contibot_control.closed_loop import simulate
@@ -101,5 +101,14 @@ def test_the_claims_table_shows_the_runs_timing_beside_the_idealised_loop():
     cells = [c.strip() for c in row.strip("|").split(" | ")]
     pd0 = next(r for r in study["timing"][0]["rows"] if r["delay"] == 0 and r["disturbance"] == 0)
     assert f"vs {pd0['rms_error_pct']:.2f} %" in cells[3] and cells[4] == "**holds**", cells
+    # Realtime runs say so, with how old their commands were (the plants' own status).
+    realtime = [dict(c, status={"actuation_delay": 1, "mode": "realtime", "command_age_p99": 2.0 + k})
+                for k, c in enumerate(runs)]
+    assert runs_timing(runs) == "1 period(s) of actuation delay"
+    assert runs_timing(realtime) == ("realtime, at least 1 period(s) of actuation delay, commands up to "
+                                     f"{1.0 + len(runs):.1f} periods old at p99")
+    header = next(x for x in claims_section(realtime, 0.4, None, None, ideal, 1, runs_timing(realtime))
+                  if x.startswith("| claim |"))
+    assert header.startswith("| claim | our figure (realtime, at least 1 period(s)"), header
     # Without the idealised runs (the runs are that loop themselves): the one column.
     assert "| claim | our figure | verdict | reason |" in claims_section(ideal, 0.4, None, None, None, 0)
