@@ -28,6 +28,7 @@ import traceback
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
@@ -291,6 +292,7 @@ def check_recover(result: dict, case: dict) -> None:
 ALL: list[set] = []
 
 
+@pytest.mark.timeout(2400)     # its own bounds: 3 x 150 s and 10 x 3 x 60 s
 def test_two_hundred_corruptions(tmp_path):
     t0 = time.monotonic()
     bag = tmp_path / "bag"

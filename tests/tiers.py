@@ -1,7 +1,7 @@
 """Test tiers, as pytest markers (loaded by pytest.ini's ``-p tiers``).
 
-``unit``   no process of its own and no DDS: the packages' tests (``ros2_ws/src/*/test``)
-           and the workspace layout.
+``unit``   no graph: the packages' own tests (``ros2_ws/src/*/test``: at most a node in
+           the test's process or a helper subprocess) and the workspace layout.
 ``graph``  real nodes over DDS, started by the test itself (tests/graph.py's Processes).
 ``e2e``    the user's commands end to end: launch.sh, run.sh, compare.sh, the fault
            campaign, the soak, the bench, the README's commands, the browser.
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 TIERS = {
-    "unit": "no process of its own and no DDS",
+    "unit": "no graph: a package's own test (at most an in-process node or a helper process)",
     "graph": "real nodes over DDS, started by the test",
     "e2e": "the user's commands end to end (launch.sh, run.sh, tools, browser)",
 }

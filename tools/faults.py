@@ -24,7 +24,7 @@ own session, stopped here by pid: SIGINT, then SIGKILL, however this program end
     command_timeout, the active controller unchanged), it answers again when restarted;
   - the active controller: the manager falls back within fallback_timeout + 2 periods
     (the largest gap between the stamps of consecutive relayed /actuator_forces) of the
-    plant time it had seen pass when it switched (its log says how much: more than
+    plant time it had seen pass when it switched (its ControllerSwitch says how much: more than
     fallback_timeout only when the manager itself ran late, a figure of its own), plus
     the loop's latency p99 in whole periods (the fallback, a cold standby, answers as
     late as any answer of the loop), says so on controller_switch and in its own

@@ -315,12 +315,14 @@ def hold_search(kp, kv, sigma, s: Settings, log: list[str]) -> tuple[float, dict
     near = [c for c in valued if abs(c["overshoot_pct"] - target) <= s.disturbed_tolerance_pct]
     straddle = [(a, b) for a, b in zip(curve, curve[1:]) if a in valued and b in valued
                 and (a["overshoot_pct"] - target) * (b["overshoot_pct"] - target) < 0]
+    faulted_between = None
     if not near and straddle:
         lo, hi = straddle[0]
         for _ in range(8):
             mid = mean_overshoot(math.sqrt(lo["hold_time"] * hi["hold_time"]))
             curve.append(mid)
             if mid["overshoot_pct"] is None:
+                faulted_between = (lo["hold_time"], hi["hold_time"])
                 break
             if abs(mid["overshoot_pct"] - target) <= s.disturbed_tolerance_pct:
                 near = [mid]
@@ -339,6 +341,8 @@ def hold_search(kp, kv, sigma, s: Settings, log: list[str]) -> tuple[float, dict
         top = max((c for c in curve if c["overshoot_pct"] is not None), key=lambda c: c["overshoot_pct"],
                   default=None)
         why = ("PD's run faults with this noise at every hold" if top is None else
+               f"the curve crosses it between {faulted_between[0]:g} s and {faulted_between[1]:g} s, but a "
+               "hold between them faults PD's run" if faulted_between else
                f"the most is {top['overshoot_pct']:.2f} % at {top['hold_time']:g} s: once a sample is held "
                "over the start-up peak (the first few tenths of a second) a longer hold changes nothing, and "
                f"noise of {100 * s.level:.0f} % of PD's RMS force is small beside its start-up forces")

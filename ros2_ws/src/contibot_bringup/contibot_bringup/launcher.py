@@ -272,20 +272,20 @@ class Graph:
         self.children.append(child)
         return child
 
-    def stop(self, drain_first: bool = False) -> list[str]:
+    def stop(self, drain_first: bool = False, interrupted=lambda: False) -> list[str]:
         """SIGINT to every node's process group, the recorder last (so that it records
         everything to the end and closes its bag), SIGKILL after GRACE each. Returns the
         nodes that had to be killed. ``drain_first``: the loop has stopped publishing (every
         plant reached its end): the recorder catches up before any node stops, since what a
         writer has sent but a lagging reader has not yet received dies with the writer's
-        process."""
+        process (``interrupted()``, a stop signal, ends that wait early)."""
         killed = []
         nodes = [c for c in reversed(self.children) if c.kind != "recorder"]
         recorders = [c for c in self.children if c.kind == "recorder"]
         if drain_first:
             for c in recorders:
                 if c.proc.poll() is None:
-                    _drained(c.proc.pid, "the loop ended")
+                    _drained(c.proc.pid, "the loop ended", interrupted=interrupted)
         for group in (nodes, recorders):
             if group is recorders:
                 for c in group:
@@ -310,19 +310,20 @@ class Graph:
         return killed
 
 
-def _drained(pid: int, since: str = "the nodes stopped", timeout: float = 30.0) -> None:
+def _drained(pid: int, since: str = "the nodes stopped", timeout: float = 30.0,
+             interrupted=lambda: False) -> None:
     """Wait (bounded) until a recorder that is still writing what it received has caught
     up: its CPU use falls to almost nothing once the nodes have stopped publishing."""
     end = time.monotonic() + timeout
     last, quiet = cpu_ticks(pid), 0
-    while last is not None and time.monotonic() < end and quiet < 2:
+    while last is not None and time.monotonic() < end and quiet < 2 and not interrupted():
         time.sleep(0.25)
         now = cpu_ticks(pid)
         if now is None:
             return
         quiet = quiet + 1 if now - last <= 2 else 0      # <= 20 ms of CPU in 250 ms
         last = now
-    if quiet < 2 and last is not None:
+    if quiet < 2 and last is not None and not interrupted():
         print(f"launch.sh: the recorder was still busy {timeout:.0f} s after {since}; "
               "going on", file=sys.stderr, flush=True)
 
@@ -571,7 +572,8 @@ class Launch:
             # its work was done, and nothing of it is left.
             if self.sup is not None:
                 self._check_children()      # what ended by itself is not the stop's doing
-            self.killed = self.graph.stop(drain_first=self.sup is not None and self._plants_done())
+            self.killed = self.graph.stop(drain_first=self.sup is not None and self._plants_done(),
+                                          interrupted=lambda: self._signal is not None)
             self._check_stopped()
             if self.sup is not None:
                 self.sup.settle(0.5)    # the plants' final status, late switch messages

@@ -333,7 +333,7 @@ def _run(node, args) -> int:
             node.destroy_subscription(clock.sub)     # a lockstep /clock floods the answer's wait
         out = send()
         if out is not None:           # None: it printed as it went, or has nothing to list
-            print(out)
+            print(out, flush=True)    # (before the shutdown, which the guard may cut short)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0 if getattr(args, "stream", False) else 130    # Ctrl-C is how a stream ends
