@@ -15,6 +15,7 @@ the real player executable included.
 """
 from __future__ import annotations
 
+import faulthandler
 import hashlib
 import io
 import json
@@ -390,8 +391,16 @@ def _captured(fn):
     return code, texts[0], texts[1], tb
 
 
+HARNESS_GUARD_S = 140.0     # under the test's bound for one harness (150 s)
+
+
 def _harness(tool: str, spec: str, out: str) -> None:
     signal.signal(signal.SIGALRM, _alarm)
+    # A case stuck where SIGALRM cannot reach it (inside a C call): every thread's stack
+    # and the case's id on the harness's own stderr (the cases' fds are redirected), then
+    # exit 1, before the test's bound kills it silently.
+    err = os.fdopen(os.dup(2), "w", buffering=1)
+    faulthandler.dump_traceback_later(HARNESS_GUARD_S, exit=True, file=err)
     if tool == "compare":
         from contibot_analysis.compare import main
         run = lambda c: main(["--out", c["out"], "--period", str(PERIOD), c["bag"]])  # noqa: E731
@@ -404,6 +413,7 @@ def _harness(tool: str, spec: str, out: str) -> None:
     results = []
     for case in json.loads(Path(spec).read_text()):
         start = time.monotonic()
+        err.write(f"{tool} harness: case {case['id']}\n")
         code, stdout, stderr, tb = _captured(lambda: run(case))
         results.append({"id": case["id"], "code": code, "stdout": stdout, "stderr": stderr,
                         "traceback": tb, "seconds": time.monotonic() - start})
