@@ -622,6 +622,10 @@ class KillCampaign:
         return self.probe.get_parameters("/controller_manager", ["active_controller"], 5.0,
                                          attempts=12)["active_controller"]
 
+    def whole_periods(self, seconds: float) -> float:
+        """``seconds`` rounded up to whole periods [s] (a latency, as the loop feels it)."""
+        return math.ceil(seconds / self.period - 1e-9) * self.period
+
     def zero_force(self, subject: str, t_kill: float, t_until: float, p99: float,
                    before_stamp: int | None = None, after_stamp: int | None = None) -> None:
         """No command after the last one relayed (stamp ``before_stamp``, default: the
@@ -649,7 +653,7 @@ class KillCampaign:
         w_cmd = self.recv_of(self.relayed, before_stamp, t_kill - 2.0)
         seen = [cdr_stamp(d) for r, d, _, _ in self.states.between(t_kill - 2.0, w_cmd or t_kill)]
         # (the probe lags too: not earlier than the plant's own p99 latency says)
-        arrival = max([before_stamp + math.ceil(p99 / self.period) * self.period_ns] + seen)
+        arrival = max([before_stamp + round(self.whole_periods(p99) * 1e9)] + seen)
         # Better, from the plant's own states: the last period whose applied forces changed
         # (to non-zero) is the one the last command took effect in; it arrived during the
         # period before (a loaded plant may take it well after the probe saw it).
@@ -824,7 +828,7 @@ class KillCampaign:
         # The fallback is a cold standby: it takes over from the newest state it holds when
         # its activation reaches it, and its first answer comes as late as any answer of the
         # loop: the plant's own latency p99 before the kill, in whole periods, is added.
-        answer = math.ceil(before.latency_p99 / self.period - 1e-9) * self.period
+        answer = self.whole_periods(before.latency_p99)
         self.add(subject, "the manager saw fallback_timeout pass (its ControllerSwitch)", None,
                  "no fallback on controller_switch since the kill" if seen is None else
                  f"after {seen[0] * 1e3:.0f} ms of wall time, {seen[1] * 1e3:.0f} ms of plant time; "
@@ -870,7 +874,7 @@ class KillCampaign:
         time.sleep(self.s.outage)
         # Past the zero-force check's bound: the last command may arrive the loop's p99
         # latency after the newest state at the kill, and 0.1 s more shows the zeros hold.
-        lag = math.ceil(before.latency_p99 / self.period - 1e-9) * self.period
+        lag = self.whole_periods(before.latency_p99)
         self.plant_advanced(t_kill, COMMAND_TIMEOUT + 8 * self.period + lag + 0.1, 10.0)
         t_until = time.monotonic()
         self.zero_force(subject, t_kill, t_until, before.latency_p99)

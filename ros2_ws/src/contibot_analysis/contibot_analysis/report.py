@@ -173,10 +173,9 @@ def runs_timing(cases: list[dict]) -> str:
 
 def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] | None,
                    sweep: list[dict] | None = None, ideal_cases: list[dict] | None = None,
-                   delay: int | None = None, timing: str | None = None) -> list[str]:
+                   timing: str = "the runs' timing") -> list[str]:
     """The claims table; with ``ideal_cases`` (the offline loop without actuation delay,
-    one seed) a column pair beside the runs' own timing (``timing``, a text as
-    :func:`runs_timing` gives; else ``delay`` periods)."""
+    one seed) a column pair beside the runs' own timing (``timing``: :func:`runs_timing`)."""
     seeds = sorted({int(c["seed"]) for c in all_cases if c["seed"] is not None and c["disturbance"] == level})
     lines = ["## Claims of the paper", "",
              "Every figure by the definitions at the end (a mean over the six coordinates, in % of each "
@@ -190,8 +189,6 @@ def claims_section(all_cases: list[dict], level: float, model_cases: list[dict] 
         return lines + ["", "| claim | our figure | verdict | reason |", "|---|---|---|---|"] + [
             f"| {c.claim} | {c.ours} | **{c.verdict}** | {c.reason} |"
             for c in claims(all_cases, level, model_cases, sweep)]
-    if timing is None:
-        timing = f"{delay} period(s) of actuation delay" if delay is not None else "the runs' timing"
     lines[-1] += (f" Two timings: the runs' ({timing}: a real stack's loop) and the paper's idealised "
                   "loop (no delay: the offline loop, equal to lockstep, seed "
                   f"{', '.join(sorted({str(c['seed']) for c in ideal_cases if c['seed'] is not None})) or '-'}; "
@@ -222,7 +219,7 @@ def report(cases: list[dict], figs: list[str], params: dict, offline: dict | Non
     model_cases = (offline or {}).get("model_error")
     delay = runs_delay(cases)
     lines += claims_section(all_cases, level, model_cases, (offline or {}).get("sweep"),
-                            timing_cases(offline, 0) if offline and delay != 0 else None, delay,
+                            timing_cases(offline, 0) if offline and delay != 0 else None,
                             runs_timing(cases)) + [""]
     lines += headline(cases) + [""]
     if offline:

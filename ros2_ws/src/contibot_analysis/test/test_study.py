@@ -93,7 +93,7 @@ def test_the_claims_table_shows_the_runs_timing_beside_the_idealised_loop():
     assert {(c["controller"], c["disturbance"], c["seed"]) for c in ideal} == {
         (law, lv, 1 if lv else None) for law in values for lv in (0.0, 0.4)}
     assert runs_delay(runs) == 1 and runs_delay(runs + [dict(runs[0], status={})]) is None
-    text = "\n".join(claims_section(runs, 0.4, None, None, ideal, runs_delay(runs)))
+    text = "\n".join(claims_section(runs, 0.4, None, None, ideal, runs_timing(runs)))
     header = next(x for x in text.splitlines() if x.startswith("| claim |"))
     assert header == ("| claim | our figure (1 period(s) of actuation delay) | verdict | "
                       "idealised loop (no delay) | verdict | reason |")
@@ -107,8 +107,8 @@ def test_the_claims_table_shows_the_runs_timing_beside_the_idealised_loop():
     assert runs_timing(runs) == "1 period(s) of actuation delay"
     assert runs_timing(realtime) == ("realtime, at least 1 period(s) of actuation delay, commands up to "
                                      f"{1.0 + len(runs):.1f} periods old at p99")
-    header = next(x for x in claims_section(realtime, 0.4, None, None, ideal, 1, runs_timing(realtime))
+    header = next(x for x in claims_section(realtime, 0.4, None, None, ideal, runs_timing(realtime))
                   if x.startswith("| claim |"))
     assert header.startswith("| claim | our figure (realtime, at least 1 period(s)"), header
     # Without the idealised runs (the runs are that loop themselves): the one column.
-    assert "| claim | our figure | verdict | reason |" in claims_section(ideal, 0.4, None, None, None, 0)
+    assert "| claim | our figure | verdict | reason |" in claims_section(ideal, 0.4, None, None, None)

@@ -364,10 +364,10 @@ class ControllerManager(Node):
         if key != self._relayed_key:
             self._relay(msg)
         elif self._relayed_msg is not None and not switched and key >= self._state_key:
-            # A second answer to the same stamp while it is still the plant's newest state (or
-        # newer than any the manager has seen: the answer came first)
-            # (lockstep sent that state again because the first command did not reach it):
-            # send the same command again. Once the plant has moved on it is an old answer
+            # A second answer to the same stamp while it is still the plant's newest state,
+            # or newer than any the manager has seen (the answer came first): lockstep sent
+            # that state again because the first command did not reach it, so send the same
+            # command again. Once the plant has moved on it is an old answer
             # (a fallback taking over from a state already answered, while the reference
             # is gone): sending it again would restart the plant's command_timeout with a
             # command about a state long past.
