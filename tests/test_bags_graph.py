@@ -369,6 +369,20 @@ def test_player_exit_codes(procs, probe, tmp_path):
     assert "Traceback" not in log, log
 
 
+def deliverable(sequence, kinds) -> set[int]:
+    """Stamps whose joint state is the newest one played when the second of its state and
+    reference goes out (played one at a time in the bag's order)."""
+    played: dict[str, set] = {topic: set() for topic in kinds}
+    newest, out = None, set()
+    for topic, key, _ in sequence:
+        other = "/reference" if topic == "/joint_states" else "/joint_states"
+        newest = key if topic == "/joint_states" else newest
+        if key not in played[topic] and key in played[other] and newest == key:
+            out.add(key)
+        played[topic].add(key)
+    return out
+
+
 def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_path):
     bag = tmp_path / "run"
     record_loop(procs, probe, bag, sim_duration=1.0)
@@ -389,7 +403,7 @@ def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_
             answers.setdefault(stamp_key(msg.header.stamp), []).append(msg)
             arrived.notify_all()
     probe.node.create_subscription(ActuatorForces, "/what_if/pd_controller/actuator_forces", on_forces, 1000)
-    procs.start("contibot_control", "pd_controller", namespace="/what_if")
+    controller = procs.start("contibot_control", "pd_controller", namespace="/what_if")
     # A controller reads with depth 1: a state it has not taken yet is overwritten by the
     # next. So the replay steps (play_next), each message acknowledged by the controller
     # (wait_for_all_acked), and the next goes out only once the controller answered the
@@ -401,18 +415,30 @@ def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_
     wait_for(lambda: probe.node.count_subscribers("/what_if/pd_controller/actuator_forces") > 0 and
              probe.node.count_publishers("/what_if/pd_controller/actuator_forces") > 0, 30, "the controller")
     play_next = Service(probe, Trigger, "/player/play_next")
+    # The controller reads states with depth 1: the state it pairs with a reference must be
+    # the newest one played when the pair completes. The recorder logs each topic in the
+    # order it took it, so a reference can follow the next state in the bag; that state's
+    # pair is not deliverable one at a time, whatever the controller, and is not asked for.
+    needed = set(recorded) & deliverable(sequence, kinds)
+    assert len(needed) >= 0.8 * len(recorded), (
+        f"only {len(needed)} of {len(recorded)} recorded commands have their state and reference "
+        "played back to back")
     start = time.monotonic()
     # Until the first answer arrives, discovery may still be under way on the far side of a
     # match (player -> controller, controller -> probe: a volatile reader drops what came
     # before it matched), so a stamp's answer is awaited briefly and a missed one comes on
     # the second pass (the loop: stamp 0 again, a plant restart to the controller). A
     # play_next whose answer was lost (the first call of a service) is called again: its
-    # answer says which message went out.
+    # answer says which message went out. Each pass waits for an answer of its own (counted
+    # before the step that completes the pair), so no pass outruns the controller.
     unanswered, steps = 0, 0
     for lap in (1, 2):
         published: dict[str, set] = {topic: set() for topic in kinds}
+        newest_state = None
         pos = 0
         while pos < len(sequence):
+            with arrived:
+                before = {key: len(answers.get(key, ())) for _, key, _ in sequence[pos:pos + 3]}
             result = play_next(Trigger.Request(), timeout=15.0)
             steps += 1
             went = next((j for j in range(pos, min(pos + 3, len(sequence)))
@@ -420,26 +446,30 @@ def test_replay_into_a_controller_gives_the_recorded_commands(procs, probe, tmp_
             assert result.success and went is not None, (lap, pos, sequence[pos], result.message)
             for topic, key, _ in sequence[pos:went + 1]:
                 other = "/reference" if topic == "/joint_states" else "/joint_states"
+                newest_state = key if topic == "/joint_states" else newest_state
                 first = key not in published[topic]
                 published[topic].add(key)
-                if first and key in published[other]:
+                if first and key in published[other] and newest_state == key:
                     with arrived:
                         proven = bool(answers)
-                        if not arrived.wait_for(lambda: key in answers, 30 if proven else 3):
+                        if not arrived.wait_for(lambda: len(answers.get(key, ())) > before[key],
+                                                30 if proven else 3):
                             unanswered += 1
-                            assert not proven, f"no answer of the controller for the state at {key} ns within 30 s"
+                            assert not proven, (f"no answer of the controller for the state at {key} ns "
+                                                f"within 30 s (pass {lap})\n{procs.log(controller)[-3000:]}")
                             assert unanswered <= 5, "no answer of the controller for the first 5 stamps (3 s each)"
             pos = went + 1
-            if lap == 2 and set(recorded) <= set(answers):
+            if lap == 2 and needed <= set(answers):
                 break
-        if set(recorded) <= set(answers):
+        if needed <= set(answers):
             break
     print(f"replayed {steps} messages one at a time ({lap} pass(es)) in {time.monotonic() - start:.1f} s")
     assert procs.stop(player) == 0, procs.log(player)
-    print(f"replayed into pd: {len(answers)} answers for {len(recorded)} recorded commands")
-    assert set(recorded) <= set(answers), f"{len(set(recorded) - set(answers))} recorded commands not answered"
+    print(f"replayed into pd: {len(answers)} answers for {len(recorded)} recorded commands, "
+          f"{len(needed)} of them played state and reference back to back")
+    assert needed <= set(answers), f"{len(needed - set(answers))} recorded commands not answered"
     for key, original in recorded.items():
-        for m in answers[key]:
+        for m in answers.get(key, ()):
             assert list(m.f1) == list(original.f1) and list(m.f2) == list(original.f2), key
 
 

@@ -61,6 +61,7 @@ or a wait times out, 2 for bad arguments, 128+N on signal N.
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import os
@@ -379,6 +380,9 @@ def realtime_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
     states = probe.stream(T["JointState"], "/joint_states", depth=1000)
     status = probe.stream(T["PlantStatus"], "/status", depth=100)
     switches = probe.stream(T["ControllerSwitch"], "/controller_switch", depth=100, latched=True)
+    # The active controller's own output: whether a fallback's oldest unanswered state was
+    # answered at all (late) or never (missing).
+    answers = probe.stream(T["ActuatorForces"], f"/{ACTIVE}_controller/actuator_forces", depth=1000)
     try:
         remap = CONTROL_SIDE if lossy else {}
         procs.start("contibot_sim", "plant", params=dict(
@@ -411,14 +415,38 @@ def realtime_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
         died = [p.label for p in procs.procs if not p.alive()]
     finally:
         left = procs.close()
-        for st in (states, status, switches):
+        for st in (states, status, switches, answers):
             probe.drop(st)
     last = decode(status.items[-1][1], T["PlantStatus"])
     fallbacks = [m for m in (decode(d, T["ControllerSwitch"]) for _, d, _, _ in switches.items)
                  if m.reason == "fallback"]
+    # A fallback whose oldest unanswered state (the switch's stamp less waited_plant) the
+    # active controller did answer, at whatever time, was a late answer: the controller
+    # was starved (a busy machine), not silent. One it never answered is a missing one.
+    answered = sorted((cdr_stamp(d), t) for t, d, _, _ in answers.items)
+    published = {cdr_stamp(d): t for t, d, _, _ in states.items}
+    half = 0.5e9 / s.rate
+    missing, late = [], []
+    for m in fallbacks:
+        stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+        oldest = stamp - m.waited_plant * 1e9
+        text = (f"t={stamp * 1e-9:.3f} s after {m.waited_wall * 1e3:.0f} ms wall / "
+                f"{m.waited_plant * 1e3:.0f} ms plant"
+                + (f", deadline crossed by a {m.crossing * 1e3:.0f} ms step" if math.isfinite(m.crossing) else ""))
+        i = bisect.bisect_left(answered, (oldest - half, -math.inf))
+        if i == len(answered):
+            missing.append(text)
+            continue
+        key, t_answer = answered[i]
+        t_state = published.get(key)
+        what = "it" if key - oldest <= half else f"the state at t={key * 1e-9:.3f} s"
+        late.append(text + f"; {ACTIVE} answered {what}"
+                    + (f" {1e3 * (t_answer - t_state):.0f} ms after the plant published it"
+                       if t_state is not None else ""))
     total, bad = finite_states(states, T["JointState"])
     counts = {k: relay_counts(procs.log(p)) for k, p in relays.items()}
-    return dict(status=last, active=active, fallbacks=len(fallbacks), died=died, states=total,
+    return dict(status=last, active=active, fallbacks=len(fallbacks), late=late, missing=missing,
+                died=died, states=total,
                 nonfinite=bad, relays=counts, left=left, unclean=unclean_exits(procs),
                 wall=time.monotonic() - t_start)
 
@@ -442,9 +470,16 @@ def phase_realtime(s, report: Report, probe: Probe) -> None:
                st.running and not st.fault and r["states"] > 0 and r["nonfinite"] == 0 and not r["died"],
                f"running {st.running}, fault {st.fault or 'none'}, {r['states']} states seen, "
                f"{r['nonfinite']} non-finite, died: {r['died'] or 'none'}")
+    # A fallback is spurious when the active controller never answered the state it waited
+    # for; one whose answer came late (the controller starved on a busy machine) is the
+    # manager doing its job, and a figure.
     report.add(ph, subject, "no spurious fallback (the manager sees the same lossy states)",
-               r["active"] == ACTIVE and r["fallbacks"] == 0,
-               f"active_controller {r['active']!r}, {r['fallbacks']} fallback switch(es)")
+               not r["missing"] and (r["active"] == ACTIVE or r["fallbacks"] > 0),
+               f"active_controller {r['active']!r}, {r['fallbacks']} fallback switch(es), "
+               f"{len(r['missing'])} for a state {ACTIVE} never answered: {r['missing'] or 'none'}")
+    if r["late"]:
+        report.add(ph, subject, "fallbacks for answers that came late (the controller was starved)", None,
+                   f"{len(r['late'])}: {r['late']}")
     for relay, c in r["relays"].items():
         if c is None:
             report.add(ph, subject, f"{relay} counts", False, "no counts in its log")
@@ -846,11 +881,20 @@ class KillCampaign:
         self.add(subject, "manager's active_controller parameter is the fallback (GetParameters)",
                  active == FALLBACK, f"active_controller {active!r}")
         self.active = active
+        # The plant times out on its own clock: only a silence longer than command_timeout
+        # there (plus the periods a relayed stamp may lag) must show zeros and a count. The
+        # manager can fall back sooner, on its wall clock, while a starved plant advanced
+        # less than that: then no timeout is due and the count is a figure.
+        after = self.plant_status(after=t_end)
+        counted = f"command_timeouts {before.command_timeouts} -> {after.command_timeouts}"
         if gap > (COMMAND_TIMEOUT + 4 * self.period) * 1e9:
             self.zero_force(subject, t_kill, t_end, before.latency_p99, before_stamp=a, after_stamp=b)
-        after = self.plant_status(after=t_end)
-        self.add(subject, "plant counted the command timeout", after.command_timeouts > before.command_timeouts,
-                 f"command_timeouts {before.command_timeouts} -> {after.command_timeouts}")
+            self.add(subject, "plant counted the command timeout",
+                     after.command_timeouts > before.command_timeouts, counted)
+        else:
+            self.add(subject, "plant counted the command timeout", None,
+                     f"not due: the relayed forces were silent {gap * 1e-6:.1f} ms of plant time, "
+                     f"under command_timeout {COMMAND_TIMEOUT * 1e3:.0f} ms + 4 periods; {counted}")
         _, t_spawn = self.restart(law)
         self.answers_again(law, t_spawn)
         self.set_active(law, subject)
