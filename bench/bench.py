@@ -21,14 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
+from contibot_bringup.robot_graph import CONTROLLER, MANAGER, nodes
 from contibot_common import procfs
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "tools"))   # the process supervisor (harness) the graph helpers use
-sys.path.insert(0, str(Path(__file__).resolve().parent))   # graph helpers shared with the graph tests
+sys.path.insert(0, str(ROOT / "tools"))   # the process supervisor (harness), its probe, the bridge client
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # the bench's own sections
 
 SECTIONS = ("dynamics", "offline", "batched", "sweep", "realtime", "lockstep", "startup", "standby", "graph",
             "recorder", "player", "robots", "runsh")
@@ -87,21 +87,21 @@ class Graph:
     """Node processes and a probe node for one DDS measurement."""
 
     def __init__(self, tag: str) -> None:
-        from graph import Probe, Processes
+        from harness import Processes
+        from probe import Probe
         self.dir = Path(tempfile.mkdtemp(prefix=f"contibot-bench-{tag}-"))
         self.procs = Processes(self.dir)
         self.probe = Probe(f"bench_{tag}")
 
     def loop(self, mode: str, rate: float, direct: bool = False) -> None:
         """plant + reference + pd controller (+ manager unless direct)."""
-        self.procs.start("contibot_sim", "plant", {"mode": mode, "publish_rate": float(rate),
-                                                    "status_rate": 1.0})
-        self.procs.start("contibot_control", "reference")
-        remap = ["-r", "~/actuator_forces:=actuator_forces"] if direct else None
-        self.procs.start("contibot_control", "pd_controller", extra=remap)
-        if not direct:
-            self.procs.start("contibot_control", "controller_manager",
-                             {"active_controller": "pd", "fallback_controller": "pd"})
+        params = {"plant": {"mode": mode, "publish_rate": float(rate), "status_rate": 1.0},
+                  "controller_manager": {"active_controller": "pd", "fallback_controller": "pd"}}
+        for node in nodes(("pd",)):
+            if direct and node.role == MANAGER:
+                continue
+            remap = ["-r", "~/actuator_forces:=actuator_forces"] if direct and node.role == CONTROLLER else None
+            self.procs.start(node.package, node.executable, params.get(node.name), extra=remap)
 
     def close(self) -> None:
         self.procs.close()
@@ -110,7 +110,7 @@ class Graph:
 
 def _status_window(graph: Graph, warmup: float, window: float):
     from contibot_msgs.msg import PlantStatus
-    from graph import wait_for
+    from harness import wait_for
     status = graph.probe.collect(PlantStatus, "status")
     wait_for(lambda: any(m.steps > 0 for _, m in status), 30, "the plant to run")
     time.sleep(warmup)
@@ -186,7 +186,8 @@ def _stop_launch(proc, out_txt: Path, keep: bool) -> None:
 def _launch_status(args: list[str], warmup: float, window: float, env: dict | None = None):
     """launch.sh with ``args``: (first, last PlantStatus of a window, wall seconds, cpu cores)."""
     from contibot_msgs.msg import PlantStatus
-    from graph import Probe, wait_for
+    from harness import wait_for
+    from probe import Probe
     probe = Probe("bench_launch")
     status = probe.collect(PlantStatus, "status")
     proc, log = _launch(args, env)
@@ -295,7 +296,7 @@ def bench_startup(out: dict) -> None:
         proc, log = _launch(["--mode", "lockstep", "--sim-duration", "1", "--record", SCRATCH_BAG, *extra], env)
         measured = False
         try:
-            from graph import wait_for
+            from harness import wait_for
             wait_for(lambda: "launch.sh: ready" in log.read_text() or proc.poll() is not None, 180,
                      "launch.sh: ready")
             if "launch.sh: ready" not in log.read_text():
@@ -344,7 +345,7 @@ def bench_player(out: dict) -> None:
 
     from contibot_bag.bag import BagWriter
     from contibot_common.conversions import joint_state_msg
-    from graph import wait_for
+    from harness import wait_for
     graph = Graph("play")
     try:
         bag = graph.dir / "bag"
@@ -359,11 +360,10 @@ def bench_player(out: dict) -> None:
         got = graph.probe.collect(JointState, "joint_states", qos=1000)
         from std_srvs.srv import Trigger
 
-        from graph import call
         player = graph.procs.start("contibot_bag", "player", {"bag": str(bag), "start_paused": True})
         wait_for(lambda: graph.probe.node.count_publishers("joint_states") > 0, 30, "the player")
         time.sleep(1.0)
-        call(graph.probe, Trigger, "player/resume", Trigger.Request())
+        graph.probe.call(Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: len(got) >= n, 30, "the played messages")
         recv = np.array([t for t, _ in got])
         sent = np.array([stamp_seconds(m.header.stamp) for _, m in got])
@@ -387,7 +387,7 @@ def bench_player(out: dict) -> None:
             "bag": str(bag), "rate": 4.0, "start_paused": True, "wait_for_subscribers": 1},
             remaps={"/joint_states": "/bench_rate4"})
         wait_for(lambda: graph.probe.node.count_publishers("/bench_rate4") > 0, 30, "the rate-4 player")
-        call(graph.probe, Trigger, "player/resume", Trigger.Request())
+        graph.probe.call(Trigger, "player/resume", Trigger.Request())
         wait_for(lambda: player.poll() is not None, 30, "the rate-4 player to finish")
         wait_for(lambda: len(fast) >= n, 5, "the rate-4 messages")
         sent = [stamp_seconds(m.header.stamp) for _, m in fast]
@@ -436,7 +436,8 @@ def bench_robots(out: dict) -> None:
 
 def _robots(composed: bool) -> dict:
     from contibot_msgs.msg import PlantStatus
-    from graph import Probe, wait_for
+    from harness import wait_for
+    from probe import Probe
     rate = 200
     rows = {}
     for k in ROBOT_COUNTS:

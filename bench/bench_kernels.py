@@ -1,7 +1,7 @@
 """Bench sections ``dynamics``, ``offline``, ``batched``: compiled kernels beside numpy.
 
 Every compiled figure is measured in the same run as its numpy baseline (the key with
-``_numpy``), alternating the two paths (``contibot_sim.compiled.use_compiled``) and
+``_numpy``), alternating the two paths (``contibot_model.compiled.use_compiled``) and
 keeping the best of a few repeats of each, as the machine is shared and noisy. The load
 average at the start and end of each section is recorded with it.
 """
@@ -35,7 +35,7 @@ def _best_us(fn, number: int, repeat: int = 7) -> float:
 def _both(measure, repeat: int = 3) -> tuple[float, float]:
     """(compiled, numpy) figures of measure(), a smaller-is-better time, alternating the
     two paths and keeping the best of each."""
-    from contibot_sim import compiled
+    from contibot_model import compiled
     best = {True: float("inf"), False: float("inf")}
     for _ in range(repeat):
         for flag in (True, False):
@@ -48,18 +48,19 @@ def _both(measure, repeat: int = 3) -> tuple[float, float]:
 
 
 def _ready(out: dict, section: str) -> None:
-    from contibot_sim import compiled
+    from contibot_model import compiled
+    from contibot_model.warm import warm
     out[f"{section}_loadavg_start"] = _load()
     t0 = time.perf_counter()
-    compiled.warm()                  # compiled (or from the cache) before anything is timed
+    warm()                           # compiled (or from the cache) before anything is timed
     out[f"{section}_compiled_warm_s"] = time.perf_counter() - t0
     if not compiled.enabled():
         print(f"bench: compiled kernels off ({compiled.unavailable}); compiled figures are numpy's", flush=True)
 
 
 def bench_dynamics(out: dict) -> None:
-    from contibot_sim.dynamics import ContinuumParams, accelerations, forward_dynamics, rest_state
-    from contibot_sim.symbolic import SymbolicDynamics
+    from contibot_model.dynamics import ContinuumParams, accelerations, forward_dynamics, rest_state
+    from contibot_model.symbolic import SymbolicDynamics
     _ready(out, "dynamics")
     p = ContinuumParams()
     rng = np.random.default_rng(3)
@@ -73,7 +74,7 @@ def bench_dynamics(out: dict) -> None:
     out["forward_dynamics_us"] = fast
     out["forward_dynamics_numpy_us"] = ref
     out["forward_dynamics_speedup"] = ref / fast
-    out["accelerations_hot_path_numpy_us"] = _best_us(lambda: accelerations(q, q_dot, u, p._coeffs), 5000)
+    out["accelerations_hot_path_numpy_us"] = _best_us(lambda: accelerations(q, q_dot, u, p.coeffs), 5000)
     out["symbolic_lambdify_us"] = _best_us(lambda: sym.forward_dynamics(q, q_dot, u), 1000)
     # sympy's lambdify against the hand-derived numpy path (the figure's meaning before
     # the compiled path existed)
@@ -88,15 +89,15 @@ def bench_offline(out: dict) -> None:
     from contibot_control.closed_loop import simulate
     from contibot_control.reference import Reference
     from contibot_control.registry import build, defaults
-    from contibot_sim.dynamics import ContinuumParams, rest_state
-    from contibot_sim.plant import Plant
+    from contibot_model.dynamics import ContinuumParams, rest_state
+    from contibot_model.plant import Plant
     _ready(out, "offline")
     p = ContinuumParams()
     q0 = rest_state(p) + np.array([0, 0, 0, 0.3, -0.2, 0.1])
     u = [2.0, 1.0, 1.5, 0.5, 0.3, 0.2]
 
     def plant_seconds_per_sim_second() -> float:
-        from contibot_sim import compiled
+        from contibot_model import compiled
         sim = 30.0 if compiled.enabled() else 3.0
         plant = Plant(p, q0, [0.0] * 6, dt=1e-3)
         t0 = time.perf_counter()
@@ -124,8 +125,8 @@ def bench_offline(out: dict) -> None:
 FIRST_STEP = """
 import time
 t0 = time.perf_counter()
-from contibot_sim.dynamics import ContinuumParams, rest_state
-from contibot_sim.plant import Plant
+from contibot_model.dynamics import ContinuumParams, rest_state
+from contibot_model.plant import Plant
 p = ContinuumParams()
 plant = Plant(p, rest_state(p), [0.0] * 6)
 plant.advance([1.0] * 6, 0.002)
@@ -200,9 +201,9 @@ def _node_first_state(numpy_path: bool, timeout: float = 120.0) -> float | None:
 
 
 def bench_batched(out: dict) -> None:
-    from contibot_sim import compiled
-    from contibot_sim.batch import BatchPlant
-    from contibot_sim.dynamics import ContinuumParams, rest_state
+    from contibot_model import compiled
+    from contibot_model.batch import BatchPlant
+    from contibot_model.dynamics import ContinuumParams, rest_state
     _ready(out, "batched")
     rng = np.random.default_rng(5)
     base = ContinuumParams()

@@ -46,7 +46,7 @@ def _peak_rss_mb(pid: int) -> float:
 def one_run(variant: str, topics: int, rate: int, seconds: float) -> dict:
     from contibot_bag.bag import iter_records
     from contibot_bringup.launcher import _drained
-    from graph import Processes
+    from harness import Processes
     work = Path(tempfile.mkdtemp(prefix=f"contibot-bench-rec-{variant}-"))
     procs = Processes(work)
     try:

@@ -31,7 +31,7 @@ from contibot_common import procfs
 from contibot_control.registry import LAW_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))   # graph helpers shared with the graph tests
+sys.path.insert(0, str(ROOT / "tools"))   # the supervisor, its probe and the bridge client (shared with the tests)
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
@@ -63,7 +63,7 @@ async def scene_client(url: str, seconds: float, pid: int) -> tuple[list, float]
 
 def panel_figures(url: str, seconds: float, pid: int, screenshot: Path | None) -> dict:
     from bridge_graph import open_browser, panel_stats
-    from graph import wait_for
+    from harness import wait_for
     driver = open_browser()
     try:
         driver.get(url)
@@ -107,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     from bridge_graph import chromium_paths, start_graph
     from contibot_common.conversions import stamp_key
     from contibot_msgs.msg import PlantStatus
-    from graph import Probe, Processes, wait_for
+    from harness import Processes, wait_for
+    from probe import Probe
 
     sys.setswitchinterval(1e-4)   # the probe's thread and the client's loop share this GIL
     rclpy.init()

@@ -16,5 +16,5 @@ colcon --log-base log build --event-handlers console_direct- --parallel-workers 
   --cmake-args -DPython3_EXECUTABLE="$(command -v python)" -DBUILD_TESTING=OFF \
   "$@"
 # Compile the numba kernels into their cache now, not at a node's first start.
-( . "$root/scripts/env.sh" && python -m contibot_sim.compiled --warm && python -m contibot_analysis.sweep_kernels )
+( . "$root/scripts/env.sh" && python -m contibot_model.warm --warm && python -m contibot_analysis.sweep_kernels )
 echo "$want" > "$stamp"

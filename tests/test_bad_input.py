@@ -23,8 +23,8 @@ from contibot_common.conversions import (
     stamp_key,
     time_to_msg,
 )
+from contibot_model.dynamics import ContinuumParams, rest_state
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
-from contibot_sim.dynamics import ContinuumParams, rest_state
 from graph import call, wait_for
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -320,10 +320,8 @@ def test_after_a_real_plant_reset_the_controller_follows_the_new_time(procs, pro
     at most STALE_RUN - 1 such older states, starts its law again, answers the new time."""
     probe.collect(JointState, "joint_states", 1000)
     pd_states = probe.collect(ControllerState, "pd_controller/state", 1000)
-    procs.start("contibot_sim", "plant", {"mode": "lockstep", "start_paused": True})
-    procs.start("contibot_control", "reference")
-    pd = procs.start("contibot_control", "pd_controller")
-    procs.start("contibot_control", "controller_manager", {"active_controller": "pd"})
+    pd = procs.start_robot(("pd",), {"plant": {"mode": "lockstep", "start_paused": True},
+                                     "controller_manager": {"active_controller": "pd"}})["pd_controller"]
     probe.wait_discovered()
     assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
     wait_for(lambda: pd_states and stamp_key(pd_states[-1][1].header.stamp) > NS // 2, 60,

@@ -49,8 +49,8 @@ def build_bag(folder: Path) -> None:
 
     from contibot_bag.bag import BagWriter
     from contibot_common.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
+    from contibot_model.dynamics import ContinuumParams, rest_state
     from contibot_msgs.msg import ControllerSwitch
-    from contibot_sim.dynamics import ContinuumParams, rest_state
     writer = BagWriter(folder, chunk_size=8192, max_bag_size=40000)
     for topic, kind in (("/joint_states", "sensor_msgs/msg/JointState"), ("/reference", "contibot_msgs/msg/Reference"),
                         ("/actuator_forces", "contibot_msgs/msg/ActuatorForces"),

@@ -45,11 +45,8 @@ def record_loop(procs, probe, bag, sim_duration=2.0, **recorder):
     The plant starts paused and is resumed once the recorder listens to every topic,
     as scripts/launch.sh does."""
     rec = procs.start("contibot_bag", "recorder", {"output": str(bag), **recorder})
-    plant = procs.start("contibot_sim", "plant", {"mode": "lockstep", "end_time": sim_duration,
-                                                   "start_paused": True})
-    procs.start("contibot_control", "reference")
-    procs.start("contibot_control", "pd_controller")
-    procs.start("contibot_control", "controller_manager", {"active_controller": "pd"})
+    plant = procs.start_robot(("pd",), {"plant": {"mode": "lockstep", "end_time": sim_duration, "start_paused": True},
+                                        "controller_manager": {"active_controller": "pd"}})["plant"]
     wanted = {"/joint_states": 3, "/reference": 2, "/actuator_forces": 2, "/clock": 1,
               "/status": 1, "/pd_controller/actuator_forces": 2, "/pd_controller/state": 1,
               "/controller_switch": 1}

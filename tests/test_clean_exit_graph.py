@@ -22,6 +22,7 @@ from pathlib import Path
 import yaml
 
 from bridge_graph import free_port
+from contibot_control.registry import LAW_NAMES
 from graph import Proc, Processes, joint_state_bag
 
 SEED = 20260612
@@ -115,11 +116,9 @@ def signal_all(procs: Processes, plans: list[Plan]) -> list[str]:
 
 def separate_processes(procs: Processes, tmp: Path, round_: int) -> list[Proc]:
     bag = joint_state_bag(tmp / f"played{round_}", "/joint_states", 100)
-    started = [procs.start("contibot_sim", "plant", {"mode": "lockstep", "realtime_priority": 0}),
-               procs.start("contibot_control", "reference")]
-    started += [procs.start("contibot_control", f"{law}_controller") for law in ("pd", "smc", "pd_fsmc", "ctc")]
+    started = list(procs.start_robot(LAW_NAMES, {"plant": {"mode": "lockstep", "realtime_priority": 0},
+                                                 "controller_manager": {"active_controller": "pd"}}).values())
     started += [
-        procs.start("contibot_control", "controller_manager", {"active_controller": "pd"}),
         procs.start("contibot_bag", "recorder", {"output": str(tmp / f"rec{round_}")}),
         procs.start("contibot_bag", "player", {"bag": str(bag), "start_paused": True}),
         procs.start("contibot_sim", "lossy_relay", {

@@ -12,6 +12,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from contibot_bringup.robot_graph import controller_name
 from contibot_common.conversions import (
     forces_from_msg,
     forces_msg,
@@ -24,9 +25,9 @@ from contibot_common.conversions import (
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
+from contibot_model.dynamics import ContinuumParams, rest_state
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
 from contibot_msgs.msg import Reference as Reference_msg
-from contibot_sim.dynamics import ContinuumParams, rest_state
 from graph import call, set_parameters, wait_for
 
 PERIOD = 0.002
@@ -42,13 +43,12 @@ def start_graph(procs, probe, active="pd", laws=("pd", "smc", "pd_fsmc"), fallba
     """Lockstep plant, reference, the given controllers (``standby`` cold: as ros2_control,
     a controller not active does no work; hot: it answers every state) and the manager;
     the plant is resumed once the probe knows the publishers of every topic it collects."""
-    procs.start("contibot_sim", "plant", {"mode": "lockstep", "start_paused": True, **(plant or {})})
-    procs.start("contibot_control", "reference")
-    controllers = {law: procs.start("contibot_control", f"{law}_controller", {"standby": standby})
-                   for law in laws}
-    procs.start("contibot_control", "controller_manager",
-                {"active_controller": active, "fallback_controller": fallback,
-                 "blend_time": blend_time, **(manager or {})})
+    started = procs.start_robot(laws, {
+        "plant": {"mode": "lockstep", "start_paused": True, **(plant or {})},
+        "controller": {"standby": standby},
+        "controller_manager": {"active_controller": active, "fallback_controller": fallback,
+                               "blend_time": blend_time, **(manager or {})}})
+    controllers = {law: started[controller_name(law)] for law in laws}
     probe.wait_discovered()
     assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
     return controllers

@@ -20,12 +20,9 @@ def test_plant_manager_and_recorder_report_their_health(procs, probe, tmp_path):
     box = probe.collect(DiagnosticArray, "/diagnostics", qos=100)
     # Lockstep: in realtime a busy machine can delay the forces until the arm leaves its
     # range (a plant fault, which stops the states the manager's fallback is driven by).
-    procs.start("contibot_sim", "plant", {"publish_rate": 200.0, "mode": "lockstep", "start_paused": True})
-    procs.start("contibot_control", "reference")
-    pd = procs.start("contibot_control", "pd_controller")
-    procs.start("contibot_control", "smc_controller")
-    procs.start("contibot_control", "controller_manager", {"active_controller": "pd",
-                                                           "fallback_controller": "smc"})
+    pd = procs.start_robot(("pd", "smc"), {
+        "plant": {"publish_rate": 200.0, "mode": "lockstep", "start_paused": True},
+        "controller_manager": {"active_controller": "pd", "fallback_controller": "smc"}})["pd_controller"]
     procs.start("contibot_bag", "recorder", {"output": str(tmp_path / "bag")})
     # Time starts once both controllers listen (as launch.sh does): a state the active
     # controller cannot answer yet would make the manager fall back, which is not this test.

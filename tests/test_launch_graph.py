@@ -9,13 +9,11 @@ import sys
 import time
 from pathlib import Path
 
+from contibot_bringup.robot_graph import nodes
 from graph import ROOT, Processes, kill_marked, marked, marked_env, new_marker, wait_for
 
 HOG = "import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end: pass\n"
-NODES = [("contibot_sim", "plant"), ("contibot_control", "reference"),
-         ("contibot_control", "pd_controller"), ("contibot_control", "smc_controller"),
-         ("contibot_control", "pd_fsmc_controller"), ("contibot_control", "ctc_controller"),
-         ("contibot_control", "controller_manager")]
+NODES = [(node.package, node.executable) for node in nodes()]
 
 
 class Hogs:

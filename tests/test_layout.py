@@ -8,11 +8,15 @@ form a tree, and core modules that import no ROS.
   modules) imports in a fresh interpreter in which every ROS package is hidden: a
   finder refuses any module whose top-level name is a package of the ament index
   except contibot's own, and rclpy with it.
+- The model package declares no ROS package at all (and no other contibot package).
+- The modules' own imports, at module level, form no cycle; no module imports another
+  module's private (``_``-prefixed) names or reads them off another module.
 """
 from __future__ import annotations
 
 import ast
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -49,7 +53,7 @@ def imported_contibot(path: Path) -> set[str]:
 
 
 def test_the_workspace_has_a_package_per_role():
-    assert set(PACKAGES) >= {"contibot_msgs", "contibot_common", "contibot_sim", "contibot_control",
+    assert set(PACKAGES) >= {"contibot_model", "contibot_msgs", "contibot_common", "contibot_sim", "contibot_control",
                              "contibot_bag", "contibot_analysis", "contibot_bringup", "contibot_viz"}
 
 
@@ -124,3 +128,91 @@ def test_core_module_imports_without_ros(module):
     proc = subprocess.run([sys.executable, "-c", HIDE_ROS, module, sources], env=env,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, f"{module} needs ROS:\n{proc.stderr[-2000:]}"
+
+
+def test_the_model_package_depends_on_no_ros_package():
+    run, test = declared("contibot_model")
+    assert all(d.startswith("python3-") for d in run | test), (
+        f"contibot_model/package.xml declares {sorted(d for d in run | test if not d.startswith('python3-'))}: "
+        "the model depends on Python packages only")
+
+
+def module_name(path: Path) -> str:
+    pkg = path.relative_to(SRC).parts[0]
+    return f"{pkg}.{path.stem}"
+
+
+def module_imports(path: Path) -> tuple[set[str], list[str]]:
+    """(contibot modules imported at module level, private names taken from other modules)."""
+    pkg, me = path.relative_to(SRC).parts[0], module_name(path)
+    tree = ast.parse(path.read_text(), str(path))
+    found: set[str] = set()
+    private: list[str] = []
+    aliases: dict[str, str] = {}
+
+    def absolute(node: ast.ImportFrom) -> str:
+        return f"{pkg}.{node.module}" if node.level else node.module
+
+    for node in tree.body:                  # module level only: a lazy import is no cycle
+        if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("contibot_")):
+            base = f"{pkg}" if node.level and not node.module else absolute(node)
+            for a in node.names:
+                target = f"{base}.{a.name}" if base.count(".") == 0 else base
+                found.add(target)
+                aliases[a.asname or a.name] = target
+                if a.name.startswith("_") and base.count(".") == 1:
+                    private.append(f"{me} imports {a.name} from {base}")
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("contibot_") and a.name.count(".") == 1:
+                    found.add(a.name)
+                    aliases[a.asname or a.name] = a.name
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.attr.startswith("_")
+                and not node.attr.startswith("__") and aliases.get(node.value.id, me) != me
+                and aliases[node.value.id].count(".") == 1):
+            private.append(f"{me} reads {node.value.id}.{node.attr} (line {node.lineno})")
+    return {m for m in found if m.count(".") == 1}, private
+
+
+def package_modules() -> dict[str, Path]:
+    return {module_name(path): path for pkg in PYTHON_PACKAGES for path in sorted((SRC / pkg / pkg).glob("*.py"))
+            if path.stem != "__init__"}
+
+
+def test_the_modules_import_each_other_without_cycles():
+    modules = package_modules()
+    graph = {m: {d for d in module_imports(path)[0] if d in modules} for m, path in modules.items()}
+    state: dict[str, int] = {}
+
+    def visit(m: str, path: list[str]) -> None:
+        if state.get(m) == 2:
+            return
+        assert state.get(m) != 1, "module import cycle: " + " -> ".join(path + [m])
+        state[m] = 1
+        for d in sorted(graph[m]):
+            visit(d, path + [m])
+        state[m] = 2
+
+    for m in modules:
+        visit(m, [])
+
+
+def test_no_module_takes_another_modules_private_names():
+    private = [p for path in package_modules().values() for p in module_imports(path)[1]]
+    assert not private, "private names used across modules: " + "; ".join(private)
+
+
+ROBOT_START = re.compile(r'start\(\s*"contibot_(?:sim|control)",\s*f?"(plant|controller_manager)"')
+
+
+def test_a_whole_robot_is_started_from_its_one_description():
+    """The robot's nodes are written once (contibot_bringup.robot_graph, started through
+    harness.Processes.start_robot or robot_graph.start_robot): a file that starts both the
+    plant and the manager node by node writes the graph a second time."""
+    files = [*ROOT.glob("tools/*.py"), *ROOT.glob("bench/*.py"), *ROOT.glob("tests/*.py"),
+             *SRC.glob("*/*/*.py")]
+    twice = [str(p.relative_to(ROOT)) for p in files
+             for block in re.split(r"\n(?=def |class |    def )", p.read_text())   # a function each
+             if {"plant", "controller_manager"} <= set(ROBOT_START.findall(block))]
+    assert not twice, f"these start a robot node by node instead of from robot_graph: {twice}"

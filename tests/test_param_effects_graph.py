@@ -18,11 +18,8 @@ LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durabili
 def start_loop(procs, probe, laws=("pd",), plant=None):
     """Lockstep plant, reference, the controllers and the manager (pd active), resumed
     once the probe knows the publishers of what it collects; the manager's process."""
-    procs.start("contibot_sim", "plant", {"mode": "lockstep", "start_paused": True, **(plant or {})})
-    procs.start("contibot_control", "reference")
-    for law in laws:
-        procs.start("contibot_control", f"{law}_controller")
-    manager = procs.start("contibot_control", "controller_manager", {"active_controller": "pd"})
+    manager = procs.start_robot(laws, {"plant": {"mode": "lockstep", "start_paused": True, **(plant or {})},
+                                       "controller_manager": {"active_controller": "pd"}})["controller_manager"]
     probe.wait_discovered()
     assert call(probe, Trigger, "plant/resume", Trigger.Request()).success
     return manager

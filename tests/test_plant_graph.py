@@ -7,9 +7,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from contibot_common.conversions import forces_msg, joint_state_arrays, time_from_msg
+from contibot_model.dynamics import ContinuumParams, rest_state
+from contibot_model.plant import Plant
 from contibot_msgs.msg import ActuatorForces, PlantStatus
-from contibot_sim.dynamics import ContinuumParams, rest_state
-from contibot_sim.plant import Plant
 from graph import call, get_parameters, set_parameters, wait_for
 
 U = [3.0, 1.0, -2.0, 2.5, 0.5, 1.5]

@@ -23,7 +23,7 @@ import yaml
 from rcl_interfaces.srv import ListParameters
 from sensor_msgs.msg import JointState
 
-from contibot_common.joints import JOINT_NAMES
+from contibot_model.joints import JOINT_NAMES
 from graph import Probe, Processes, wait_for
 
 RATE = 50.0          # the plant's publish rate [Hz]

@@ -152,11 +152,9 @@ def test_animate_a_recorded_run(procs, probe, tmp_path):
     """A lockstep run recorded by the recorder, animated through scripts/animate.sh."""
     bag = tmp_path / "pd_run"
     rec = procs.start("contibot_bag", "recorder", {"output": str(bag)})
-    plant = procs.start("contibot_sim", "plant", {"mode": "lockstep", "end_time": 1.0, "start_paused": True,
-                                                   "initial_offset": SWING})
-    procs.start("contibot_control", "reference")
-    procs.start("contibot_control", "pd_controller")
-    procs.start("contibot_control", "controller_manager", {"active_controller": "pd"})
+    plant = procs.start_robot(("pd",), {
+        "plant": {"mode": "lockstep", "end_time": 1.0, "start_paused": True, "initial_offset": SWING},
+        "controller_manager": {"active_controller": "pd"}})["plant"]
     wanted = {"/joint_states": 3, "/reference": 2, "/actuator_forces": 2, "/controller_switch": 1}
     wait_for(lambda: all(probe.node.count_subscribers(t) >= n for t, n in wanted.items()), 60,
              "the graph's nodes to subscribe")

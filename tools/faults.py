@@ -75,10 +75,11 @@ from pathlib import Path
 
 import numpy as np
 
+from contibot_bringup.robot_graph import MANAGER, PLANT, controller_name, loop_readers
 from contibot_common.cli import number
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES
-from contibot_sim.dynamics import ContinuumParams, force_coefficients
+from contibot_model.dynamics import ContinuumParams, force_coefficients
 from harness import (  # tools/ is on sys.path: the script's own folder
     Interrupted,
     Processes,
@@ -268,6 +269,15 @@ CONTROL_SIDE = {"joint_states": "control/joint_states"}
 MANAGER_OUT = {"actuator_forces": "control/actuator_forces"}
 
 
+def start_loop(procs: Processes, laws: tuple[str, ...], lossy: bool, params: dict) -> dict:
+    """The robot with the controllers of ``laws``; ``lossy``: its control side (every node
+    but the plant) reads and writes the relays' topics (:func:`start_relays`)."""
+    def remaps(node):
+        return {} if node.role == PLANT or not lossy else \
+            {**CONTROL_SIDE, **(MANAGER_OUT if node.role == MANAGER else {})}
+    return procs.start_robot(laws, params, remaps=remaps)
+
+
 # -- phase: lockstep through lossy relays --------------------------------------------------
 
 def lockstep_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
@@ -277,20 +287,14 @@ def lockstep_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
     states = probe.stream(T["JointState"], "/joint_states", depth=5000)
     status = probe.stream(T["PlantStatus"], "/status", depth=100)
     try:
-        remap = CONTROL_SIDE if lossy else {}
-        plant = procs.start("contibot_sim", "plant", params=dict(
-            mode="lockstep", publish_rate=float(s.lockstep_rate), start_paused=True,
-            end_time=s.lockstep_end, status_rate=50.0, command_timeout=COMMAND_TIMEOUT))
-        procs.start("contibot_control", "reference", remaps=remap)
-        procs.start("contibot_control", f"{LOCKSTEP_LAW}_controller", remaps=remap)
-        procs.start("contibot_control", "controller_manager",
-                    params=dict(active_controller=LOCKSTEP_LAW, fallback_controller=LOCKSTEP_LAW,
-                                fallback_timeout=FALLBACK_TIMEOUT),
-                    remaps={**remap, **(MANAGER_OUT if lossy else {})})
+        plant = start_loop(procs, (LOCKSTEP_LAW,), lossy, {
+            "plant": dict(mode="lockstep", publish_rate=float(s.lockstep_rate), start_paused=True,
+                          end_time=s.lockstep_end, status_rate=50.0, command_timeout=COMMAND_TIMEOUT),
+            "controller_manager": dict(active_controller=LOCKSTEP_LAW, fallback_controller=LOCKSTEP_LAW,
+                                       fallback_timeout=FALLBACK_TIMEOUT)})["plant"]
         relays = start_relays(s, procs) if lossy else {}
         control_states = "/control/joint_states" if lossy else "/joint_states"
-        wanted = {control_states: ["reference", f"{LOCKSTEP_LAW}_controller", "controller_manager"],
-                  "/actuator_forces": ["plant"]}
+        wanted = loop_readers((LOCKSTEP_LAW,), states=control_states)
         if lossy:
             wanted["/joint_states"] = ["states_relay"]
             wanted["/control/actuator_forces"] = ["forces_relay"]
@@ -384,21 +388,14 @@ def realtime_run(s, report: Report, probe: Probe, lossy: bool) -> dict:
     # answered at all (late) or never (missing).
     answers = probe.stream(T["ActuatorForces"], f"/{ACTIVE}_controller/actuator_forces", depth=1000)
     try:
-        remap = CONTROL_SIDE if lossy else {}
-        procs.start("contibot_sim", "plant", params=dict(
-            mode="realtime", publish_rate=float(s.rate), start_paused=True, status_rate=10.0,
-            command_timeout=COMMAND_TIMEOUT))
-        procs.start("contibot_control", "reference", remaps=remap)
-        for law in (ACTIVE, FALLBACK):
-            procs.start("contibot_control", f"{law}_controller", remaps=remap)
-        procs.start("contibot_control", "controller_manager",
-                    params=dict(active_controller=ACTIVE, fallback_controller=FALLBACK,
-                                fallback_timeout=FALLBACK_TIMEOUT),
-                    remaps={**remap, **(MANAGER_OUT if lossy else {})})
+        start_loop(procs, (ACTIVE, FALLBACK), lossy, {
+            "plant": dict(mode="realtime", publish_rate=float(s.rate), start_paused=True, status_rate=10.0,
+                          command_timeout=COMMAND_TIMEOUT),
+            "controller_manager": dict(active_controller=ACTIVE, fallback_controller=FALLBACK,
+                                       fallback_timeout=FALLBACK_TIMEOUT)})
         relays = start_relays(s, procs) if lossy else {}
         control_states = "/control/joint_states" if lossy else "/joint_states"
-        wanted = {control_states: ["reference", f"{ACTIVE}_controller", f"{FALLBACK}_controller",
-                                   "controller_manager"], "/actuator_forces": ["plant"]}
+        wanted = loop_readers((ACTIVE, FALLBACK), states=control_states)
         if lossy:
             wanted["/joint_states"] = ["states_relay"]
             wanted["/control/actuator_forces"] = ["forces_relay"]
@@ -553,20 +550,16 @@ class KillCampaign:
                         "/controller_switch": self.switches}
         self.nodes = {}
         self.nodes["recorder"] = self.start_recorder()
-        self.nodes["plant"] = self.procs.start("contibot_sim", "plant", params=dict(
-            mode="realtime", publish_rate=float(self.s.rate), start_paused=True, status_rate=10.0,
-            command_timeout=COMMAND_TIMEOUT))
-        self.nodes["reference"] = self.procs.start("contibot_control", "reference")
         # Hot standbys: the fallback's bound (fallback_timeout + 2 periods) is the manager's,
         # with the fallback's answer already there, and a restarted standby shows it is back
         # by answering (a cold one adds its activation and stays silent until then).
-        for law in LAWS:
-            self.nodes[law] = self.procs.start("contibot_control", f"{law}_controller",
-                                               params=dict(standby="hot"))
-        self.nodes["manager"] = self.procs.start("contibot_control", "controller_manager", params=dict(
-            active_controller=ACTIVE, fallback_controller=FALLBACK, fallback_timeout=FALLBACK_TIMEOUT))
-        wait_subscribed(p, {"/joint_states": ["reference", "controller_manager"] + [f"{x}_controller" for x in LAWS],
-                            "/actuator_forces": ["plant"]}, 60)
+        self.nodes.update(start_loop(self.procs, LAWS, False, {
+            "plant": dict(mode="realtime", publish_rate=float(self.s.rate), start_paused=True,
+                          status_rate=10.0, command_timeout=COMMAND_TIMEOUT),
+            "controller": dict(standby="hot"),
+            "controller_manager": dict(active_controller=ACTIVE, fallback_controller=FALLBACK,
+                                       fallback_timeout=FALLBACK_TIMEOUT)}))
+        wait_subscribed(p, loop_readers(LAWS), 60)
         self.wait_recorder()
         self.report.say("kills: graph up, recorder listening; resuming the plant")
         if not p.trigger("/plant/resume").success:
@@ -799,9 +792,9 @@ class KillCampaign:
     def kill_standby(self, law: str) -> None:
         subject = f"kill {law} (standby)"
         before = self.plant_status()
-        t_kill = self.procs.kill(self.nodes[law])
+        t_kill = self.procs.kill(self.nodes[controller_name(law)])
         time.sleep(self.s.outage)
-        _, t_spawn = self.restart(law)
+        _, t_spawn = self.restart(controller_name(law))
         self.answers_again(law, t_spawn)
         time.sleep(self.s.settle)
         t_end = time.monotonic()
@@ -830,7 +823,7 @@ class KillCampaign:
     def kill_active(self, law: str) -> None:
         subject = f"kill {law} (active)"
         before = self.plant_status()
-        t_kill = self.procs.kill(self.nodes[law])
+        t_kill = self.procs.kill(self.nodes[controller_name(law)])
         try:
             wait_for(lambda: [m for m in self.switches_since(t_kill) if m.reason == "fallback"],
                      max(2.0, self.s.outage), "a fallback switch on controller_switch")
@@ -895,7 +888,7 @@ class KillCampaign:
             self.add(subject, "plant counted the command timeout", None,
                      f"not due: the relayed forces were silent {gap * 1e-6:.1f} ms of plant time, "
                      f"under command_timeout {COMMAND_TIMEOUT * 1e3:.0f} ms + 4 periods; {counted}")
-        _, t_spawn = self.restart(law)
+        _, t_spawn = self.restart(controller_name(law))
         self.answers_again(law, t_spawn)
         self.set_active(law, subject)
         time.sleep(self.s.settle)
@@ -1076,7 +1069,7 @@ class KillCampaign:
         steps = [(f"kill {ACTIVE} (active)", lambda: self.kill_active(ACTIVE))]
         steps += [(f"kill {law} (standby)", lambda law=law: self.kill_standby(law)) for law in standbys]
         steps += [("kill manager", lambda: self.kill_silencing(
-                      "manager", "kill manager", active_controller=self.active)),
+                      "controller_manager", "kill manager", active_controller=self.active)),
                   ("kill reference", lambda: self.kill_silencing("reference", "kill reference")),
                   ("kill recorder", self.kill_recorder),
                   ("kill plant", self.kill_plant)]

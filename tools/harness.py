@@ -38,6 +38,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
+from contibot_bringup.robot_graph import RobotNode
+from contibot_bringup.robot_graph import start_robot as _start_robot
 from contibot_common import procfs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -246,6 +248,16 @@ class Processes:
         self.marker = new_marker()
         self.procs: list[Proc] = []
         self._prefix = _pdeathsig_prefix()
+
+    def start_robot(self, laws: tuple[str, ...], params: dict[str, dict] | None = None, *,
+                    namespace: str | None = None,
+                    remaps: Callable[[RobotNode], dict[str, str]] | None = None) -> dict[str, Proc]:
+        """The robot's nodes (:mod:`contibot_bringup.robot_graph`) with the controllers of
+        ``laws``, one process each, in its start order; ``params`` keyed by node name (and
+        ``"controller"`` for every controller), ``remaps`` a node's remappings. By node name."""
+        return _start_robot(lambda node, values: self.start(
+            node.package, node.executable, values, namespace=namespace,
+            remaps=remaps(node) if remaps else None), laws, params)
 
     def start(self, package: str, exe: str, params: dict[str, Any] | None = None, *,
               node_name: str | None = None, namespace: str | None = None,

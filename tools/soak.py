@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 from contibot_bag.summary import read_summary
+from contibot_bringup.robot_graph import loop_readers
 from contibot_common.cli import number
 from contibot_common.stamps import seconds as stamp_seconds
 from contibot_control.registry import LAW_NAMES
@@ -111,19 +112,14 @@ class Soak:
         self.switches = probe.stream(ControllerSwitch, "/controller_switch", depth=100, latched=True)
         self.bag = a.out / "bag"
         self.nodes["recorder"] = self.procs.start("contibot_bag", "recorder", params=dict(output=str(self.bag)))
-        self.nodes["plant"] = self.procs.start("contibot_sim", "plant", params=dict(
-            mode="realtime", publish_rate=float(a.rate), start_paused=True))
-        self.nodes["reference"] = self.procs.start("contibot_control", "reference")
-        for law in LAWS:
-            self.nodes[law] = self.procs.start("contibot_control", f"{law}_controller")
-        self.nodes["manager"] = self.procs.start("contibot_control", "controller_manager", params=dict(
-            active_controller=a.controller, fallback_controller=a.fallback))
+        self.nodes.update(self.procs.start_robot(LAWS, {
+            "plant": dict(mode="realtime", publish_rate=float(a.rate), start_paused=True),
+            "controller_manager": dict(active_controller=a.controller, fallback_controller=a.fallback)}))
         topics = ["/joint_states", "/clock", "/reference", "/actuator_forces", "/status",
                   "/controller_switch", "/active_controller"]
         topics += [f"/{law}_controller/{x}" for law in LAWS for x in ("actuator_forces", "state")]
         # Every node up (its subscriptions in the graph) and the recorder on every topic.
-        wanted = {"/joint_states": ["reference", "controller_manager"] + [f"{x}_controller" for x in LAWS],
-                  "/actuator_forces": ["plant"]}
+        wanted = loop_readers(LAWS)
         for t in topics:
             wanted.setdefault(t, []).append("recorder")
 

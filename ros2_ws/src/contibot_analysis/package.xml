@@ -7,9 +7,9 @@
   <maintainer email="contibot@example.com">contibot developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>contibot_model</exec_depend>
   <exec_depend>contibot_bag</exec_depend>
   <exec_depend>contibot_common</exec_depend>
-  <exec_depend>contibot_sim</exec_depend>
   <exec_depend>contibot_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

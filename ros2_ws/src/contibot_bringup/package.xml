@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>contibot_model</exec_depend>
   <exec_depend>contibot_msgs</exec_depend>
   <exec_depend>contibot_common</exec_depend>
   <exec_depend>contibot_sim</exec_depend>

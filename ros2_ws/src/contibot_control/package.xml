@@ -12,9 +12,9 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>contibot_model</exec_depend>
   <exec_depend>contibot_msgs</exec_depend>
   <exec_depend>contibot_common</exec_depend>
-  <exec_depend>contibot_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -3,7 +3,7 @@
 <package format="3">
   <name>contibot_sim</name>
   <version>0.1.0</version>
-  <description>Continuum-robot plant: three-module Lagrangian dynamics, integrators, command gate, the plant node and a transport-fault relay.</description>
+  <description>The continuum robot's plant node (the model of contibot_model, paced in lockstep or realtime) and a transport-fault relay.</description>
   <maintainer email="contibot@example.com">contibot developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -15,6 +15,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
+  <exec_depend>contibot_model</exec_depend>
   <exec_depend>contibot_msgs</exec_depend>
   <exec_depend>contibot_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

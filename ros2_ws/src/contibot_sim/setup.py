@@ -18,8 +18,8 @@ setup(
     zip_safe=True,
     maintainer="contibot developers",
     maintainer_email="contibot@example.com",
-    description=("Continuum-robot plant: three-module Lagrangian dynamics, integrators, the plant node "
-                 "and the transport-fault relay"),
+    description=("The continuum robot's plant node (the model of contibot_model, paced in lockstep "
+                 "or realtime) and the transport-fault relay"),
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={

@@ -14,9 +14,9 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>contibot_model</exec_depend>
   <exec_depend>contibot_msgs</exec_depend>
   <exec_depend>contibot_common</exec_depend>
-  <exec_depend>contibot_sim</exec_depend>
   <exec_depend>contibot_bag</exec_depend>
   <exec_depend>contibot_control</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -2,7 +2,7 @@
 
 Each control period T the law sees the N states at t_k; its forces, clamped at
 +/- ``max_force`` like the plant's command gate, plus each plant's own disturbance
-(``contibot_sim.disturbance``, one object per plant, drawn at the control period: the
+(``contibot_model.disturbance``, one object per plant, drawn at the control period: the
 sample time is a whole number of periods), are held over [t_k, t_k + T]. So plant i of a
 batch is the single closed loop (``contibot_control.closed_loop``) of its parameters,
 law gains and noise (a test checks it). A plant whose state leaves the physical range is
@@ -17,10 +17,10 @@ import numpy as np
 
 from contibot_control.law_base import ControlLaw
 from contibot_control.reference import Reference
-from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY, check_delay
-from contibot_sim.batch import BatchPlant
-from contibot_sim.disturbance import BandLimitedNoise
-from contibot_sim.dynamics import ContinuumParams, rest_state
+from contibot_model.actuation import DEFAULT_ACTUATION_DELAY, check_delay
+from contibot_model.batch import BatchPlant
+from contibot_model.disturbance import BandLimitedNoise
+from contibot_model.dynamics import ContinuumParams, rest_state
 
 PERIOD = 0.002
 

@@ -73,11 +73,11 @@ from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
-from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
-from contibot_sim.batch import BatchPlant
-from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME, BandLimitedNoise
-from contibot_sim.dynamics import ContinuumParams, bias_forces, force_coefficients, mass_matrix, rest_state
-from contibot_sim.plant import Plant
+from contibot_model.actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
+from contibot_model.batch import BatchPlant
+from contibot_model.disturbance import DEFAULT_SAMPLE_TIME, BandLimitedNoise
+from contibot_model.dynamics import ContinuumParams, bias_forces, force_coefficients, mass_matrix, rest_state
+from contibot_model.plant import Plant
 
 from .batch_loop import simulate_batch
 from .margins import law_margins

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contibot_common.joints import JOINT_NAMES
+from contibot_model.joints import JOINT_NAMES
 
 from .metrics import ReferenceFit, fluctuation_pct, force_metrics, joint_metrics
 

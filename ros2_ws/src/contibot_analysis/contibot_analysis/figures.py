@@ -11,7 +11,7 @@ from typing import Callable
 
 import numpy as np
 
-from contibot_common.joints import JOINT_NAMES
+from contibot_model.joints import JOINT_NAMES
 
 from .evaluation import FORCE_NAMES
 

@@ -3,7 +3,7 @@
 The loop is linearised at the rest state (docs/model.md section 1):
 
 - the plant by its one-period map under a force held over the period (the real
-  integrator, ``contibot_sim.plant.Plant``), x_{k+1} = Phi x_k + Gam u, x = (q, q') - rest;
+  integrator, ``contibot_model.plant.Plant``), x_{k+1} = Phi x_k + Gam u, x = (q, q') - rest;
 - the law by its output's Jacobian there, u_k = -K x_k (``law_gain``: a law's linear part;
   a term without a finite slope at S = 0, PD+FSMC's super-twisting sqrt|S|, must be
   switched off by the caller, and adaptive states are taken at their reset value);
@@ -31,8 +31,8 @@ from functools import lru_cache
 import numpy as np
 
 from contibot_control.law_base import ControlLaw, ReferenceSample
-from contibot_sim.dynamics import ContinuumParams, rest_state
-from contibot_sim.plant import Plant
+from contibot_model.dynamics import ContinuumParams, rest_state
+from contibot_model.plant import Plant
 
 MAX_GAIN = 64.0
 MAX_EXTRA_PERIODS = 40

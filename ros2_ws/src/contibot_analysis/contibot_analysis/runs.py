@@ -17,7 +17,7 @@ import numpy as np
 import yaml
 
 from contibot_bag.bag import BagError, bag_layout, one_line, read_messages
-from contibot_common.joints import JOINT_NAMES
+from contibot_model.joints import JOINT_NAMES
 
 ROBOT_TOPICS = ("joint_states", "reference", "actuator_forces", "status", "controller_switch")
 STATUS_FIELDS = ("mode", "running", "fault", "sim_time", "steps", "late_cycles", "refused_commands",

@@ -43,9 +43,9 @@ from contibot_common.params import file_values
 from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
-from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY
-from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME, SIGMA_REFERENCE, BandLimitedNoise
-from contibot_sim.dynamics import ContinuumParams
+from contibot_model.actuation import DEFAULT_ACTUATION_DELAY
+from contibot_model.disturbance import DEFAULT_SAMPLE_TIME, SIGMA_REFERENCE, BandLimitedNoise
+from contibot_model.dynamics import ContinuumParams
 
 from .batch_loop import simulate_batch
 from .evaluation import evaluate

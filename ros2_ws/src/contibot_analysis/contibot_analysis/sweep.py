@@ -5,7 +5,7 @@ uniformly within +/- spread of the nominal (seeded); the controllers keep the no
 model. Each chunk of plants is one batched simulation (``BatchPlant`` + the laws on
 (N, 6) arrays, sampled like lockstep: forces held for one control period), so plant i
 of a chunk is exactly the single-plant run of its parameters. Where numba is available
-the plants and the laws run compiled (``contibot_sim.compiled``, ``sweep_kernels``).
+the plants and the laws run compiled (``contibot_model.compiled``, ``sweep_kernels``).
 Chunks run in parallel on
 every core (a process pool), or on a Dask cluster with ``--dask ADDRESS`` (optional:
 ``pip install "dask[distributed]"``; the chunk function is a plain picklable function,
@@ -31,9 +31,9 @@ import numpy as np
 
 from contibot_control import registry
 from contibot_control.reference import Reference
-from contibot_sim import compiled
-from contibot_sim.disturbance import BandLimitedNoise
-from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams
+from contibot_model import compiled
+from contibot_model.disturbance import BandLimitedNoise
+from contibot_model.dynamics import JOINT_NAMES, ContinuumParams
 
 from . import sweep_kernels
 from .batch_loop import simulate_batch
@@ -164,7 +164,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run (default 4)")
     ap.add_argument("--disturbance", type=float, default=0.0, help="noise level, e.g. 0.4 (default 0)")
     ap.add_argument("--disturbance-mode", choices=("additive", "multiplicative"), default="additive",
-                    help="noise mode (contibot_sim.disturbance; default additive)")
+                    help="noise mode (contibot_model.disturbance; default additive)")
     ap.add_argument("--chunk", type=int, default=500, help="plants per batched simulation (default 500)")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="worker processes (default: every core)")
     ap.add_argument("--dask", help="address of a Dask scheduler to run the chunks on instead")

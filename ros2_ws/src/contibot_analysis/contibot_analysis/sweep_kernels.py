@@ -3,15 +3,15 @@
 The laws of ``contibot_control`` are written on (N, 6) arrays with numpy; here each
 plant's update is one compiled function, run for the N plants on every core. What the
 laws share with the model is the model's own code, compiled as it is
-(``dynamics._kernel`` for D^ and b^, ``dynamics._times`` for D^ a,
-``dynamics._actuator_forces`` for Fcoeff^-1 tau). The laws' own few lines (errors,
+(``equations.kernel`` for D^ and b^, ``equations.times`` for D^ a,
+``equations.actuator_forces`` for Fcoeff^-1 tau). The laws' own few lines (errors,
 surface, fuzzy system, super-twisting) are written again per plant, in the numpy laws'
 order of operations, and the tests hold them to the numpy laws (1e-12) period after
 period, adaptation included. The parameters are read from the numpy law that
 ``registry.build`` makes, so that both run the same gains.
 
 ``BatchLaw.make`` gives a compiled law where numba is available
-(``contibot_sim.compiled``), else None: the sweep then runs the numpy law.
+(``contibot_model.compiled``), else None: the sweep then runs the numpy law.
 """
 from __future__ import annotations
 
@@ -25,8 +25,8 @@ import numpy as np
 from contibot_control import registry
 from contibot_control.fuzzy import Shape
 from contibot_control.law_base import ReferenceSample
-from contibot_sim import compiled, dynamics
-from contibot_sim.dynamics import N_COEFFS
+from contibot_model import compiled, equations
+from contibot_model.equations import N_COEFFS
 
 LAW_IDS = {"pd": 0, "smc": 1, "pd_fsmc": 2}
 # rows of a plant's gains G[i] (10, 6)
@@ -106,13 +106,13 @@ def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adaptation_enabled, TH, V, ce
         for j in range(6):
             w[_TAU, j] = G[KP, j] * w[_E, j] + G[KV, j] * w[_E_DOT, j]
     else:
-        D, rhs = dynamics._kernel(q, q_dot, None, to_fixed_tuple(cm, N_COEFFS), math.sin, math.cos)
+        D, rhs = equations.kernel(q, q_dot, None, to_fixed_tuple(cm, N_COEFFS), math.sin, math.cos)
         if law == 1:                                    # SMC
             for j in range(6):
                 w[_A, j] = R[2, j] + G[LAM, j] * w[_E_DOT, j]
                 w[_B, j] = G[K, j] * _clip(w[_S, j] / G[PHI, j], -1.0, 1.0)
-            model = dynamics._times(D, to_fixed_tuple(w[_A], 6))
-            switching = dynamics._times(D, to_fixed_tuple(w[_B], 6))
+            model = equations.times(D, to_fixed_tuple(w[_A], 6))
+            switching = equations.times(D, to_fixed_tuple(w[_B], 6))
             for j in range(6):
                 w[_TAU, j] = (model[j] + -rhs[j]) + switching[j]
         else:                                           # PD + FSMC
@@ -132,10 +132,10 @@ def _law_plant(law, i, Q, Q_DOT, R, GG, cm, l, dt, adaptation_enabled, TH, V, ce
                         TH[i, j, m] = _clip(TH[i, j, m] + step * Z[i, m], -G[THETA_MAX, j], G[THETA_MAX, j])
                     if inside:
                         V[i, j] = V[i, j] + G[K2, j] * sgn * dt
-            sliding = dynamics._times(D, to_fixed_tuple(w[_B], 6))
+            sliding = equations.times(D, to_fixed_tuple(w[_B], 6))
             for j in range(6):
                 w[_TAU, j] = w[_A, j] + sliding[j]
-    u = dynamics._actuator_forces(q, to_fixed_tuple(w[_TAU], 6), l, math.sin, math.cos)
+    u = equations.actuator_forces(q, to_fixed_tuple(w[_TAU], 6), l, math.sin, math.cos)
     for j in range(6):
         U[i, j] = u[j]
 
@@ -146,7 +146,7 @@ def _laws_step(law, Q, Q_DOT, R, GG, cm, l, dt, adaptation_enabled, TH, V, cente
 
 
 def _compiled_step():
-    """The compiled entry point (numba loaded by ``contibot_sim.compiled``), or None."""
+    """The compiled entry point (numba loaded by ``contibot_model.compiled``), or None."""
     global _step, to_fixed_tuple, prange
     if _step is not None or compiled.kernels() is None:
         return _step
@@ -201,7 +201,7 @@ class BatchLaw:
             self.centers, self.spacing, self.gaussian = np.zeros((n, 6, 2)), np.ones((n, 6)), True
         self.G = G
         model = getattr(law, "model", None) or law.geometry
-        self.cm, self.l = model._carray, float(model.l)
+        self.cm, self.l = model.coeff_array, float(model.l)
         self.theta = np.zeros((n, 6, self.centers.shape[2]))
         self.v = np.zeros((n, 6))
         self._w = np.zeros((n, 6, 6))
@@ -232,7 +232,7 @@ def warm() -> float:
     """Compile the laws' kernel into its cache (``scripts/build.sh``); returns seconds."""
     import time
 
-    from contibot_sim.dynamics import ContinuumParams, rest_state
+    from contibot_model.dynamics import ContinuumParams, rest_state
     t0 = time.perf_counter()
     q = np.tile(rest_state(ContinuumParams()), (2, 1))
     ref = ReferenceSample(q[0], np.zeros(6), np.zeros(6))

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from contibot_bag.bag import BagError, bag_file, one_line, read_messages
-from contibot_common.joints import JOINT_NAMES
+from contibot_model.joints import JOINT_NAMES
 
 from .figures import coordinate_axis, joint_figure
 

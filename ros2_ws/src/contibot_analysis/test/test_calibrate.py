@@ -11,7 +11,7 @@ from contibot_control import registry
 from contibot_control.closed_loop import simulate
 from contibot_control.pd import PDLaw
 from contibot_control.reference import Reference
-from contibot_sim.disturbance import DEFAULT_SIGMA
+from contibot_model.disturbance import DEFAULT_SIGMA
 
 SRC = Path(__file__).resolve().parents[2]
 CALIBRATED = SRC / "contibot_control" / "config" / "calibrated.yaml"
@@ -124,7 +124,7 @@ def test_no_noise_hold_reaches_the_papers_22_percent_and_a_reachable_target_is_f
 
     from contibot_analysis.calibrate import hold_search
     from contibot_control.pd import DEFAULT_KP, DEFAULT_KV
-    from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME
+    from contibot_model.disturbance import DEFAULT_SAMPLE_TIME
     s = replace(Settings(), duration=2.5, noise_seeds=(1, 2), hold_times=(0.002, 0.02, 0.2, 0.5))
     log: list[str] = []
     hold, record = hold_search(np.array(DEFAULT_KP), np.array(DEFAULT_KV), list(DEFAULT_SIGMA), s, log)
@@ -147,7 +147,7 @@ def test_a_hold_at_which_pd_faults_is_no_candidate_and_has_no_infinite_mean():
 
     from contibot_analysis.calibrate import hold_search
     from contibot_control.pd import DEFAULT_KP, DEFAULT_KV
-    from contibot_sim.disturbance import DEFAULT_SAMPLE_TIME
+    from contibot_model.disturbance import DEFAULT_SAMPLE_TIME
     s = replace(Settings(), duration=1.5, level=200.0, noise_seeds=(1,), hold_times=(0.05, 0.2))
     log: list[str] = []
     hold, record = hold_search(np.array(DEFAULT_KP), np.array(DEFAULT_KV), list(DEFAULT_SIGMA), s, log)

@@ -11,7 +11,7 @@ import pytest
 from contibot_analysis.claims import claims
 from contibot_analysis.study import seeds_job
 from contibot_control.registry import defaults
-from contibot_sim.disturbance import DEFAULT_SIGMA
+from contibot_model.disturbance import DEFAULT_SIGMA
 
 LEVEL = 0.4
 JOINTS = ("s1", "s2", "s3", "theta1", "theta2", "theta3")

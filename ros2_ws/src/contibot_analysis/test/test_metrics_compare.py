@@ -10,8 +10,8 @@ from rclpy.serialization import serialize_message
 from contibot_analysis.compare import main as compare_main
 from contibot_bag.bag import BagWriter
 from contibot_common.conversions import forces_msg, joint_state_msg, reference_msg, time_to_msg
+from contibot_model.dynamics import JOINT_NAMES, ContinuumParams, rest_state
 from contibot_msgs.msg import ControllerSwitch
-from contibot_sim.dynamics import JOINT_NAMES, ContinuumParams, rest_state
 
 AMP = np.array([0.02] * 3 + [0.2] * 3)
 

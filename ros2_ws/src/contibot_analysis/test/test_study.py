@@ -8,7 +8,7 @@ from contibot_analysis.study_report import timing_lines
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
-from contibot_sim.disturbance import DEFAULT_SIGMA
+from contibot_model.disturbance import DEFAULT_SIGMA
 
 SIGMA = list(DEFAULT_SIGMA)
 

@@ -9,9 +9,9 @@ from contibot_analysis.sweep import chunk_metrics, draw_params
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
-from contibot_sim import compiled
-from contibot_sim.disturbance import BandLimitedNoise
-from contibot_sim.dynamics import ContinuumParams, rest_state
+from contibot_model import compiled
+from contibot_model.disturbance import BandLimitedNoise
+from contibot_model.dynamics import ContinuumParams, rest_state
 
 
 def test_sweep_chunk_equals_single_runs():

@@ -33,6 +33,7 @@ import yaml
 
 from contibot_bag.summary import SUMMARY_FILE, read_summary
 from contibot_bringup import run_report
+from contibot_bringup.robot_graph import PLANT, node_names, start_robot
 from contibot_common.cli import number
 from contibot_common.procfs import cpu_ticks
 from contibot_common.service_call import PendingCall
@@ -41,9 +42,6 @@ from contibot_control.registry import LAW_NAMES as LAWS  # ROS-free: no rclpy be
 from contibot_control.registry import law_list
 
 PACKAGES = ("contibot_sim", "contibot_control", "contibot_bag", "contibot_bringup", "contibot_viz")
-def robot_nodes(laws=LAWS) -> tuple[str, ...]:
-    """One robot's nodes, in start order."""
-    return ("plant", "reference", *(f"{law}_controller" for law in laws), "controller_manager")
 GRACE = 5.0              # seconds between SIGINT and SIGKILL at stop
 PR_SET_PDEATHSIG = 1
 
@@ -614,11 +612,9 @@ class Launch:
             if a.composed:
                 self._spawn_composed(ns, params)
                 continue
-            self.graph.start("contibot_sim", "plant", ns, "plant", params["plant"])
-            self.graph.start("contibot_control", "reference", ns, "node", {})
-            for law in a.controllers:
-                self.graph.start("contibot_control", f"{law}_controller", ns, "node", {})
-            self.graph.start("contibot_control", "controller_manager", ns, "node", params["controller_manager"])
+            start_robot(lambda node, values, ns=ns: self.graph.start(
+                node.package, node.executable, ns, "plant" if node.role == PLANT else "node",
+                values), a.controllers, params)
         if a.foxglove:
             for k, ns in enumerate(self.namespaces):
                 self.graph.start("contibot_viz", "arm_markers", ns, "node", {})
@@ -639,7 +635,7 @@ class Launch:
                for node, values in params.items()}
         path = self.logs / f"{ns.replace('/', '-') + '-' if ns else ''}robot-params.yaml"
         path.write_text(yaml.safe_dump(doc, sort_keys=False))
-        names = robot_nodes(self.args.controllers)
+        names = node_names(self.args.controllers)
         nodes = tuple(f"{ns}/{n}" if ns else n for n in names)
         self.graph.start("contibot_bringup", "robot", ns, "plant", {}, params_file=path, nodes=nodes,
                          argv=["--controllers", ",".join(self.args.controllers)])

@@ -33,8 +33,8 @@ from contibot_bag import parameters as bag_parameters
 from contibot_common.params import Spec, constraints, defaults, file_values
 from contibot_control import parameters as control_parameters
 from contibot_control.registry import SPECS as LAW_SPECS
+from contibot_model.disturbance import SIGMA_REFERENCE
 from contibot_sim import parameters as sim_parameters
-from contibot_sim.disturbance import SIGMA_REFERENCE
 from contibot_viz import parameters as viz_parameters
 
 COMMAND = "python -m contibot_bringup.params_doc --write"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import sys
 
+from contibot_bringup.robot_graph import CONTROLLER, MANAGER, PLANT, REFERENCE, nodes
 from contibot_common.dds import fast_acks
 from contibot_common.node_util import Part, spin_nodes
 from contibot_control.controller_node import ControllerNode
@@ -23,10 +24,12 @@ from contibot_sim.plant_node import PlantNode
 
 
 def parts(laws=LAW_NAMES) -> list[Part]:
-    """The robot's nodes in start order: the plant first, the manager last."""
-    return ([Part(PlantNode, PlantNode.start, PlantNode.stop), Part(ReferenceNode)]
-            + [Part(lambda law=law: ControllerNode(law)) for law in laws]
-            + [Part(ControllerManager)])
+    """The robot's nodes (:func:`contibot_bringup.robot_graph.nodes`), in its start order."""
+    made = {PLANT: lambda n: Part(PlantNode, PlantNode.start, PlantNode.stop),
+            REFERENCE: lambda n: Part(ReferenceNode),
+            CONTROLLER: lambda n: Part(lambda law=n.law: ControllerNode(law)),
+            MANAGER: lambda n: Part(ControllerManager)}
+    return [made[n.role](n) for n in nodes(laws)]
 
 
 def controllers(argv: list[str]) -> tuple[str, ...]:

@@ -10,8 +10,8 @@ from contibot_bringup import params_doc
 from contibot_common.params import constraints
 from contibot_control import registry
 from contibot_control.reference import Reference
-from contibot_sim.disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
-from contibot_sim.dynamics import ContinuumParams
+from contibot_model.disturbance import DEFAULT_SIGMA, SIGMA_REFERENCE
+from contibot_model.dynamics import ContinuumParams
 
 ROOT = Path(__file__).resolve().parents[4]
 SRC = ROOT / "ros2_ws" / "src"

@@ -11,8 +11,8 @@ from typing import Sequence
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
-from contibot_common.joints import JOINT_NAMES
 from contibot_common.stamps import seconds, stamp_key  # noqa: F401 (stamp_key re-exported)
+from contibot_model.joints import JOINT_NAMES
 from contibot_msgs.msg import ActuatorForces, Reference
 
 JOINT_NAME_LIST = list(JOINT_NAMES)

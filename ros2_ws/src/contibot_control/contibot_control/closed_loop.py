@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contibot_sim.actuation import DEFAULT_ACTUATION_DELAY, ActuationDelay
-from contibot_sim.command_gate import CommandGate
-from contibot_sim.disturbance import DEFAULT_SIGMA, BandLimitedNoise
-from contibot_sim.dynamics import ContinuumParams, rest_state
-from contibot_sim.plant import Plant, PlantFault
+from contibot_model.actuation import DEFAULT_ACTUATION_DELAY, ActuationDelay
+from contibot_model.command_gate import CommandGate
+from contibot_model.disturbance import DEFAULT_SIGMA, BandLimitedNoise
+from contibot_model.dynamics import ContinuumParams, rest_state
+from contibot_model.plant import Plant, PlantFault
 
 from .law_base import ControlLaw
 from .reference import Reference
@@ -46,7 +46,7 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     command acts (0: the paper's idealised loop; 1: a real stack's read-update-write).
     max_force, command_timeout: the plant node's parameters of the same names (defaults
     equal). disturbance, seed, disturbance_mode, sigma: the plant node's disturbance_level,
-    disturbance_seed, disturbance_mode, disturbance_sigma (``contibot_sim.disturbance``);
+    disturbance_seed, disturbance_mode, disturbance_sigma (``contibot_model.disturbance``);
     ``noise`` replaces them with a noise object of the caller's. ``u`` in the trace is what
     the law commanded, before the gate. A plant fault raises PlantFault, or with
     ``stop_on_fault`` ends the trace there (``Trace.fault`` says why).

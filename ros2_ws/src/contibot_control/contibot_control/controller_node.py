@@ -40,8 +40,8 @@ from std_msgs.msg import Header
 from contibot_common.conversions import forces_msg, joint_state_arrays, reference_arrays, stamp_key, time_from_msg
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, REFERENCE_READ_QOS, spin
 from contibot_common.ros_params import ParameterSet
+from contibot_model.dynamics import ContinuumParams, rest_state
 from contibot_msgs.msg import ActuatorForces, ControllerState, Reference
-from contibot_sim.dynamics import ContinuumParams, rest_state
 
 from . import registry
 from .law_base import ReferenceSample

@@ -14,7 +14,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, actuator_forces
+from contibot_model.dynamics import ContinuumParams, actuator_forces
 
 ZERO = np.zeros(6)
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from contibot_sim.dynamics import ContinuumParams
+from contibot_model.dynamics import ContinuumParams
 
 
 def nominal_model(mass_error: float = 0.0, spring_error: float = 0.0,

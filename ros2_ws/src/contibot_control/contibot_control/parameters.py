@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from contibot_common.params import Spec
-from contibot_sim.dynamics import ContinuumParams, rest_state
+from contibot_model.dynamics import ContinuumParams, rest_state
 
 from .reference import DEFAULT_AMPLITUDE, DEFAULT_PHASE
 from .registry import LAW_NAMES

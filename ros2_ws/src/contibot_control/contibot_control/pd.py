@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams
+from contibot_model.dynamics import ContinuumParams
 
 from .law_base import ControlOutput, ReferenceSample, errors, non_negative, positive, to_actuators
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, ModelTerms
+from contibot_model.dynamics import ContinuumParams, ModelTerms
 
 from .fuzzy import FuzzyBank, Shape
 from .law_base import ControlOutput, ReferenceSample, errors, non_negative, positive, to_actuators

@@ -13,7 +13,7 @@ from enum import Enum
 
 import numpy as np
 
-from contibot_sim.dynamics import ContinuumParams, rest_state
+from contibot_model.dynamics import ContinuumParams, rest_state
 
 from .law_base import ReferenceSample
 

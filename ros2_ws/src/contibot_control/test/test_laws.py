@@ -11,7 +11,7 @@ from contibot_control.pd_fsmc import PDFSMCLaw
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
 from contibot_control.smc import SMCLaw, boundary_layer_ratio
-from contibot_sim.disturbance import BandLimitedNoise
+from contibot_model.disturbance import BandLimitedNoise
 
 
 def test_fuzzy_firing_by_hand():

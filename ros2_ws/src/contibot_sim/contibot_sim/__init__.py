@@ -1,1 +1,1 @@
-"""contibot_sim: the continuum-robot plant, its ROS 2 node and the experiment tooling."""
+"""contibot_sim: the plant node (the model of contibot_model on ROS 2) and the lossy relay."""

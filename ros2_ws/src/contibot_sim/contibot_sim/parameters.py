@@ -3,16 +3,15 @@
 The one place they are written: the nodes declare them (``ParameterSet``), and
 ``python -m contibot_bringup.params_doc --write`` writes ``config/<node>.yaml`` and the
 README's tables from them. The disturbance reference's default is the calibrated one
-(``contibot_sim.disturbance.DEFAULT_SIGMA``, equal to the controllers' config/calibrated.yaml:
+(``contibot_model.disturbance.DEFAULT_SIGMA``, equal to the controllers' config/calibrated.yaml:
 a test keeps them equal).
 """
 from __future__ import annotations
 
 from contibot_common.params import Spec
-
-from .actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
-from .disturbance import DEFAULT_SAMPLE_TIME, DEFAULT_SIGMA, SIGMA_REFERENCE
-from .dynamics import ContinuumParams
+from contibot_model.actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
+from contibot_model.disturbance import DEFAULT_SAMPLE_TIME, DEFAULT_SIGMA, SIGMA_REFERENCE
+from contibot_model.dynamics import ContinuumParams
 
 DEFAULT = ContinuumParams()
 DISTURBANCE = ("disturbance_level", "disturbance_sample_time", "disturbance_seed", "disturbance_mode",

@@ -26,15 +26,15 @@ from contibot_common.dds import fast_acks
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
+from contibot_model.actuation import ActuationDelay, CommandAge
+from contibot_model.command_gate import CommandGate
+from contibot_model.disturbance import BandLimitedNoise
+from contibot_model.dynamics import ContinuumParams, rest_state
+from contibot_model.plant import Plant, PlantFault
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
-from .actuation import ActuationDelay, CommandAge
-from .command_gate import CommandGate
-from .disturbance import BandLimitedNoise
-from .dynamics import ContinuumParams, rest_state
 from .pacing import Lockstep, Realtime
 from .parameters import DISTURBANCE, PLANT, params_from
-from .plant import Plant, PlantFault
 
 
 class PlantNode(Node):

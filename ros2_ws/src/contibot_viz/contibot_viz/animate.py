@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from contibot_bag.bag import BagError, one_line
-from contibot_sim.dynamics import ContinuumParams
+from contibot_model.dynamics import ContinuumParams
 
 from .geometry import arm_shape, side_view
 from .motion import Motion, load_motion

@@ -12,7 +12,7 @@ Public API
 
     - ``base``        (..., 3)          the base point, always (0, 0, 0)
     - ``module_ends`` (..., 3, 3)       ends of modules 1..3 (rows), = the masses' positions
-      of ``contibot_sim.dynamics.positions(q)``
+      of ``contibot_model.dynamics.positions(q)``
     - ``backbone``    (..., M, 3)       one polyline base -> end 1 -> end 2 -> end 3,
       ``M = 3 (samples - 1) + 1``; module i's points are ``backbone[..., i*(samples-1) :
       (i+1)*(samples-1) + 1, :]``

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from contibot_bag.bag import BagError, bag_file, bag_layout, iter_records, one_line, read_messages
-from contibot_common.joints import JOINT_NAMES
 from contibot_common.stamps import seconds as stamp_seconds
+from contibot_model.joints import JOINT_NAMES
 
 __all__ = ["Motion", "load_motion"]
 

@@ -7,7 +7,7 @@ README's tables from them.
 from __future__ import annotations
 
 from contibot_common.params import Spec
-from contibot_sim.dynamics import ContinuumParams
+from contibot_model.dynamics import ContinuumParams
 
 MARKERS = [
     Spec("publish_rate", 30.0, "largest marker array rate [Hz]", 0.0, 1000.0, open_lo=True),

@@ -9,7 +9,7 @@ import pytest
 from PIL import Image
 
 from contibot_bag.bag import BagWriter
-from contibot_sim.dynamics import ContinuumParams, rest_state
+from contibot_model.dynamics import ContinuumParams, rest_state
 from contibot_viz.animate import main, render_animation
 from contibot_viz.motion import load_motion
 

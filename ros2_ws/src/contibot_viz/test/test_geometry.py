@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from contibot_sim.dynamics import ContinuumParams, positions, rest_state
+from contibot_model.dynamics import ContinuumParams, positions, rest_state
 from contibot_viz.geometry import arm_shape, side_view
 
 L = ContinuumParams().l

@@ -114,19 +114,19 @@ class Plant:
         if fast is not None and self.disturbance is None:
             # All n steps in one compiled call; it stops before a state out of range.
             done, q, q_dot, q_next, q_dot_next = fast.advance(self.integrator, self.q, self.q_dot, base,
-                                                        self.params._carray, ext, self.dt, n)
+                                                        self.params.coeff_array, ext, self.dt, n)
             if done:
                 self._accept(list(q), list(q_dot), base, done)
             if done < n:
                 self._reject(list(q_next), list(q_dot_next))
             return
-        c = self.params._coeffs
+        c = self.params.coeffs
         q, q_dot = self.q, self.q_dot
         for _ in range(n):
             applied = base if self.disturbance is None else self.disturbance.apply(self.t, base)
             if fast is not None:
                 _, _, _, q_new, q_dot_new = fast.advance(self.integrator, q, q_dot, applied,
-                                                      self.params._carray, ext, self.dt, 1)
+                                                      self.params.coeff_array, ext, self.dt, 1)
                 q_new, q_dot_new = list(q_new), list(q_dot_new)
             else:
                 q_new, q_dot_new = self._step(accelerations, q, q_dot, self.dt, applied, c, ext)

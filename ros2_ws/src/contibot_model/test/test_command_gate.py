@@ -3,7 +3,7 @@ import math
 import sys
 import threading
 
-from contibot_sim.command_gate import HISTORY, CommandGate
+from contibot_model.command_gate import HISTORY, CommandGate
 
 
 def test_refuses_non_finite_and_malformed_commands_and_keeps_the_last_one():

@@ -37,7 +37,7 @@ class BatchPlant:
             raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
         self.n = len(params)
         self.coeffs = batch_coeffs(params)
-        self._carray = np.ascontiguousarray([p._carray for p in params])     # (N, N_COEFFS)
+        self.coeff_array = np.ascontiguousarray([p.coeff_array for p in params])     # (N, N_COEFFS)
         self.dt = float(dt)
         self.integrator = integrator
         self._step = INTEGRATORS[integrator]
@@ -62,7 +62,7 @@ class BatchPlant:
         n = max(1, round(duration / self.dt))
         fast = compiled.kernels()
         if fast is not None:
-            fast.batch_advance(self.integrator, self._q, self._q_dot, u, self._carray, self.dt, n)
+            fast.batch_advance(self.integrator, self._q, self._q_dot, u, self.coeff_array, self.dt, n)
         else:
             self._advance_numpy(u, n)
         self.steps += n

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from contibot_sim.disturbance import DEFAULT_SIGMA, BandLimitedNoise
+from contibot_model.disturbance import DEFAULT_SIGMA, BandLimitedNoise
 
 
 def disturbances(noise, forces, dt=0.001, steps=200):

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from contibot_sim.dynamics import (
+from contibot_model.dynamics import (
     ContinuumParams,
     accelerations,
     batch_coeffs,
@@ -16,7 +16,7 @@ from contibot_sim.dynamics import (
     positions,
     rest_state,
 )
-from contibot_sim.plant import Plant
+from contibot_model.plant import Plant
 
 P = ContinuumParams()
 RNG = np.random.default_rng(7)
@@ -25,7 +25,7 @@ RNG = np.random.default_rng(7)
 @pytest.fixture(params=["compiled", "numpy"])
 def path(request):
     """Run a test on the compiled path (numba) and on the numpy path."""
-    from contibot_sim import compiled
+    from contibot_model import compiled
     if request.param == "compiled" and compiled.kernels() is None:
         pytest.skip(f"numba unavailable: {compiled.unavailable}")
     previous = compiled.use_compiled(request.param == "compiled")
@@ -203,7 +203,7 @@ def test_batched_accelerations_match_single():
 
 def test_agrees_with_sympy_derivation_of_the_lagrangian(path):
     # Independent derivation: sympy applies Lagrange's equations to T, P and R alone.
-    from contibot_sim.symbolic import SymbolicDynamics
+    from contibot_model.symbolic import SymbolicDynamics
     rng = np.random.default_rng(11)
     for _ in range(4):
         p = ContinuumParams(m=rng.uniform(0.1, 1.0, 3), I=rng.uniform(1e-4, 1e-2, 3),
@@ -220,7 +220,7 @@ def test_agrees_with_sympy_derivation_of_the_lagrangian(path):
 
 
 def test_model_terms_and_actuator_forces_match_the_matrices():
-    from contibot_sim.dynamics import ModelTerms, actuator_forces
+    from contibot_model.dynamics import ModelTerms, actuator_forces
     rng = np.random.default_rng(9)
     Q = np.array([random_state(rng)[0] for _ in range(5)])
     Q_DOT = rng.uniform(-1, 1, (5, 6))

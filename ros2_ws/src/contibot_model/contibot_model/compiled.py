@@ -2,10 +2,10 @@
 
 One implementation of the physics, two ways to run it:
 
-- the model: ``dynamics._kernel``, ``_solve`` and ``_accelerations`` are compiled as
+- the model: ``equations.kernel``, ``solve`` and ``accelerations`` are compiled as
   they are (plain arithmetic on six components: floats, (N,) arrays, or here tuples);
 - the integrators: ``integrators.rk4_step`` and ``semi_implicit_euler_step`` as they
-  are, with tuple twins of their two component-wise helpers (``_axpy``, ``_rk4_sum``);
+  are, with tuple twins of their two component-wise helpers (``axpy``, ``rk4_sum``);
 - this module adds only control flow: loops over steps (one plant, stopping at the
   first state out of the physical range, as ``Plant`` does) and over plants (in
   parallel on every core, ``prange``); for many plants, blocks of LANES stepped stage
@@ -33,20 +33,19 @@ import math
 import os
 import sys
 import threading
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from . import dynamics, integrators
-from .dynamics import N_COEFFS, _accelerations
+from . import equations, integrators
+from .equations import N_COEFFS, accelerations
 
 ENV_DISABLE = "CONTIBOT_NO_NUMBA"
 INTEGRATOR_NAMES = ("rk4", "semi_implicit_euler")
 # Every source file whose code the kernels are compiled from (the cache key).
-SOURCES = [Path(dynamics.__file__), Path(integrators.__file__), Path(__file__)]
+SOURCES = [Path(equations.__file__), Path(integrators.__file__), Path(__file__)]
 
 _lock = threading.Lock()
 _wanted = os.environ.get(ENV_DISABLE, "").strip() in ("", "0")
@@ -111,7 +110,7 @@ def _rk4_sum_t(x, s, a, b, c, d):
 
 
 def _accel(q, q_dot, u, c, tau_ext):
-    return _accelerations(q, q_dot, u, c, tau_ext, math.sin, math.cos)
+    return accelerations(q, q_dot, u, c, tau_ext, math.sin, math.cos)
 
 
 def _in_range(q, q_dot):
@@ -210,11 +209,11 @@ def _lanes_stage(S, first, h):
         q = _row6(S, _RQ, i)
         q_dot = _row6(S, _RV, i)
         if not first:
-            q = integrators._axpy(q, h, _row6(S, _RIN, i))
-            q_dot = integrators._axpy(q_dot, h, _row6(S, _RIN + 6, i))
+            q = integrators.axpy(q, h, _row6(S, _RIN, i))
+            q_dot = integrators.axpy(q_dot, h, _row6(S, _RIN + 6, i))
         c = _row8(S, _RC, i) + _row8(S, _RC + 8, i) + _row8(S, _RC + 16, i) + _row8(S, _RC + 24, i)
         _store6(S, _ROUT, i, q_dot)
-        _store6(S, _ROUT + 6, i, dynamics._accelerations(q, q_dot, _row6(S, _RU, i), c, None, math.sin, math.cos))
+        _store6(S, _ROUT + 6, i, equations.accelerations(q, q_dot, _row6(S, _RU, i), c, None, math.sin, math.cos))
 
 
 def _lanes_rk4_step(S, dt):
@@ -235,9 +234,9 @@ def _lanes_rk4_step(S, dt):
     a1, a2, a3, a4 = _RSA, _RSA + 6, _RSA + 12, _RSA + 18
     for i in range(LANES):
         q, q_dot = _row6(S, _RQ, i), _row6(S, _RV, i)
-        _store6(S, _RQ, i, integrators._rk4_sum(q, s, q_dot, _row6(S, v2, i), _row6(S, v3, i),
+        _store6(S, _RQ, i, integrators.rk4_sum(q, s, q_dot, _row6(S, v2, i), _row6(S, v3, i),
                                                 _row6(S, v4, i)))
-        _store6(S, _RV, i, integrators._rk4_sum(q_dot, s, _row6(S, a1, i), _row6(S, a2, i),
+        _store6(S, _RV, i, integrators.rk4_sum(q_dot, s, _row6(S, a1, i), _row6(S, a2, i),
                                                 _row6(S, a3, i), _row6(S, a4, i)))
 
 
@@ -245,8 +244,8 @@ def _lanes_euler_step(S, dt):
     """``semi_implicit_euler_step`` for every plant of a block."""
     _lanes_stage(S, True, 0.0)
     for i in range(LANES):
-        q_dot = integrators._axpy(_row6(S, _RV, i), dt, _row6(S, _ROUT + 6, i))
-        _store6(S, _RQ, i, integrators._axpy(_row6(S, _RQ, i), dt, q_dot))
+        q_dot = integrators.axpy(_row6(S, _RV, i), dt, _row6(S, _ROUT + 6, i))
+        _store6(S, _RQ, i, integrators.axpy(_row6(S, _RQ, i), dt, q_dot))
         _store6(S, _RV, i, q_dot)
 
 
@@ -292,11 +291,13 @@ class Kernels:
         self._batch_lanes = cached(jit(parallel=True, **opts)(_batch_advance_lanes))
 
     def forward_dynamics(self, q, q_dot, u, c: np.ndarray, tau_ext=None) -> np.ndarray:
-        """``dynamics.forward_dynamics`` (c: ``ContinuumParams._carray``).
+        """``dynamics.forward_dynamics`` (c: ``ContinuumParams.coeff_array``).
 
         Calls the compiled function's entry point, which takes its arguments as they
         are (sequences of six numbers) without numba's type dispatch: a third of the
-        cost of a call of a few hundred nanoseconds of arithmetic.
+        cost of a call of a few hundred nanoseconds of arithmetic. ``overloads[...]
+        .entry_point`` is a numba internal (the compiled wrapper of one signature),
+        present in numba 0.49-0.68 (0.68 pinned and tested).
         """
         entry = self._fd_entry.get(tau_ext is None) or self._fd_entry_for(tau_ext is None)
         try:
@@ -343,7 +344,17 @@ def _sources_digest(sources: Sequence[Path] = ()) -> str:
 
 def cached(dispatcher, sources: Sequence[Path] = ()):
     """Give a numba dispatcher the on-disk cache keyed by every source file its code
-    comes from (these kernels' and ``sources``), not only its own file's."""
+    comes from (these kernels' and ``sources``), not only its own file's.
+
+    Uses numba internals, on purpose: ``numba.core.caching``'s locators key a cached
+    compilation by the stamp of the dispatcher's own file only, so an edit of
+    ``equations`` (which the kernels inline) would load a stale kernel. numba has no
+    public hook for that key; subclassing its three locators (``get_source_stamp``) and
+    setting the dispatcher's ``_cache`` is the narrowest change. Written for and checked
+    with numba 0.68 (the pinned version; ``test_compiled`` checks the stamp); the same
+    classes exist unchanged since 0.49. Should they change, the kernels still run, from
+    a fresh compilation (``RuntimeError`` is caught below; an ImportError is not).
+    """
     from numba.core import caching
 
     digest = _sources_digest(sources)
@@ -383,6 +394,9 @@ def _build() -> Kernels | None:
         try:
             import numba
             from numba.extending import overload, register_jitable
+
+            # to_fixed_tuple (array row -> UniTuple) lives in numba.np.unsafe: public in
+            # practice (numba's docs point to it) but not in numba's API; 0.50-0.68.
             from numba.np.unsafe.ndarray import to_fixed_tuple as fixed
         except ImportError as exc:
             unavailable = f"numba not importable ({exc}); using the numpy path"
@@ -394,64 +408,24 @@ def _build() -> Kernels | None:
         # functions): one straight run of arithmetic, which the lanes run as SIMD.
         # Inlining the integrators' four evaluations as well multiplies the compile
         # time (minutes), for little: they call ``_accel``, compiled once.
-        for func in (dynamics._kernel, dynamics._kernel_trig, dynamics._solve, dynamics._accelerations,
-                     dynamics._times, dynamics._dot6, dynamics._actuator_forces,
+        for func in (equations.kernel, equations.kernel_trig, equations.solve, equations.accelerations,
+                     equations.times, equations.dot6, equations.actuator_forces,
                      _in_range, _row6, _row8, _store6, _copy_rows):
             register_jitable(inline="always")(func)
         for func in (integrators.rk4_step, integrators.semi_implicit_euler_step, _accel, _step,
                      _lanes_stage, _lanes_rk4_step, _lanes_euler_step, _lanes_block):
             register_jitable(func)
-        for func, twin in ((integrators._axpy, _axpy_t),
-                           (integrators._rk4_sum, _rk4_sum_t)):
+        for func, twin in ((integrators.axpy, _axpy_t),
+                           (integrators.rk4_sum, _rk4_sum_t)):
             overload(func, strict=False, inline="always")(lambda *args, _twin=twin: _twin)
         # Inlined code is typed before numba prunes its ``is None`` branches: the twins
         # for None (no external forces, no actuator forces: the bias alone) are chosen by
         # the argument's type instead.
-        overload(dynamics._plus, strict=False, inline="always")(
+        overload(equations.plus, strict=False, inline="always")(
             lambda x, y: _plus_none if isinstance(y, numba.types.NoneType) else _plus_t)
-        overload(dynamics._plus_forces, strict=False, inline="always")(
-            lambda rhs, u, *trig: _no_forces if isinstance(u, numba.types.NoneType) else dynamics._plus_forces)
+        overload(equations.plus_forces, strict=False, inline="always")(
+            lambda rhs, u, *trig: _no_forces if isinstance(u, numba.types.NoneType) else equations.plus_forces)
         _built = Kernels(numba.njit)
         _tried = True
         _active = _built if _wanted else None
         return _active
-
-
-def warm() -> float:
-    """Compile every kernel for the argument types the project passes (or load it from
-    the cache); returns the seconds it took. Run by ``scripts/build.sh``, so that no
-    node pays the compilation (tens of seconds) at its first start after a change."""
-    t0 = time.perf_counter()
-    fast = kernels()
-    if fast is None:
-        return 0.0
-    c = dynamics.ContinuumParams()
-    q = [float(x) for x in dynamics.rest_state(c)]
-    zero = [0.0] * 6
-    for ext in (None, zero):
-        fast.forward_dynamics(q, zero, zero, c._carray, ext)
-        for name in INTEGRATOR_NAMES:
-            fast.advance(name, q, zero, zero, c._carray, ext, 1e-3, 1)
-    for n in (1, LANES):                          # the per-plant and the lanes kernels
-        Q, Q_DOT, U = np.tile(q, (n, 1)), np.zeros((n, 6)), np.zeros((n, 6))
-        for name in INTEGRATOR_NAMES:
-            fast.batch_advance(name, Q, Q_DOT, U, np.tile(c._carray, (n, 1)), 1e-3, 1)
-    return time.perf_counter() - t0
-
-
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-    ap = argparse.ArgumentParser(description="Compile the numba kernels into their cache (or say why not).")
-    ap.add_argument("--warm", action="store_true", help="compile every kernel now")
-    args = ap.parse_args(argv)
-    if args.warm:
-        seconds = warm()
-        state = f"ready in {seconds:.1f} s" if enabled() else f"off ({unavailable or ENV_DISABLE + ' set'})"
-        print(f"contibot: compiled kernels {state}")
-    else:
-        print(f"contibot: compiled kernels {'available' if enabled() else 'off'}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

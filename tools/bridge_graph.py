@@ -15,7 +15,7 @@ from typing import Any
 
 import websockets
 
-from graph import Processes, wait_for
+from harness import Processes, wait_for
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 
@@ -45,13 +45,8 @@ def start_graph(procs: Processes, plant_rate: float, mode: str = "lockstep", law
     Tests run the plant in lockstep: on a busy machine a realtime loop of Python nodes can
     lag until the arm goes unstable, while lockstep is exact at any speed."""
     port, panel_port = free_port(), free_port()
-    procs.start("contibot_sim", "plant", {"mode": mode, "publish_rate": plant_rate,
-                                          "realtime_priority": 0}, namespace=namespace)
-    procs.start("contibot_control", "reference", namespace=namespace)
-    for law in laws:
-        procs.start("contibot_control", f"{law}_controller", namespace=namespace)
-    procs.start("contibot_control", "controller_manager", {"active_controller": "pd"},
-                namespace=namespace)
+    procs.start_robot(laws, {"plant": {"mode": mode, "publish_rate": plant_rate, "realtime_priority": 0},
+                             "controller_manager": {"active_controller": "pd"}}, namespace=namespace)
     proc = procs.start("contibot_viz", "foxglove_bridge",
                        {"port": port, "panel_port": panel_port, **bridge}, namespace=namespace)
     ws = f"ws://127.0.0.1:{port}"

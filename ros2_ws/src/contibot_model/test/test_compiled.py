@@ -7,11 +7,11 @@ import textwrap
 import numpy as np
 import pytest
 
-from contibot_sim import compiled
-from contibot_sim.batch import BatchPlant
-from contibot_sim.disturbance import BandLimitedNoise
-from contibot_sim.dynamics import ContinuumParams, forward_dynamics, rest_state
-from contibot_sim.plant import Plant, PlantFault
+from contibot_model import compiled
+from contibot_model.batch import BatchPlant
+from contibot_model.disturbance import BandLimitedNoise
+from contibot_model.dynamics import ContinuumParams, forward_dynamics, rest_state
+from contibot_model.plant import Plant, PlantFault
 
 pytestmark = pytest.mark.skipif(compiled.kernels() is None, reason=f"numba unavailable: {compiled.unavailable}")
 
@@ -135,7 +135,7 @@ def test_batch_refuses_wrong_force_shape():
 
 def test_cache_key_covers_every_source():
     names = {path.name for path in compiled.SOURCES}
-    assert {"dynamics.py", "integrators.py", "compiled.py"} <= names
+    assert {"equations.py", "integrators.py", "compiled.py"} <= names
     locator = compiled.kernels()._advance._cache._impl.locator
     assert locator.get_source_stamp()[1] == compiled._sources_digest()
 
@@ -143,9 +143,9 @@ def test_cache_key_covers_every_source():
 RUN = textwrap.dedent("""
     import sys
     {prelude}
-    from contibot_sim import compiled
-    from contibot_sim.dynamics import ContinuumParams, rest_state
-    from contibot_sim.plant import Plant
+    from contibot_model import compiled
+    from contibot_model.dynamics import ContinuumParams, rest_state
+    from contibot_model.plant import Plant
     p = ContinuumParams()
     plant = Plant(p, rest_state(p) + [0, 0, 0, 0.3, -0.2, 0.1], [0.0] * 6)
     plant.advance([1.0, 2.0, 0.5, 0.2, 0.1, 0.0], 0.5)
@@ -173,8 +173,8 @@ def test_fallback_without_numba_gives_the_same_plant():
 
 
 def test_second_process_loads_the_compilation_from_the_cache(tmp_path):
-    code = ("from contibot_sim import compiled; import numpy as np\n"
-            "from contibot_sim.dynamics import ContinuumParams, forward_dynamics, rest_state\n"
+    code = ("from contibot_model import compiled; import numpy as np\n"
+            "from contibot_model.dynamics import ContinuumParams, forward_dynamics, rest_state\n"
             "p = ContinuumParams(); forward_dynamics(rest_state(p), [0.0] * 6, [0.0] * 6, p)\n"
             "print(sum(compiled.kernels()._fd.stats.cache_hits.values()))")
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}

@@ -3,7 +3,7 @@
 States are six components, each a float (one plant) or an (N,) array (N plants stepped
 at once); the same code serves both, so batched and single runs agree. numba compiles
 these very functions for the compiled path (``compiled``), on tuples of six floats: the
-component-wise helpers ``_axpy`` and ``_rk4_sum`` are the only parts it replaces (by
+component-wise helpers ``axpy`` and ``rk4_sum`` are the only parts it replaces (by
 their tuple twins there), so the arithmetic of a step is written once.
 """
 from __future__ import annotations
@@ -26,12 +26,12 @@ class Integrator(Protocol):
                  u: Any, c: Any, tau_ext: Any) -> tuple[list[Any], list[Any]]: ...
 
 
-def _axpy(x: Sequence[Any], a: float, y: Sequence[Any]) -> list[Any]:
+def axpy(x: Sequence[Any], a: float, y: Sequence[Any]) -> list[Any]:
     """x + a y, component by component."""
     return [xi + a * yi for xi, yi in zip(x, y)]
 
 
-def _rk4_sum(x: Sequence[Any], s: float, a: Sequence[Any], b: Sequence[Any], c: Sequence[Any],
+def rk4_sum(x: Sequence[Any], s: float, a: Sequence[Any], b: Sequence[Any], c: Sequence[Any],
              d: Sequence[Any]) -> list[Any]:
     """x + s (a + 2 b + 2 c + d), component by component."""
     return [xi + s * (ai + 2.0 * bi + 2.0 * ci + di) for xi, ai, bi, ci, di in zip(x, a, b, c, d)]
@@ -42,21 +42,21 @@ def rk4_step(accel: Accel, q: Sequence[Any], q_dot: Sequence[Any], dt: float, u:
     """Classic fourth-order Runge-Kutta step of the second-order system."""
     h = 0.5 * dt
     a1 = accel(q, q_dot, u, c, tau_ext)
-    v2 = _axpy(q_dot, h, a1)
-    a2 = accel(_axpy(q, h, q_dot), v2, u, c, tau_ext)
-    v3 = _axpy(q_dot, h, a2)
-    a3 = accel(_axpy(q, h, v2), v3, u, c, tau_ext)
-    v4 = _axpy(q_dot, dt, a3)
-    a4 = accel(_axpy(q, dt, v3), v4, u, c, tau_ext)
+    v2 = axpy(q_dot, h, a1)
+    a2 = accel(axpy(q, h, q_dot), v2, u, c, tau_ext)
+    v3 = axpy(q_dot, h, a2)
+    a3 = accel(axpy(q, h, v2), v3, u, c, tau_ext)
+    v4 = axpy(q_dot, dt, a3)
+    a4 = accel(axpy(q, dt, v3), v4, u, c, tau_ext)
     s = dt / 6.0
-    return _rk4_sum(q, s, q_dot, v2, v3, v4), _rk4_sum(q_dot, s, a1, a2, a3, a4)
+    return rk4_sum(q, s, q_dot, v2, v3, v4), rk4_sum(q_dot, s, a1, a2, a3, a4)
 
 
 def semi_implicit_euler_step(accel: Accel, q: Sequence[Any], q_dot: Sequence[Any], dt: float, u: Any,
                              c: Any, tau_ext: Any) -> tuple[list[Any], list[Any]]:
     """Symplectic Euler: first order, one evaluation; for comparison only."""
-    q_dot_next = _axpy(q_dot, dt, accel(q, q_dot, u, c, tau_ext))
-    return _axpy(q, dt, q_dot_next), q_dot_next
+    q_dot_next = axpy(q_dot, dt, accel(q, q_dot, u, c, tau_ext))
+    return axpy(q, dt, q_dot_next), q_dot_next
 
 
 INTEGRATORS: dict[str, Integrator] = {"rk4": rk4_step, "semi_implicit_euler": semi_implicit_euler_step}

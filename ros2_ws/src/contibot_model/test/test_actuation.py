@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from contibot_sim.actuation import MAX_DELAY, ActuationDelay, CommandAge, check_delay
+from contibot_model.actuation import MAX_DELAY, ActuationDelay, CommandAge, check_delay
 
 
 def f(x: float) -> list[float]:
