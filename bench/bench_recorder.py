@@ -45,7 +45,7 @@ def _peak_rss_mb(pid: int) -> float:
 
 def one_run(variant: str, topics: int, rate: int, seconds: float) -> dict:
     from contibot_bag.bag import iter_records
-    from contibot_bringup.launcher import _drained
+    from contibot_bringup.launcher import drained
     from harness import Processes
     work = Path(tempfile.mkdtemp(prefix=f"contibot-bench-rec-{variant}-"))
     procs = Processes(work)
@@ -60,7 +60,7 @@ def one_run(variant: str, topics: int, rate: int, seconds: float) -> dict:
         if load.returncode != 0:
             raise RuntimeError(f"load generator failed: {load.stderr.strip()[-300:]}")
         offered = json.loads(load.stdout.strip().splitlines()[-1])
-        _drained(rec.pid, timeout=60.0)
+        drained(rec.pid, timeout=60.0)
         cpu, rss = _cpu_seconds(rec.pid), _peak_rss_mb(rec.pid)
         procs.stop(rec, timeout=90.0)
         log = procs.log(rec)

@@ -42,13 +42,13 @@ REQUIRED = [
 
 
 def test_an_exit_code_other_than_0_is_unclean_but_a_kill_on_purpose_is_not():
-    import faults
+    import fault_common
     procs = SimpleNamespace(procs=[
         SimpleNamespace(label=label, returncode=code, escalated=escalated)
         for label, code, escalated in (("plant", 0, False), ("pd_controller", -9, False),
                                        ("recorder", None, False), ("controller_manager", 1, False),
                                        ("reference", -9, True), ("smc_controller", -6, False))])
-    assert faults.unclean_exits(procs) == ["controller_manager (1)", "reference (SIGKILL after SIGINT)",
+    assert fault_common.unclean_exits(procs) == ["controller_manager (1)", "reference (SIGKILL after SIGINT)",
                                            "smc_controller (-6)"]
 
 

@@ -11,7 +11,7 @@ log time). Topic discovery runs on steady time, so that it works before sim time
 
 The receiving thread only takes messages: it wakes at most every ``take_interval`` and
 then takes everything every subscription has waiting (one executor wake-up for many
-messages, not one per message: at a robot's rates the wake-ups, not the messages, were
+messages, not one per message: at a robot's rates the wake-ups, not the messages, are
 the cost; a log time is therefore up to ``take_interval`` after the arrival) and queues
 it; a writer thread (``writer_thread``) serializes, compresses and splits, behind a queue
 bounded by ``max_queue_bytes`` (what does not fit is dropped and counted as lost).

@@ -50,9 +50,8 @@ class PlantNode(Node):
         self.plant = Plant(physical, self._initial_q(physical, v["initial_offset"]),
                            v["initial_velocity"], dt=dt, integrator=v["integrator"],
                            disturbance=self._disturbance(v))
-        # The first step loads the compiled kernels (about 0.4 s): taken here, on a copy,
-        # before the node answers, so that a realtime arm's first period is not late by that
-        # much (4 composed robots started together all left the range in their first 0.6 s).
+        # The first step loads the compiled kernels (about 0.4 s); it is taken here, on a
+        # copy, before the node answers, so that no realtime period pays for the loading.
         try:
             Plant(physical, self.plant.q, self.plant.q_dot, dt=dt, integrator=v["integrator"]).advance(
                 [0.0] * 6, dt)
