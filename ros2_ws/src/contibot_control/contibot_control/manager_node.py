@@ -41,8 +41,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import OrderedDict
-from itertools import islice
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -57,6 +55,7 @@ from contibot_common.ros_params import ParameterSet
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch
 
 from .blend import Blend
+from .fallback import Watch
 from .parameters import MANAGER
 from .registry import LAW_NAMES
 
@@ -73,11 +72,8 @@ class ControllerManager(Node):
         # or their process leaves the graph (a restarted one is new).
         self._failed: set[str] = set()
         self._last_seen: dict[str, float] = {}
-        self._state_key = -1                    # newest joint state seen (stamp key)
-        # States the active controller has not answered yet: stamp key -> arrival (wall).
-        self._pending: OrderedDict[int, float] = OrderedDict()
-        self._answered_key = -1                 # newest state the active one answered
-        self._older_in_a_row = 0                # states older than the newest, in a row
+        # The states the active controller owes an answer to, on two clocks (fallback.py).
+        self.watch = Watch()
         self._relayed_msg: ActuatorForces | None = None
         self.refused = 0                        # non-finite commands dropped
         self.params = ParameterSet(self, MANAGER, self._validate, self._apply)
@@ -103,10 +99,6 @@ class ControllerManager(Node):
         # millisecond (a one-shot timer armed when that state arrives), not on a coarse tick;
         # the slow timer only repeats the complaint while no fallback is possible.
         self._fallback_timer = None
-        # Plant time [s] from the state before the plant-time deadline to the one that
-        # crossed it (see _on_state): more than a period when the manager ran late.
-        self._crossing = math.nan
-        self._heard = -math.inf         # when the newest state (or a state again) arrived
         self.create_timer(0.1, self._watchdog)
         self._last_switch = "none"
         self._fallbacks = 0
@@ -130,59 +122,28 @@ class ControllerManager(Node):
         if seen is None:
             return False
         latest = self._latest.get(name)
-        up_to_date = latest is not None and stamp_key(latest.header.stamp) >= self._state_key
+        up_to_date = latest is not None and stamp_key(latest.header.stamp) >= self.watch.state_key
         return up_to_date or time.monotonic() - seen < self.params["fallback_timeout"] * 4 + 0.5
 
     def _on_state(self, msg: JointState) -> None:
         key = stamp_key(msg.header.stamp)
         now = time.monotonic()
-        self._heard = now
-        if key < self._state_key:
-            # Time went back: the plant was reset (its t = 0 state, or three older states in
-            # a row when a depth-1 reader missed that one); else an old state arriving late.
-            self._older_in_a_row += 1
-            if key != 0 and self._older_in_a_row < 3:
-                return
+        arrival = self.watch.arrived(key, now)
+        if arrival == "old":
+            return
+        if arrival == "reset":
             self._on_time_reset()
-        self._older_in_a_row = 0
-        previous, self._state_key = self._state_key, key
+        previous = self.watch.newest(key)
         self._scheduled_switch(key)
-        if key > self._answered_key and key not in self._pending:
-            self._pending[key] = now
-            if len(self._pending) > 1000:
-                # Bounded, but never by dropping the oldest: both clocks count from it.
-                del self._pending[next(islice(self._pending, 1, None))]
-            if self._fallback_timer is None:   # else it re-arms itself for what is left
-                self._arm(self.params["fallback_timeout"] - (now - self._unanswered_since()))
-        if self._pending:
-            # Unanswered for fallback_timeout of plant time, as the newest state crosses it:
-            # decided by the one-shot timer at once, so that answers already queued behind
-            # this state are taken first (the 0.1 s watchdog repeats it while no fallback
-            # is possible).
-            deadline = next(iter(self._pending)) + self._timeout_ns()
-            if key >= deadline > previous:
-                self._crossing = (key - previous) * 1e-9 if previous >= 0 else math.nan
-                self._arm(0.0)
-
-    def _timeout_ns(self) -> int:
-        """fallback_timeout in plant time [ns], 1 us short: a state stamped exactly the
-        timeout after the oldest unanswered one crosses it, although its stamp went through
-        float seconds (period sums) and so may come out a few ns short of the exact sum."""
-        return round(self.params["fallback_timeout"] * 1e9) - 1000
-
-    def _plant_waited_ns(self) -> int:
-        """Plant time from the oldest unanswered state to the newest state [ns]."""
-        return self._state_key - next(iter(self._pending)) if self._pending else 0
-
-    def _unanswered_since(self) -> float | None:
-        """Arrival time of the oldest state the active controller has not answered."""
-        return next(iter(self._pending.values()), None)
-
-    def _answered(self, key: int) -> None:
-        """The active controller answered the state ``key`` (and so every older one)."""
-        self._answered_key = max(self._answered_key, key)
-        while self._pending and next(iter(self._pending)) <= key:
-            self._pending.popitem(last=False)
+        timeout = self.params["fallback_timeout"]
+        delay, crossed = self.watch.owe(key, previous, now, timeout)
+        if delay is not None and self._fallback_timer is None:   # else it re-arms itself
+            self._arm(delay)
+        if crossed:
+            # The newest state crossed the plant-time deadline: decided by the one-shot
+            # timer at once, so that answers already queued behind this state are taken
+            # first (the 0.1 s watchdog repeats it while no fallback is possible).
+            self._arm(0.0)
 
     def _on_time_reset(self) -> None:
         self.get_logger().info("joint_states went back in time: the plant was reset")
@@ -190,10 +151,8 @@ class ControllerManager(Node):
             self._finish_blend()
         self._relayed_key, self._relayed_msg = -1, None
         self._last_relayed, self._switch_from = None, -1
-        self._answered_key, self._state_key = -1, -1
-        self._pending.clear()
+        self.watch.reset()
         self._latest.clear()
-        self._crossing = math.nan
 
     def _arm(self, delay: float) -> None:
         if self._fallback_timer is not None:
@@ -204,12 +163,10 @@ class ControllerManager(Node):
         if self._fallback_timer is not None:
             self.destroy_timer(self._fallback_timer)
             self._fallback_timer = None
-        since = self._unanswered_since()
-        if since is not None:
-            left = self.params["fallback_timeout"] - (time.monotonic() - since)
-            if left > 1e-4 and self._plant_waited_ns() < self._timeout_ns():
-                self._arm(left)        # answered and unanswered again since it was armed
-                return
+        left = self.watch.rearm(time.monotonic(), self.params["fallback_timeout"])
+        if left is not None:
+            self._arm(left)        # answered and unanswered again since it was armed
+            return
         self._watchdog()
 
     def _validate(self, changes: dict) -> str:
@@ -223,7 +180,7 @@ class ControllerManager(Node):
         scheduled = merged["scheduled_controller"]
         if scheduled and ({"scheduled_controller", "scheduled_time"} & changes.keys()):
             at = merged["scheduled_time"]
-            now = max(self._state_key, self._relayed_key)
+            now = max(self.watch.state_key, self._relayed_key)
             if round(at * 1e9) <= now:
                 return (f"scheduled_time {at} s has passed: the robot is at t = "
                         f"{now * 1e-9:.3f} s (ask for a later time, or set "
@@ -287,16 +244,15 @@ class ControllerManager(Node):
         # the same way.
         self._blend = Blend(previous, reason, self._last_relayed, waited=waited)
         # What the new one has answered already no longer waits.
-        self._pending.clear()
-        self._answered_key = -1
+        self.watch.switched()
         latest = self._latest.get(name)
         if latest is not None:
-            self._answered(stamp_key(latest.header.stamp))
+            self.watch.answered(stamp_key(latest.header.stamp))
         # A scheduled switch relays nothing of the new controller older than its state (the
         # same run every time); any other relays its newest answer at once (a hot standby's
         # answer to the state before is better than one more period without commands).
         self._switch_from = -1 if from_key is None else from_key
-        activation = self._state_key if from_key is None else from_key
+        activation = self.watch.state_key if from_key is None else from_key
         self.pub_activation.publish(Header(stamp=time_to_msg(max(activation, 0) * 1e-9), frame_id=name))
         self.pub_active.publish(String(data=name))
         self.get_logger().info(f"active controller: {previous} -> {name} ({reason})")
@@ -360,10 +316,10 @@ class ControllerManager(Node):
             if key != 0:
                 return            # older than what the plant has: never relayed again
             self._on_time_reset()  # the first answer of a new time line came first
-        self._answered(key)
+        self.watch.answered(key)
         if key != self._relayed_key:
             self._relay(msg)
-        elif self._relayed_msg is not None and not switched and key >= self._state_key:
+        elif self._relayed_msg is not None and not switched and key >= self.watch.state_key:
             # A second answer to the same stamp while it is still the plant's newest state,
             # or newer than any the manager has seen (the answer came first): lockstep sent
             # that state again because the first command did not reach it, so send the same
@@ -399,26 +355,15 @@ class ControllerManager(Node):
         wall time or of plant time (its stamp to the newest state's), whichever is first."""
         for name in [n for n in self._failed if self.count_publishers(f"{n}_controller/actuator_forces") == 0]:
             self._failed.discard(name)
-        since = self._unanswered_since()
-        if since is None:
-            return
         timeout = self.params["fallback_timeout"]
-        wall = time.monotonic() - since
-        plant_ns = self._plant_waited_ns()
-        if wall < timeout - 2e-4 and plant_ns < self._timeout_ns():
+        due = self.watch.due(time.monotonic(), timeout)
+        if due is None:
             return
-        if plant_ns < self._timeout_ns() and self._heard <= since:
-            # Nothing from the plant since that state (it stopped or died): nothing is left
-            # unanswered that a controller could answer, so no controller is at fault (a
-            # running plant sends a new state each period, a lockstep one the same again).
-            return
-        waited = f"{wall:.3f} s of wall time, {plant_ns * 1e-9:.3f} s of plant time"
-        crossing = math.nan
-        if plant_ns >= self._timeout_ns() and math.isfinite(self._crossing):
+        waited = f"{due.wall:.3f} s of wall time, {due.plant:.3f} s of plant time"
+        if math.isfinite(due.crossing):
             # how far the manager's view jumped as it crossed (> 1 period: states it never
             # saw, because it ran late)
-            crossing = self._crossing
-            waited += f", crossed by a state {crossing * 1e3:.0f} ms after the one before"
+            waited += f", crossed by a state {due.crossing * 1e3:.0f} ms after the one before"
         fallback = self.params["fallback_controller"]
         if fallback == self.active or not self._alive(fallback):
             self.get_logger().error(
@@ -428,7 +373,7 @@ class ControllerManager(Node):
         self.get_logger().warn(f"{self.active!r} left the plant's states unanswered for {waited} "
                                f"(fallback_timeout {timeout} s): falling back to {fallback!r}")
         self._failed.add(self.active)
-        self._switch(fallback, "fallback", waited=(wall, plant_ns * 1e-9, crossing))
+        self._switch(fallback, "fallback", waited=tuple(due))
         # The parameter itself, so that `ros2 param get` (GetParameters) tells the truth;
         # validation and apply see the new value already active: accepted, no second switch.
         result = self.set_parameters([Parameter("active_controller", value=fallback)])[0]
