@@ -7,15 +7,17 @@ import time
 import numpy as np
 import pytest
 from PIL import Image
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from contibot_common.conversions import joint_state_msg, stamp_key
 from contibot_msgs.msg import Reference
 from contibot_viz.geometry import arm_shape
 from contibot_viz.motion import load_motion
+from contibot_viz.scene import module_frames
 from graph import ROOT, call, set_parameters, wait_for
 
 SWING = [0.01, 0.0, -0.01, 0.3, -0.2, 0.1]     # the arm starts away from rest and swings
@@ -38,6 +40,48 @@ def start_graph(procs, namespace=None, markers=None):
     procs.start("contibot_sim", "plant", {**PLANT, "publish_clock": namespace is None}, namespace=namespace)
     procs.start("contibot_control", "reference", namespace=namespace)
     return procs.start("contibot_viz", "arm_markers", markers, namespace=namespace)
+
+
+def test_the_module_frames_are_on_tf_and_the_mount_on_tf_static(procs, probe):
+    """tf carries base -> module_1..3 of the joint state each array shows (the frames the
+    Foxglove bridge draws), stamped as that state; tf_static carries world -> base for a
+    listener that joins late (transient local)."""
+    states = probe.collect(JointState, "joint_states", qos=1000)
+    frames = probe.collect(TFMessage, "tf", qos=100)
+    node = start_graph(procs)
+    wait_for(lambda: len(frames) > 5, 30, "the module frames on tf")
+    static: list = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    probe.node.create_subscription(TFMessage, "tf_static", lambda m: static.append(m), latched)
+    wait_for(lambda: static, 30, "the latched mount on tf_static")
+    (mount,) = static[0].transforms
+    assert (mount.header.frame_id, mount.child_frame_id) == ("world", "base")
+    assert (mount.transform.rotation.w, mount.transform.translation.z) == (1.0, 0.0)
+    by_key = {stamp_key(m.header.stamp): m for _, m in states}
+    matched = 0
+    for _, msg in frames:
+        assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == \
+            [("base", "module_1"), ("base", "module_2"), ("base", "module_3")]
+        state = by_key.get(stamp_key(msg.transforms[0].header.stamp))
+        if state is None:       # the probe missed that state
+            continue
+        matched += 1
+        for t, (_, origin, rotation) in zip(msg.transforms, module_frames(list(state.position))):
+            got = t.transform
+            np.testing.assert_allclose([got.translation.x, got.translation.y, got.translation.z], origin,
+                                       rtol=0, atol=1e-12)
+            np.testing.assert_allclose([got.rotation.x, got.rotation.y, got.rotation.z, got.rotation.w],
+                                       rotation, rtol=0, atol=1e-12)
+    assert matched >= 3, f"only {matched} of {len(frames)} frame messages matched a state the probe saw"
+    assert node.poll() is None
+
+
+def test_a_world_frame_that_is_not_a_frame_name_is_refused_at_start_up(procs):
+    for bad in ("base", "1world", "my world"):
+        node = procs.start("contibot_viz", "arm_markers", {"world_frame": bad})
+        assert node.wait(30) == 2
+        assert "world_frame must be a frame name" in procs.log(node) and repr(bad) in procs.log(node)
 
 
 def test_markers_follow_the_joint_states_at_the_rate(procs, probe):

@@ -8,3 +8,9 @@
     publish_rate: 30.0
     # actuator spacing drawn [m] (the plant's l) (> 0.0 and <= 1.0; runtime)
     l: 0.1
+    # also the module frames on tf (base -> module_1..3, with each marker array) and world_frame
+    #   -> base on tf_static (start-up only)
+    publish_tf: true
+    # the parent of base on tf_static (the arm's mount): a frame name (letters, digits, _), not
+    #   base or module_N (start-up only)
+    world_frame: world

@@ -10,6 +10,12 @@ relative, so a namespace moves them all). The shape comes from ``contibot_viz.ge
 - ``reference/backbone``, ``reference/module_ends``, ``reference/actuators``: the reference
   pose as a translucent ghost, once a reference has arrived.
 
+With ``publish_tf`` (default), each array comes with the frames ``module_1..3`` at the
+module ends on ``tf`` (tf2_msgs/TFMessage, parent ``base``, stamped as the joint state:
+the frames the Foxglove bridge sends, ``scene.module_frames``), and ``world_frame`` ->
+``base`` (identity, the arm's mount) is on ``tf_static`` (latched), so RViz, Foxglove and
+any tf2 listener show the arm through the standard frames.
+
 At most ``publish_rate`` arrays per second, and only when a joint state or reference
 arrived since the last one (a paused plant costs nothing). The topic is latched
 (transient local, depth 1), so a viewer that connects late still gets the last pose.
@@ -18,18 +24,21 @@ Subscriptions are best effort, depth 1: a viewer never makes the plant resend.
 Bad input is refused on arrival with a throttled warning and counted (``refused``):
 joint states with wrong names or lengths or a non-finite value (the rule every contibot
 node applies, ``conversions.joint_state_arrays``), references with a non-finite position.
-Nothing from a refused message is drawn.
+Nothing from a refused message is drawn. A ``world_frame`` that is not a frame name, or
+is one of the arm's own, ends the node at start-up with the reason (exit 2).
 """
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, TransformStamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from contibot_common.conversions import joint_state_arrays
@@ -39,11 +48,14 @@ from contibot_msgs.msg import Reference
 
 from .geometry import ArmShape, arm_shape
 from .parameters import MARKERS
+from .scene import module_frames
 
 FRAME = "base"
 VIEWER_READ_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+FRAME_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
 # (r, g, b) of each part; the ghost draws the same parts at GHOST_ALPHA
 COLORS = {"backbone": (0.15, 0.15, 0.2), "module_ends": (1.0, 0.55, 0.0),
@@ -69,6 +81,23 @@ def _marker(ns: str, kind: int, points: np.ndarray, size: float, header) -> Mark
     m.scale.x = m.scale.y = m.scale.z = size
     m.points = _points(points)
     return m
+
+
+def transform(parent: str, child: str, stamp, origin=(0.0, 0.0, 0.0),
+              rotation=(0.0, 0.0, 0.0, 1.0)) -> TransformStamped:
+    """``child`` in ``parent`` at ``stamp``: origin [m], rotation (x, y, z, w)."""
+    t = TransformStamped(child_frame_id=child)
+    t.header.stamp, t.header.frame_id = stamp, parent
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = map(float, origin)
+    r = t.transform.rotation
+    r.x, r.y, r.z, r.w = map(float, rotation)
+    return t
+
+
+def frames_message(q, stamp, l: float) -> TFMessage:
+    """The module frames of pose ``q`` (``scene.module_frames``) from ``base``, at ``stamp``."""
+    return TFMessage(transforms=[transform(FRAME, name, stamp, origin, rotation)
+                                 for name, origin, rotation in module_frames(q, l)])
 
 
 def shape_markers(shape: ArmShape, header, prefix: str = "", ghost: bool = False) -> list[Marker]:
@@ -110,6 +139,18 @@ class ArmMarkersNode(Node):
         self._q_ref: list[float] | None = None
         self._fresh = False                         # something arrived since the last publish
         self.pub = self.create_publisher(MarkerArray, "arm_markers", LATCHED_QOS)
+        self.pub_tf = None
+        world = self.params["world_frame"]
+        own = (FRAME, *(f"module_{i}" for i in (1, 2, 3)))
+        if not FRAME_ID.fullmatch(world) or world in own:
+            raise ValueError(f"world_frame must be a frame name (letters, digits and _, not starting "
+                             f"with a digit) other than the arm's own {list(own)}; got {world!r}")
+        if self.params["publish_tf"]:
+            # tf2's own QoS: tf reliable, depth 100; tf_static reliable, transient local, depth 1.
+            self.pub_tf = self.create_publisher(TFMessage, "tf", TF_QOS)
+            self.pub_tf_static = self.create_publisher(TFMessage, "tf_static", LATCHED_QOS)
+            mount = transform(self.params["world_frame"], FRAME, self.get_clock().now().to_msg())
+            self.pub_tf_static.publish(TFMessage(transforms=[mount]))
         self.create_subscription(JointState, "joint_states", self._on_state, VIEWER_READ_QOS)
         self.create_subscription(Reference, "reference", self._on_reference, VIEWER_READ_QOS)
         self._timer = self.create_timer(1.0 / self.params["publish_rate"], self._publish)
@@ -153,6 +194,8 @@ class ArmMarkersNode(Node):
         if self._q_ref is not None:
             out.markers += shape_markers(arm_shape(self._q_ref, l), header, "reference/", ghost=True)
         self.pub.publish(out)
+        if self.pub_tf is not None:
+            self.pub_tf.publish(frames_message(self._q, header.stamp, l))
 
 
 def main(args=None) -> None:

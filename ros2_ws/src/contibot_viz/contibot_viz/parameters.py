@@ -12,6 +12,10 @@ from contibot_model.dynamics import ContinuumParams
 MARKERS = [
     Spec("publish_rate", 30.0, "largest marker array rate [Hz]", 0.0, 1000.0, open_lo=True),
     Spec("l", ContinuumParams().l, "actuator spacing drawn [m] (the plant's l)", 0.0, 1.0, open_lo=True),
+    Spec("publish_tf", True, "also the module frames on tf (base -> module_1..3, with each marker "
+         "array) and world_frame -> base on tf_static", runtime=False),
+    Spec("world_frame", "world", "the parent of base on tf_static (the arm's mount): a frame "
+         "name (letters, digits, _), not base or module_N", runtime=False),
 ]
 
 BRIDGE = [
