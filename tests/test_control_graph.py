@@ -25,6 +25,7 @@ from contibot_common.conversions import (
 from contibot_control.closed_loop import simulate
 from contibot_control.reference import Reference
 from contibot_control.registry import build, defaults
+from contibot_model.actuators import ActuatorSettings
 from contibot_model.dynamics import ContinuumParams, rest_state
 from contibot_msgs.msg import ActuatorForces, ControllerSwitch, PlantStatus
 from contibot_msgs.msg import Reference as Reference_msg
@@ -70,6 +71,20 @@ def assert_from(relayed, box):
         assert forces_from_msg(m) == forces_from_msg(source[stamp_key(m.header.stamp)])
 
 
+def assert_equals_offline(states, trace) -> None:
+    """The lockstep states the probe saw equal the offline trace's at the same stamps, to
+    1e-9, for at least 90 % of the trace (the probe may match the plant a few states after
+    the controllers do)."""
+    got = {stamp_key(m.header.stamp): joint_state_arrays(m) for _, m in states}
+    compared = 0
+    for t, q, q_dot in zip(trace.t, trace.q, trace.q_dot):
+        if round(t * 1e9) in got:
+            np.testing.assert_allclose(got[round(t * 1e9)][0], q, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(got[round(t * 1e9)][1], q_dot, rtol=0, atol=1e-9)
+            compared += 1
+    assert compared > 0.9 * len(trace.t), compared
+
+
 @pytest.mark.parametrize("max_force", [200.0, 4.0])
 def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe, max_force):
     """max_force 4 N: most commands are clamped, and offline still equals lockstep."""
@@ -78,18 +93,10 @@ def test_closed_loop_tracks_and_matches_the_offline_loop(procs, probe, max_force
     start_graph(procs, probe, active="pd_fsmc", laws=("pd_fsmc",), fallback="pd_fsmc",
                 plant={"max_force": max_force})
     wait_for(lambda: len(states) > 751, 60, "1.5 s of lockstep states")
-    got = {round(time_from_msg(m.header.stamp), 6): joint_state_arrays(m) for _, m in states}
     # The same law and reference offline: lockstep over DDS must give the same states.
     trace = simulate(build("pd_fsmc", defaults("pd_fsmc")), Reference(), duration=1.5,
                      max_force=max_force)
-    # (The probe may match the plant a few states after the controllers do.)
-    compared = 0
-    for t, q, q_dot in zip(trace.t, trace.q, trace.q_dot):
-        if round(t, 6) in got:
-            np.testing.assert_allclose(got[round(t, 6)][0], q, rtol=0, atol=1e-9)
-            np.testing.assert_allclose(got[round(t, 6)][1], q_dot, rtol=0, atol=1e-9)
-            compared += 1
-    assert compared > 0.9 * len(trace.t), compared
+    assert_equals_offline(states, trace)
     clamped = np.any(np.abs(trace.u) > max_force, axis=1).sum()
     wait_for(lambda: status and status[-1][1].sim_time > 1.0, 10, "plant status")
     assert status[-1][1].lockstep_timeouts == 0
@@ -113,15 +120,8 @@ def test_lockstep_actuation_delay_equals_the_offline_loop_and_is_measured(procs,
     start_graph(procs, probe, active="smc", laws=("smc",), fallback="smc",
                 plant={"actuation_delay": 2})
     wait_for(lambda: len(states) > 501, 60, "1 s of lockstep states")
-    got = {stamp_key(m.header.stamp): joint_state_arrays(m) for _, m in states}
     trace = simulate(build("smc", defaults("smc")), Reference(), duration=1.0, delay_periods=2)
-    compared = 0
-    for t, q, q_dot in zip(trace.t, trace.q, trace.q_dot):
-        if round(t * 1e9) in got:
-            np.testing.assert_allclose(got[round(t * 1e9)][0], q, rtol=0, atol=1e-9)
-            np.testing.assert_allclose(got[round(t * 1e9)][1], q_dot, rtol=0, atol=1e-9)
-            compared += 1
-    assert compared > 0.9 * len(trace.t), compared
+    assert_equals_offline(states, trace)
     # ... and not the undelayed loop's
     undelayed = simulate(build("smc", defaults("smc")), Reference(), duration=1.0, delay_periods=0)
     assert np.max(np.abs(undelayed.q[-1] - trace.q[-1])) > 1e-6
@@ -133,6 +133,39 @@ def test_lockstep_actuation_delay_equals_the_offline_loop_and_is_measured(procs,
         result = set_parameters(probe, "plant", actuation_delay=bad)[0]
         assert not result.successful and "actuation_delay" in result.reason, (bad, result.reason)
     assert probe.get_parameters("plant", ["actuation_delay"]) == {"actuation_delay": 2}
+
+
+ACTUATORS = {"actuator_time_constant": 0.01, "actuator_rate_limit": 4000.0, "actuator_saturation": 60.0,
+             "actuator_dead_band": 0.05}
+
+
+def test_lockstep_with_the_actuator_model_equals_the_offline_loop(procs, probe):
+    """The actuators on (lag, rate limit, saturation, dead band): the lockstep states equal
+    the offline loop's with the same settings to 1e-9, and not the ideal loop's; the
+    plant publishes the forces it applied, as the offline model computes them."""
+    states = probe.collect(JointState, "joint_states", qos=1000)
+    applied = probe.collect(ActuatorForces, "applied_forces", qos=1000)
+    start_graph(procs, probe, active="smc", laws=("smc",), fallback="smc", plant=ACTUATORS)
+    wait_for(lambda: len(states) > 501, 60, "1 s of lockstep states")
+    settings = ActuatorSettings(**{k.removeprefix("actuator_"): v for k, v in ACTUATORS.items()})
+    trace = simulate(build("smc", defaults("smc")), Reference(), duration=1.0, actuators=settings)
+    assert_equals_offline(states, trace)
+    ideal = simulate(build("smc", defaults("smc")), Reference(), duration=1.0)
+    assert np.max(np.abs(ideal.q[-1] - trace.q[-1])) > 1e-6
+    # The applied forces: never beyond the saturation, and lagging (not the command's steps).
+    forces = np.array([forces_from_msg(m) for _, m in applied])
+    assert len(forces) > 400 and np.max(np.abs(forces)) <= 60.0
+    assert np.max(np.abs(np.diff(forces, axis=0))) <= 4000.0 * 0.002 + 1e-9
+
+
+@pytest.mark.parametrize("params, words", [
+    ({"actuator_dead_band": 5.0, "actuator_saturation": 5.0}, "actuator_dead_band (5 N) must be below"),
+    ({"actuator_time_constant": -1.0}, "actuator_time_constant"),
+])
+def test_actuator_settings_that_make_no_actuator_end_the_plant_at_start_up(procs, params, words):
+    plant = procs.start("contibot_sim", "plant", {"mode": "lockstep", **params})
+    assert plant.wait(30) == 2
+    assert words in procs.log(plant), procs.log(plant)[-800:]
 
 
 def test_runtime_switch_through_set_parameters(procs, probe):

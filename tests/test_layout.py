@@ -68,21 +68,25 @@ def test_every_import_of_another_contibot_package_is_declared(pkg):
     assert not missing, f"{pkg}/package.xml does not declare: " + "; ".join(missing)
 
 
-def test_the_contibot_dependencies_form_a_tree_without_cycles():
-    graph = {p: {d for d in declared(p)[0] if d in PACKAGES} for p in PACKAGES}
-    state: dict[str, int] = {}
+def assert_acyclic(graph: dict[str, set[str]], what: str) -> None:
+    """Depth-first: a node met again on the path it was reached by is a cycle (named)."""
+    state: dict[str, int] = {}      # 1: on the path, 2: done
 
-    def visit(p: str, path: list[str]) -> None:
-        if state.get(p) == 2:
+    def visit(node: str, path: list[str]) -> None:
+        if state.get(node) == 2:
             return
-        assert state.get(p) != 1, "dependency cycle: " + " -> ".join(path + [p])
-        state[p] = 1
-        for d in sorted(graph[p]):
-            visit(d, path + [p])
-        state[p] = 2
+        assert state.get(node) != 1, f"{what} cycle: " + " -> ".join(path + [node])
+        state[node] = 1
+        for d in sorted(graph[node]):
+            visit(d, path + [node])
+        state[node] = 2
 
-    for p in PACKAGES:
-        visit(p, [])
+    for node in graph:
+        visit(node, [])
+
+
+def test_the_contibot_dependencies_form_a_tree_without_cycles():
+    assert_acyclic({p: {d for d in declared(p)[0] if d in PACKAGES} for p in PACKAGES}, "dependency")
 
 
 def core_modules() -> list[str]:
@@ -182,20 +186,8 @@ def package_modules() -> dict[str, Path]:
 
 def test_the_modules_import_each_other_without_cycles():
     modules = package_modules()
-    graph = {m: {d for d in module_imports(path)[0] if d in modules} for m, path in modules.items()}
-    state: dict[str, int] = {}
-
-    def visit(m: str, path: list[str]) -> None:
-        if state.get(m) == 2:
-            return
-        assert state.get(m) != 1, "module import cycle: " + " -> ".join(path + [m])
-        state[m] = 1
-        for d in sorted(graph[m]):
-            visit(d, path + [m])
-        state[m] = 2
-
-    for m in modules:
-        visit(m, [])
+    assert_acyclic({m: {d for d in module_imports(path)[0] if d in modules} for m, path in modules.items()},
+                   "module import")
 
 
 def test_no_module_takes_another_modules_private_names():

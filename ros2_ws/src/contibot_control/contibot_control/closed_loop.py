@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contibot_model.actuation import DEFAULT_ACTUATION_DELAY, ActuationDelay
+from contibot_model.actuators import Actuators, ActuatorSettings
 from contibot_model.command_gate import CommandGate
 from contibot_model.disturbance import DEFAULT_SIGMA, BandLimitedNoise
 from contibot_model.dynamics import ContinuumParams, rest_state
@@ -39,7 +40,8 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
              seed: int = 1, dt: float = 0.001, delay_periods: int = DEFAULT_ACTUATION_DELAY,
              max_force: float = 200.0, command_timeout: float = 0.1,
              disturbance_mode: str = "additive", sigma: Sequence[float] = DEFAULT_SIGMA,
-             noise: BandLimitedNoise | None = None, stop_on_fault: bool = False) -> Trace:
+             noise: BandLimitedNoise | None = None, stop_on_fault: bool = False,
+             actuators: ActuatorSettings | None = None) -> Trace:
     """Run law against a plant starting at rest for ``duration`` seconds.
 
     delay_periods: the plant's ``actuation_delay``, how many periods after its state a
@@ -47,7 +49,8 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     max_force, command_timeout: the plant node's parameters of the same names (defaults
     equal). disturbance, seed, disturbance_mode, sigma: the plant node's disturbance_level,
     disturbance_seed, disturbance_mode, disturbance_sigma (``contibot_model.disturbance``);
-    ``noise`` replaces them with a noise object of the caller's. ``u`` in the trace is what
+    ``noise`` replaces them with a noise object of the caller's. ``actuators``: the plant's
+    ``actuator_*`` parameters (``contibot_model.actuators``; None: ideal). ``u`` in the trace is what
     the law commanded, before the gate. A plant fault raises PlantFault, or with
     ``stop_on_fault`` ends the trace there (``Trace.fault`` says why).
     """
@@ -61,6 +64,7 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
     fault = ""
     gate = CommandGate(max_force, command_timeout, first_answer_wins=True)
     delay = ActuationDelay(delay_periods)
+    drives = Actuators(actuators or ActuatorSettings(), period)
     for k in range(n):
         q, q_dot = np.array(plant.q), np.array(plant.q_dot)
         ref = reference.sample(plant.t)
@@ -70,7 +74,7 @@ def simulate(law: ControlLaw, reference: Reference, duration: float = 4.0, perio
         gate.receive(int(round(plant.t * 1e9)), out.u, plant.t)
         key, forces, _ = gate.held(plant.t)
         try:
-            plant.advance(delay.push(key, forces)[1], period)
+            plant.advance(drives.apply(delay.push(key, forces)[1]), period)
         except PlantFault as exc:
             if not stop_on_fault:
                 raise

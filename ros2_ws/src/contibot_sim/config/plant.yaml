@@ -47,6 +47,20 @@
     start_paused: false
     # status topic rate [Hz] (>= 0.1 and <= 100.0; start-up only)
     status_rate: 2.0
+    # actuators: first-order lag of each drive (0: none) [s] (>= 0.0 and <= 10.0; start-up only)
+    actuator_time_constant: 0.0
+    # actuators: largest change of force (0: none) [N/s] (>= 0.0 and <= 1000000000.0; start-up
+    #   only)
+    actuator_rate_limit: 0.0
+    # actuators: largest force a drive delivers (0: none; below max_force, which flags the
+    #   command) [N] (>= 0.0 and <= 1000000.0; start-up only)
+    actuator_saturation: 0.0
+    # actuators: a command smaller than this acts as 0 [N] (>= 0.0 and <= 1000000.0; start-up
+    #   only)
+    actuator_dead_band: 0.0
+    # actuators: each F1i/F2i only pulls, as a tendon (a command below 0 applies 0) (start-up
+    #   only)
+    actuator_unilateral: false
     # band-limited white noise on the forces, relative to the input (0.4 = the paper's 40 %) (>=
     #   0.0 and <= 10.0; runtime)
     disturbance_level: 0.0

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from contibot_common.params import Spec
 from contibot_model.actuation import DEFAULT_ACTUATION_DELAY, MAX_DELAY
+from contibot_model.actuators import MAX_FORCE, MAX_RATE, MAX_TIME_CONSTANT, ActuatorSettings
 from contibot_model.disturbance import DEFAULT_SAMPLE_TIME, DEFAULT_SIGMA, SIGMA_REFERENCE
 from contibot_model.dynamics import ContinuumParams
 
@@ -50,6 +51,17 @@ PLANT = [
     Spec("start_paused", False, "hold the initial state, publishing nothing, until ~/resume "
          "(set up the whole graph and its recorder first, then start time)", runtime=False),
     Spec("status_rate", 2.0, "status topic rate [Hz]", 0.1, 100.0, runtime=False),
+    # The actuator model (contibot_model.actuators), each part off at 0 / false.
+    Spec("actuator_time_constant", 0.0, "actuators: first-order lag of each drive (0: none) [s]",
+         0.0, MAX_TIME_CONSTANT, runtime=False),
+    Spec("actuator_rate_limit", 0.0, "actuators: largest change of force (0: none) [N/s]",
+         0.0, MAX_RATE, runtime=False),
+    Spec("actuator_saturation", 0.0, "actuators: largest force a drive delivers (0: none; below "
+         "max_force, which flags the command) [N]", 0.0, MAX_FORCE, runtime=False),
+    Spec("actuator_dead_band", 0.0, "actuators: a command smaller than this acts as 0 [N]",
+         0.0, MAX_FORCE, runtime=False),
+    Spec("actuator_unilateral", False, "actuators: each F1i/F2i only pulls, as a tendon "
+         "(a command below 0 applies 0)", runtime=False),
     Spec("disturbance_level", 0.0, "band-limited white noise on the forces, relative to the "
          "input (0.4 = the paper's 40 %)", 0.0, 10.0),
     Spec("disturbance_mode", "additive", "additive: level x disturbance_sigma, one sequence for "
@@ -100,3 +112,13 @@ LOSSY_RELAY = [
 ]
 
 NODES: dict[str, list[Spec]] = {"plant": PLANT, "lossy_relay": LOSSY_RELAY}
+
+
+def actuator_settings(values: dict) -> ActuatorSettings:
+    """The plant's ``actuator_*`` parameters as the actuator model's settings (ValueError
+    naming the parameter when they do not make one)."""
+    return ActuatorSettings(time_constant=values["actuator_time_constant"],
+                            rate_limit=values["actuator_rate_limit"],
+                            saturation=values["actuator_saturation"],
+                            dead_band=values["actuator_dead_band"],
+                            unilateral=values["actuator_unilateral"])

@@ -3,6 +3,9 @@
 Publishes ``joint_states`` (sensor_msgs/JointState) and ``/clock`` at ``publish_rate``,
 ``status`` (contibot_msgs/PlantStatus) at ``status_rate``; subscribes to
 ``actuator_forces`` (contibot_msgs/ActuatorForces); serves ``reset`` (std_srvs/Trigger).
+With the actuator model on (any ``actuator_*`` parameter, ``contibot_model.actuators``)
+it also publishes ``applied_forces`` (contibot_msgs/ActuatorForces): the forces the arm
+got over each period, stamped with the state that period starts from.
 The integration runs in its own thread so that the executor's callbacks never delay it;
 when it steps (realtime deadlines, lockstep answers) is decided by ``pacing``.
 """
@@ -21,12 +24,13 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from contibot_common.conversions import forces_from_msg, joint_state_msg, stamp_key, time_to_msg
+from contibot_common.conversions import forces_from_msg, forces_msg, joint_state_msg, stamp_key, time_to_msg
 from contibot_common.dds import fast_acks
 from contibot_common.diagnostics import ERROR, OK, WARN, Diagnostics
 from contibot_common.node_util import LOOP_READ_QOS, LOOP_WRITE_QOS, spin
 from contibot_common.ros_params import ParameterSet
 from contibot_model.actuation import ActuationDelay, CommandAge
+from contibot_model.actuators import Actuators
 from contibot_model.command_gate import CommandGate
 from contibot_model.disturbance import BandLimitedNoise
 from contibot_model.dynamics import ContinuumParams, rest_state
@@ -34,7 +38,7 @@ from contibot_model.plant import Plant, PlantFault
 from contibot_msgs.msg import ActuatorForces, PlantStatus
 
 from .pacing import Lockstep, Realtime
-from .parameters import DISTURBANCE, PLANT, params_from
+from .parameters import DISTURBANCE, PLANT, actuator_settings, params_from
 
 
 class PlantNode(Node):
@@ -66,6 +70,7 @@ class PlantNode(Node):
         # that many periods late at least (realtime, whose step starts at the state it
         # publishes: the answer to that state acts from the next period on at the earliest).
         self.delay = ActuationDelay(self._line_length(v))
+        self.actuators = Actuators(actuator_settings(v), self.period)
         self.age = CommandAge(round(self.period * 1e9))
         self._last_msg: JointState | None = None
         drives = (self._publish, self._step, lambda: self.plant.running)
@@ -82,6 +87,8 @@ class PlantNode(Node):
         self._publish_clock = v["publish_clock"]
         self.pub_clock = self.create_publisher(Clock, "/clock", LOOP_WRITE_QOS) if self._publish_clock else None
         self.pub_status = self.create_publisher(PlantStatus, "status", LOOP_WRITE_QOS)
+        self.pub_applied = None if self.actuators.settings.ideal else \
+            self.create_publisher(ActuatorForces, "applied_forces", LOOP_WRITE_QOS)
         self.create_subscription(ActuatorForces, "actuator_forces", self._on_forces, LOOP_READ_QOS)
         self.create_service(Trigger, "reset", self._on_reset)
         self.create_service(Trigger, "~/pause", self._on_pause)
@@ -163,6 +170,7 @@ class PlantNode(Node):
             self.plant.reset()
             self.gate.reset()
             self.delay.reset()
+            self.actuators.reset()
             self._last_msg = None        # never re-send a state of the old time line
             self._reset_pending.set()    # the loop sends the t = 0 state before any step
             self.pacer.wake()            # a lockstep wait ends at once
@@ -183,13 +191,18 @@ class PlantNode(Node):
 
     # -- the loop ---------------------------------------------------------------------
     def _current_forces(self) -> list[float]:
-        """The forces for the period that starts now: the gate's, through the delay line."""
+        """The forces for the period that starts now: the gate's, through the delay line and
+        the actuators."""
         key, forces, just_timed_out = self.gate.held(self.plant.t)
         if just_timed_out:
             self.get_logger().warn(
                 f"no actuator_forces for {self.gate.command_timeout} s: forces set to zero")
-        applied_key, applied = self.delay.push(key, forces)
-        self.age.applied(stamp_key(time_to_msg(self.plant.t)), applied_key)
+        applied_key, delayed = self.delay.push(key, forces)
+        stamp = time_to_msg(self.plant.t)
+        self.age.applied(stamp_key(stamp), applied_key)
+        applied = self.actuators.apply(delayed)
+        if self.pub_applied is not None:
+            self.pub_applied.publish(forces_msg(applied, stamp))
         return applied
 
     def _publish(self, again: bool = False) -> int:
