@@ -8,11 +8,12 @@ import subprocess
 from pathlib import Path
 from types import SimpleNamespace
 
+from contibot_bringup.robot_graph import node_names
 from graph import alive, run_marked, sigterm_when, started_pids
 
 ROOT = Path(__file__).resolve().parents[1]
 SOAK = str(ROOT / "scripts" / "soak.sh")
-NODES = ["recorder", "plant", "reference", "pd", "smc", "pd_fsmc", "ctc", "manager"]
+NODES = ["recorder", *node_names()]     # the soak labels its processes by node name
 
 
 def bag_counts(bag: Path) -> dict[str, int]:
@@ -60,9 +61,11 @@ def test_a_node_that_does_not_exit_0_at_sigint_fails_the_soak():
         stopped = dict(recorder_rc=0, closing=closing, left=[], codes={k: 0 for k in NODES} | codes)
         return soak_tool.summary(run, stopped)[1]
     assert problems() == []
-    assert problems(manager=1) == ["not a clean exit on SIGINT: manager (1) (see their logs)"]
-    procs["pd"].escalated = True
-    assert problems(pd=-9) == ["not a clean exit on SIGINT: pd (SIGKILL after SIGINT) (see their logs)"]
+    assert problems(controller_manager=1) == [
+        "not a clean exit on SIGINT: controller_manager (1) (see their logs)"]
+    procs["pd_controller"].escalated = True
+    assert problems(pd_controller=-9) == [
+        "not a clean exit on SIGINT: pd_controller (SIGKILL after SIGINT) (see their logs)"]
 
 
 def test_every_argument_is_checked_with_one_line():
