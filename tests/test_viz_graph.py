@@ -58,9 +58,16 @@ def test_the_module_frames_are_on_tf_and_the_mount_on_tf_static(procs, probe):
     (mount,) = static[0].transforms
     assert (mount.header.frame_id, mount.child_frame_id) == ("world", "base")
     assert (mount.transform.rotation.w, mount.transform.translation.z) == (1.0, 0.0)
-    by_key = {stamp_key(m.header.stamp): m for _, m in states}
+    # The probe may match the plant after arm_markers does (a loaded machine): wait until
+    # frames of states it saw have come, as many as asked below.
+
+    def matching() -> int:
+        seen = {stamp_key(m.header.stamp) for _, m in list(states)}
+        return sum(stamp_key(msg.transforms[0].header.stamp) in seen for _, msg in list(frames))
+    wait_for(lambda: matching() >= 3, 60, "3 frame messages of states the probe saw")
+    by_key = {stamp_key(m.header.stamp): m for _, m in list(states)}
     matched = 0
-    for _, msg in frames:
+    for _, msg in list(frames):
         assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == \
             [("base", "module_1"), ("base", "module_2"), ("base", "module_3")]
         state = by_key.get(stamp_key(msg.transforms[0].header.stamp))
