@@ -85,6 +85,7 @@ class Actuators:
         tau = settings.time_constant
         self._alpha = 1.0 if tau == 0.0 else -math.expm1(-period / tau)
         self._max_step = settings.rate_limit * period if settings.rate_limit else math.inf
+        self._ideal = settings.ideal     # once: apply() runs every period
         self.reset()
 
     def reset(self) -> None:
@@ -95,7 +96,7 @@ class Actuators:
     def apply(self, command: Sequence[float]) -> list[float]:
         """The forces applied over the period that starts now, for ``command``."""
         s = self.settings
-        if s.ideal:
+        if self._ideal:
             self.applied = list(command)
             return self.applied
         out = []
